@@ -49,5 +49,5 @@ gst_plugin_build_dir = meson.current_build_dir()
 
 # --- aam-track: the elements embedded in a pipeline built in code ----------
 aam_track_exe = executable('aam-track', '../tools/aam_track.cc',
-  dependencies : [gstaam_elements_dep, tool_common_dep],
+  dependencies : [gstaam_elements_dep, tool_common_dep, gstapp_dep],
   install : true)

@@ -6,6 +6,7 @@
 //             [--start-number N] [--max-iterations N] [--init auto|none]
 //             INPUT
 #include <glib-unix.h>
+#include <gst/app/gstappsrc.h>
 #include <gst/gst.h>
 #include <gst/video/video.h>
 #include <gstaammeta.h>
@@ -18,6 +19,10 @@
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <map>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <string>
 
 #include "aam/error.h"
@@ -50,9 +55,12 @@ constexpr char kUsage[] =
     "INPUT is one of:\n"
     "  a video file             decoded with uridecodebin\n"
     "  a URI (contains \"://\")   e.g. rtsp://..., http://...\n"
-    "  an image pattern (has %) printf-style, e.g. frames/img_%05d.jpg;\n"
-    "                           .jpg/.jpeg and .png decoded directly,\n"
-    "                           other extensions with decodebin\n"
+    "  an image pattern         one printf-style %d conversion, e.g.\n"
+    "                           frames/img_%05d.jpg (any format OpenCV\n"
+    "                           reads); the sequence ends at the first\n"
+    "                           missing file. A file that cannot be\n"
+    "                           decoded keeps its line, with \"objects\": []\n"
+    "                           and an \"error\" saying why.\n"
     "  v4l2:///dev/videoN       a camera\n"
     "\n"
     "Options:\n"
@@ -133,29 +141,65 @@ Options ParseArgs(int argc, char** argv) {
 
 enum class InputKind { kFile, kUri, kSequence, kCamera };
 
+// True when `input` is a printf pattern with exactly one integer conversion
+// (%d, %05d, %i, %u; "%%" is a literal '%'): the only kind that is safe to
+// hand to printf with one int.
+bool IsImagePattern(const std::string& input) {
+  int conversions = 0;
+  for (size_t i = 0; i < input.size(); i++) {
+    if (input[i] != '%') continue;
+    if (++i < input.size() && input[i] == '%') continue;
+    if (i < input.size() && input[i] == '0') i++;
+    while (i < input.size() && g_ascii_isdigit(input[i])) i++;
+    if (i >= input.size() || std::strchr("diu", input[i]) == nullptr)
+      return false;
+    conversions++;
+  }
+  return conversions == 1;
+}
+
 InputKind KindOf(const std::string& input) {
   if (input.rfind("v4l2://", 0) == 0) return InputKind::kCamera;
   if (input.find("://") != std::string::npos) return InputKind::kUri;
-  if (input.find('%') != std::string::npos) return InputKind::kSequence;
-  return InputKind::kFile;
+  if (input.find('%') == std::string::npos) return InputKind::kFile;
+  if (IsImagePattern(input)) return InputKind::kSequence;
+  if (g_file_test(input.c_str(), G_FILE_TEST_IS_REGULAR))
+    return InputKind::kFile;  // a file whose name happens to hold a '%'
+  throw UsageError("INPUT '" + input +
+                   "' is neither a file nor an image pattern with one %d "
+                   "conversion (e.g. frames/img_%05d.png)");
 }
 
-std::string LowerExtension(const std::string& path) {
-  const size_t dot = path.rfind('.');
-  if (dot == std::string::npos || path.find('/', dot) != std::string::npos)
-    return "";
-  std::string ext = path.substr(dot + 1);
-  for (char& c : ext) c = static_cast<char>(g_ascii_tolower(c));
-  return ext;
+std::string ImagePath(const std::string& pattern, guint64 index) {
+  gchar* path = g_strdup_printf(pattern.c_str(), static_cast<int>(index));
+  std::string s = path;
+  g_free(path);
+  return s;
 }
 
 // Everything the callbacks share. The probe runs on the streaming thread and
 // is the only writer of `out` and the counters until the main loop ends.
+// The image-sequence source: aam-track decodes each file itself (OpenCV) and
+// feeds an appsrc, so every buffer is one file, stamped with its index in
+// GST_BUFFER_OFFSET. A file that cannot be decoded is remembered and gets a
+// line of its own, in order, instead of vanishing or shifting the numbers of
+// the files after it (multifilesrc ! pngdec does both).
+struct Sequence {
+  std::string pattern;
+  guint64 next = 0;     // index of the next file to read
+  int width = 0, height = 0;
+  GstVideoFormat format = GST_VIDEO_FORMAT_UNKNOWN;
+  std::mutex mutex;     // guards `skipped`: reader and writer threads
+  std::map<guint64, std::string> skipped;  // index -> why
+};
+
 struct App {
   Options options;
+  Sequence sequence;
   InputKind kind = InputKind::kFile;
   GstElement* pipeline = nullptr;
   GstElement* convert = nullptr;  // first element after the source
+  GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
   FILE* out = nullptr;
   int exit_code = kExitOk;
@@ -174,13 +218,60 @@ void WriteNumber(FILE* f, double v, const char* format) {
     std::fputs("null", f);
 }
 
+void WriteJsonString(FILE* f, const std::string& text) {
+  std::fputc('"', f);
+  for (const unsigned char c : text) {
+    if (c == '"' || c == '\\')
+      std::fprintf(f, "\\%c", c);
+    else if (c < 0x20)
+      std::fprintf(f, "\\u%04x", c);
+    else
+      std::fputc(c, f);
+  }
+  std::fputc('"', f);
+}
+
+GstClockTime SequencePts(const App& app, guint64 index) {
+  return gst_util_uint64_scale(
+      index - static_cast<guint64>(app.options.start_number), GST_SECOND,
+      kSequenceFps);
+}
+
+void FinishLine(App& app) {
+  if (std::fflush(app.out) != 0 || std::ferror(app.out))
+    app.write_failed = true;
+  app.frames++;
+}
+
+// The lines of undecodable files numbered below `below`, in order.
+void WriteSkipped(App& app, guint64 below) {
+  std::map<guint64, std::string> due;
+  {
+    std::lock_guard<std::mutex> lock(app.sequence.mutex);
+    auto& skipped = app.sequence.skipped;
+    const auto end = skipped.lower_bound(below);
+    due.insert(skipped.begin(), end);
+    skipped.erase(skipped.begin(), end);
+  }
+  for (const auto& [index, why] : due) {
+    std::fprintf(app.out,
+                 "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": %" G_GUINT64_FORMAT
+                 ", \"objects\": [], \"error\": ",
+                 index, SequencePts(app, index));
+    WriteJsonString(app.out, why);
+    std::fputs("}\n", app.out);
+    FinishLine(app);
+  }
+}
+
 // One JSON line for one buffer (its GstAamFitMeta, or none = no objects).
 void WriteFrame(App& app, GstBuffer* buffer) {
   FILE* f = app.out;
-  const guint64 index =
-      app.frames.load() + (app.kind == InputKind::kSequence
-                               ? static_cast<guint64>(app.options.start_number)
-                               : 0);
+  guint64 index = app.frames.load();
+  if (app.kind == InputKind::kSequence) {
+    index = GST_BUFFER_OFFSET(buffer);
+    WriteSkipped(app, index);
+  }
   std::fprintf(f, "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": ", index);
   if (GST_BUFFER_PTS_IS_VALID(buffer))
     std::fprintf(f, "%" G_GUINT64_FORMAT, GST_BUFFER_PTS(buffer));
@@ -206,8 +297,7 @@ void WriteFrame(App& app, GstBuffer* buffer) {
     }
   }
   std::fputs("]}\n", f);
-  if (std::fflush(f) != 0 || std::ferror(f)) app.write_failed = true;
-  app.frames++;
+  FinishLine(app);
 }
 
 void ShowProgress(App& app, bool final) {
@@ -316,6 +406,88 @@ void OnPadAdded(GstElement* decoder, GstPad* pad, gpointer user_data) {
   gst_object_unref(sink);
 }
 
+// Decodes file `path` into a buffer of the sequence's current caps
+// (changing them when the size or channel count changes); nullptr with
+// `why` set when the file is not an image.
+GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
+  cv::Mat image = cv::imread(path, cv::IMREAD_UNCHANGED);
+  if (image.empty()) {
+    *why = "cannot decode '" + path + "'";
+    return nullptr;
+  }
+  if (image.depth() != CV_8U) {  // 16-bit PNG/TIFF, float EXR: to 0..255
+    const double scale = image.depth() == CV_16U   ? 1.0 / 256.0
+                         : image.depth() == CV_32F ? 255.0
+                                                   : 1.0;
+    image.convertTo(image, CV_8U, scale);
+  }
+  GstVideoFormat format = GST_VIDEO_FORMAT_UNKNOWN;
+  switch (image.channels()) {
+    case 1: format = GST_VIDEO_FORMAT_GRAY8; break;
+    case 3: format = GST_VIDEO_FORMAT_BGR; break;
+    case 4: format = GST_VIDEO_FORMAT_BGRA; break;
+    default:
+      *why = "'" + path + "' has " + std::to_string(image.channels()) +
+             " channels (1, 3 or 4 expected)";
+      return nullptr;
+  }
+  Sequence& seq = app.sequence;
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, format, static_cast<guint>(image.cols),
+                            static_cast<guint>(image.rows));
+  if (format != seq.format || image.cols != seq.width ||
+      image.rows != seq.height) {
+    GST_VIDEO_INFO_FPS_N(&info) = kSequenceFps;
+    GST_VIDEO_INFO_FPS_D(&info) = 1;
+    GstCaps* caps = gst_video_info_to_caps(&info);
+    gst_app_src_set_caps(GST_APP_SRC(app.source), caps);  // serialised
+    gst_caps_unref(caps);
+    seq.format = format;
+    seq.width = image.cols;
+    seq.height = image.rows;
+  }
+  GstBuffer* buffer = gst_buffer_new_allocate(nullptr, info.size, nullptr);
+  GstMapInfo map;
+  gst_buffer_map(buffer, &map, GST_MAP_WRITE);
+  const size_t row = static_cast<size_t>(image.cols) * image.elemSize();
+  for (int y = 0; y < image.rows; y++)
+    std::memcpy(map.data + static_cast<size_t>(y) * GST_VIDEO_INFO_PLANE_STRIDE(&info, 0),
+                image.ptr(y), row);
+  gst_buffer_unmap(buffer, &map);
+  return buffer;
+}
+
+// appsrc "need-data": the next decodable file, or end of stream at the
+// first missing one.
+void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
+  (void)length;
+  App& app = *static_cast<App*>(user_data);
+  Sequence& seq = app.sequence;
+  for (;;) {
+    const guint64 index = seq.next;
+    const std::string path = ImagePath(seq.pattern, index);
+    if (!g_file_test(path.c_str(), G_FILE_TEST_IS_REGULAR)) {
+      gst_app_src_end_of_stream(src);
+      return;
+    }
+    seq.next++;
+    std::string why;
+    GstBuffer* buffer = DecodeImage(app, path, &why);
+    if (buffer == nullptr) {
+      std::fprintf(stderr, "aam-track: warning: frame %" G_GUINT64_FORMAT
+                   ": %s; no fit for it\n", index, why.c_str());
+      std::lock_guard<std::mutex> lock(seq.mutex);
+      seq.skipped[index] = why;
+      continue;
+    }
+    GST_BUFFER_OFFSET(buffer) = index;
+    GST_BUFFER_PTS(buffer) = SequencePts(app, index);
+    GST_BUFFER_DURATION(buffer) = gst_util_uint64_scale(1, GST_SECOND, kSequenceFps);
+    gst_app_src_push_buffer(src, buffer);  // takes the buffer
+    return;
+  }
+}
+
 GstElement* Make(const char* factory) {
   GstElement* e = gst_element_factory_make(factory, nullptr);
   if (e == nullptr)
@@ -360,38 +532,18 @@ void BuildSource(App& app) {
       return;
     }
     case InputKind::kSequence: {
-      const std::string ext = LowerExtension(input);
-      GstElement* src = Make("multifilesrc");
-      g_object_set(src, "location", input.c_str(), "index",
-                   app.options.start_number, "start-index",
-                   app.options.start_number, nullptr);
+      GstElement* src = Make("appsrc");
+      app.source = src;
+      app.sequence.pattern = input;
+      app.sequence.next = static_cast<guint64>(app.options.start_number);
+      g_object_set(src, "format", GST_FORMAT_TIME, "is-live", FALSE,
+                   "max-buffers", static_cast<guint64>(2), nullptr);
+      GstAppSrcCallbacks callbacks = {};
+      callbacks.need_data = OnNeedData;
+      gst_app_src_set_callbacks(GST_APP_SRC(src), &callbacks, &app, nullptr);
       gst_bin_add(bin, src);
-      const char* decoder = nullptr;
-      const char* media = nullptr;
-      if (ext == "jpg" || ext == "jpeg") {
-        decoder = "jpegdec";
-        media = "image/jpeg";
-      } else if (ext == "png") {
-        decoder = "pngdec";
-        media = "image/png";
-      }
-      if (decoder != nullptr) {
-        GstCaps* caps = gst_caps_new_simple(
-            media, "framerate", GST_TYPE_FRACTION, kSequenceFps, 1, nullptr);
-        g_object_set(src, "caps", caps, nullptr);
-        gst_caps_unref(caps);
-        GstElement* dec = Make(decoder);
-        gst_bin_add(bin, dec);
-        if (!gst_element_link_many(src, dec, app.convert, nullptr))
-          throw aam::Error(std::string("cannot link multifilesrc ! ") +
-                           decoder);
-      } else {
-        GstElement* dec = Make("decodebin");
-        gst_bin_add(bin, dec);
-        g_signal_connect(dec, "pad-added", G_CALLBACK(OnPadAdded), &app);
-        if (!gst_element_link(src, dec))
-          throw aam::Error("cannot link multifilesrc ! decodebin");
-      }
+      if (!gst_element_link(src, app.convert))
+        throw aam::Error("cannot link appsrc ! videoconvert");
       return;
     }
   }
@@ -448,11 +600,9 @@ void CheckInputs(const App& app) {
       !g_file_test(o.input.c_str(), G_FILE_TEST_IS_REGULAR))
     throw aam::Error("input file '" + o.input + "' not found");
   if (app.kind == InputKind::kSequence) {
-    gchar* first = g_strdup_printf(o.input.c_str(), o.start_number);
-    const bool exists = g_file_test(first, G_FILE_TEST_IS_REGULAR);
-    const std::string name = first;
-    g_free(first);
-    if (!exists)
+    const std::string name =
+        ImagePath(o.input, static_cast<guint64>(o.start_number));
+    if (!g_file_test(name.c_str(), G_FILE_TEST_IS_REGULAR))
       throw aam::Error("first image '" + name + "' of '" + o.input +
                        "' not found (see --start-number)");
   }
@@ -499,6 +649,7 @@ int Run(App& app) {
 
   // NULL stops the streaming threads: no probe runs after this line.
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
+  WriteSkipped(app, G_MAXUINT64);  // undecodable files after the last frame
   ShowProgress(app, true);
   if (tick != 0) g_source_remove(tick);
   g_source_remove(sigint);

@@ -1071,10 +1071,13 @@ void Damage(const std::string& path, const std::string& how) {
   }
 }
 
-// What holds today for every kind of damage, PNG and JPEG: a clean exit,
-// valid lines numbered 0, 1, ..., and at least every frame before the
-// damaged file, each tracked.
-TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceEndsCleanly) {
+// The contract of aam-track --help for every kind of damage, PNG and JPEG:
+// a clean exit and one valid line per file, numbered as the files are, in
+// order; every intact file tracked under its own number; a file that cannot
+// be decoded keeps its line, with no objects and an "error" naming it.
+// (Through multifilesrc ! pngdec a truncated PNG swallowed every later file
+// and an undecodable one shifted the later numbers by one.)
+TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceLosesNothing) {
   for (const char* ext : {"png", "jpg"}) {
     for (const char* how : {"truncated", "empty", "garbage"}) {
       const std::string where = std::string(how) + " ." + ext;
@@ -1086,15 +1089,32 @@ TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceEndsCleanly) {
         cv::imwrite(seq + name, cv::imread(Png(i), cv::IMREAD_GRAYSCALE));
         if (i == kDamaged) Damage(seq + name, how);
       }
-      const std::string out = seq + ".jsonl";
-      ASSERT_EQ(Run(seq + "/f_%05d." + ext, out), 0)
-          << where << ": " << Stderr();
+      const std::string pattern = seq + "/f_%05d." + ext;
+      const std::string out = dir_ + "/" + how + "_" + ext + ".jsonl";
+      ASSERT_EQ(Run(pattern, out), 0) << where << ": " << Stderr();
       const std::vector<Json> lines = ReadLines(out);
-      ASSERT_GE(static_cast<int>(lines.size()), kDamaged) << where;
+      ASSERT_EQ(static_cast<int>(lines.size()), kFrames) << where;
       ExpectConsecutive(lines);
-      for (int i = 0; i < kDamaged; i++) {
-        const std::vector<Json>& objects = lines[i].at("objects").arr();
+      for (int i = 0; i < kFrames; i++) {
+        const Json& line = lines[static_cast<size_t>(i)];
+        const std::vector<Json>& objects = line.at("objects").arr();
+        if (i == kDamaged) {
+          // A truncated JPEG still decodes (grey below the cut); the rest
+          // do not, and say so on the line and on stderr.
+          if (objects.empty()) {
+            ASSERT_TRUE(line.has("error")) << where;
+            EXPECT_NE(line.at("error").str().find("f_00015"),
+                      std::string::npos)
+                << where << ": " << line.at("error").str();
+            EXPECT_NE(Stderr().find("frame 15"), std::string::npos)
+                << where << ": " << Stderr();
+          }
+          continue;
+        }
+        EXPECT_FALSE(line.has("error")) << where << ": line " << i;
         ASSERT_EQ(objects.size(), 1u) << where << ": line " << i;
+        // The object moves under a pixel per frame, so a line holding the
+        // wrong file's fit shows as a larger error.
         EXPECT_LT(MeanDistance(PointsOf(objects[0]), Truth(i)), kTrackPx)
             << where << ": line " << i;
       }
@@ -1102,67 +1122,15 @@ TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceEndsCleanly) {
   }
 }
 
-// The contract for the same inputs — "nothing is lost" and "`frame` matches
-// the file names" (aam-track --help) — which aam-track breaks today:
-//  - a truncated PNG makes pngdec (not packetized: multifilesrc sends a
-//    BYTES segment) swallow every later file: frames 16..39 vanish, exit 0,
-//    no message;
-//  - an empty or undecodable file is skipped silently and every later line
-//    is numbered one too low (line "frame": 15 holds file 16's fit, file 39
-//    has no line).
-// Disabled until aam-track is fixed; run with --gtest_also_run_disabled_tests.
-TEST_F(AamTrackBadInput, DISABLED_DamagedFileInAnImageSequenceLosesNothing) {
-  for (const char* ext : {"png", "jpg"}) {
-    for (const char* how : {"truncated", "empty", "garbage"}) {
-      const std::string where = std::string(how) + " ." + ext;
-      const std::string seq = dir_ + "/" + how + "_" + ext;
-      fs::create_directories(seq);
-      for (int i = 0; i < kFrames; i++) {
-        char name[32];
-        std::snprintf(name, sizeof(name), "/f_%05d.%s", i, ext);
-        cv::imwrite(seq + name, cv::imread(Png(i), cv::IMREAD_GRAYSCALE));
-        if (i == kDamaged) Damage(seq + name, how);
-      }
-      const std::string out = seq + ".jsonl";
-      ASSERT_EQ(Run(seq + "/f_%05d." + ext, out), 0) << where;
-      const std::vector<Json> lines = ReadLines(out);
-      // Every intact file has its line, under its own number.
-      std::map<int, const Json*> by_frame;
-      for (const Json& l : lines)
-        by_frame[static_cast<int>(l.at("frame").num())] = &l;
-      // The object moves under a pixel per frame, about the tracking
-      // error: lines one file off are told by being closer to the next
-      // file's truth than to their own on most lines after the damage.
-      std::string missing;
-      int checked = 0, closer_to_next = 0;
-      for (int i = 0; i < kFrames; i++) {
-        if (i == kDamaged) continue;
-        const auto it = by_frame.find(i);
-        if (it == by_frame.end()) {
-          missing += ' ';
-          missing += std::to_string(i);
-          continue;
-        }
-        const std::vector<Json>& objects = it->second->at("objects").arr();
-        if (objects.empty() || i < kDamaged || i + 1 >= kFrames) continue;
-        const Shape fit = PointsOf(objects[0]);
-        checked++;
-        closer_to_next +=
-            MeanDistance(fit, Truth(i + 1)) < MeanDistance(fit, Truth(i));
-      }
-      EXPECT_EQ(missing, "")
-          << where << ": files without a line of their number";
-      if (checked > 0) {
-        EXPECT_LT(closer_to_next, checked / 2)
-            << where
-            << ": lines hold the next file's fit (numbered one too low)";
-      }
-      // A damaged file that was skipped is said so.
-      if (!by_frame.count(kDamaged)) {
-        EXPECT_NE(Stderr().find(std::to_string(kDamaged)), std::string::npos)
-            << where << ": file " << kDamaged << " skipped silently";
-      }
-    }
+// An image pattern that printf cannot take with one int is refused before
+// anything runs (multifilesrc would have passed "%s" to printf).
+TEST_F(AamTrackBadInput, UnsafePatternIsAUsageError) {
+  for (const char* pattern : {"/f_%s.png", "/f_%d_%d.png", "/f_%n.png",
+                              "/f_%.png"}) {
+    const std::string out = dir_ + "/pattern.jsonl";
+    EXPECT_EQ(Run(dir_ + pattern, out), 2) << pattern;
+    EXPECT_NE(Stderr().find("image pattern"), std::string::npos)
+        << pattern << ": " << Stderr();
   }
 }
 
