@@ -77,6 +77,10 @@ constexpr gboolean kDefaultTemporalFilter = FALSE;
 constexpr gboolean kDefaultRobust = FALSE;
 constexpr gboolean kDefaultDraw = FALSE;
 constexpr gboolean kDefaultPostMessages = TRUE;
+// Whole-frame searches examine at most this many configurations per frame
+// (about 40 ms on one core), the rest in the following frames: a 1080p
+// frame without the object costs a bounded time, not seconds.
+constexpr int kDefaultMaxSearchConfigurations = 2000;
 
 constexpr int kMaxIterationsLimit = 1000;
 constexpr int kMaxObjectsLimit = 64;
@@ -102,6 +106,7 @@ enum {
   PROP_ROBUST,
   PROP_DRAW,
   PROP_POST_MESSAGES,
+  PROP_MAX_SEARCH_CONFIGURATIONS,
 };
 
 // The properties that shape aam::TrackerOptions.
@@ -112,6 +117,7 @@ struct TrackSettings {
   double quality = kDefaultQuality;
   bool temporal_filter = kDefaultTemporalFilter;
   bool robust = kDefaultRobust;
+  int max_search_configurations = kDefaultMaxSearchConfigurations;
   bool operator==(const TrackSettings&) const = default;
 };
 
@@ -163,6 +169,7 @@ aam::TrackerOptions MakeOptions(const TrackSettings& t) {
   options.init.max_objects = t.max_objects;
   options.redetect_interval = t.redetect_interval;
   options.temporal_filter = t.temporal_filter;
+  options.init.max_configurations = t.max_search_configurations;
   options.Validate();
   return options;
 }
@@ -760,6 +767,9 @@ static void gst_aam_track_set_property(GObject* object, guint prop_id,
     case PROP_POST_MESSAGES:
       s.post_messages = g_value_get_boolean(value);
       break;
+    case PROP_MAX_SEARCH_CONFIGURATIONS:
+      s.track.max_search_configurations = g_value_get_int(value);
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
       break;
@@ -805,6 +815,9 @@ static void gst_aam_track_get_property(GObject* object, guint prop_id,
       break;
     case PROP_POST_MESSAGES:
       g_value_set_boolean(value, s.post_messages);
+      break;
+    case PROP_MAX_SEARCH_CONFIGURATIONS:
+      g_value_set_int(value, s.track.max_search_configurations);
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
@@ -932,6 +945,18 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
           "frame-width, frame-height, points = x0, y0, x1, y1, ...). "
           "Applies from the next frame.",
           kDefaultPostMessages, rw));
+  g_object_class_install_property(
+      gobject_class, PROP_MAX_SEARCH_CONFIGURATIONS,
+      g_param_spec_int(
+          "max-search-configurations", "Max search configurations",
+          "Most Algorithm 1 configurations (position, scale, rotation, "
+          "parameters) a whole-frame search examines in one frame; a larger "
+          "search is split into parts searched in consecutive frames while "
+          "nothing is tracked, so each frame costs a bounded time (2000 is "
+          "about 40 ms on one core; a 640x480 face search fits in one "
+          "part). 0 = the whole search in every frame. Applies from the "
+          "next frame.",
+          0, G_MAXINT, kDefaultMaxSearchConfigurations, rw));
 
   gst_element_class_set_static_metadata(
       element_class, "AAM tracker", "Filter/Analyzer/Video",

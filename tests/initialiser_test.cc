@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
 #include "synthetic.h"
@@ -167,6 +169,54 @@ TEST(Initialiser, IsDeterministicAcrossThreadCounts) {
   EXPECT_EQ(a[0].shape_in_image, b[0].shape_in_image);
 }
 
+// A large frame: a synthetic frame (object and its background) pasted at
+// `at` into a 1280 x 720 canvas of the upscaled background.
+synth::SyntheticImage LargeFrame(int index, cv::Point at) {
+  const synth::CassetteOptions so;
+  synth::SyntheticImage img = synth::RenderCassetteFrame(so, index);
+  cv::Mat canvas;
+  cv::resize(synth::RenderBackground(so, index + 1), canvas, cv::Size(1280, 720));
+  img.image.copyTo(canvas(cv::Rect(at, img.image.size())));
+  img.image = canvas;
+  img.points.row(0).array() += at.x;
+  img.points.row(1).array() += at.y;
+  return img;
+}
+
+// max_configurations splits Psi into consecutive parts that together are
+// the whole search: the object is found in the part(s) covering it, each
+// part examines at most the bound, and the parts cover every configuration.
+TEST(Initialiser, SplitsALargeSearchIntoBoundedParts) {
+  const Model& model = test::CassetteModel();
+  const Initialiser init(model, TwoThreads());
+  const synth::SyntheticImage img = LargeFrame(40, {900, 500});
+  ImagePyramid pyramid;
+  pyramid.Build(img.image, model.num_levels(), model.channels());
+  InitOptions o = TwoThreads();
+  const int all = init.NumConfigurations(img.image.cols, img.image.rows, o);
+  o.max_configurations = all / 6;
+  const int parts = init.NumParts(img.image.cols, img.image.rows, o);
+  ASSERT_EQ(parts, (all + o.max_configurations - 1) / o.max_configurations);
+  EXPECT_EQ(init.NumParts(img.image.cols, img.image.rows, TwoThreads()), 1);
+  int found_in = 0;
+  double best = 1e9;
+  for (o.part = 0; o.part < parts; ++o.part) {
+    const std::vector<FitResult> r = init.Detect(pyramid, o);
+    if (r.empty()) continue;
+    ++found_in;
+    best = std::min(best, MeanError(r[0].shape_in_image, img.points));
+  }
+  std::cout << all << " configurations at 1280x720 in " << parts << " parts; found in " << found_in
+            << " part(s), best error " << best << " px\n";
+  EXPECT_GE(found_in, 1);
+  EXPECT_LT(found_in, parts);  // the other parts hold only background
+  EXPECT_LE(best, kFoundTolPx);
+  // Nothing is lost at the bound: the whole search finds it too.
+  const std::vector<FitResult> whole = init.Detect(pyramid, TwoThreads());
+  ASSERT_EQ(whole.size(), 1u);
+  EXPECT_LE(MeanError(whole[0].shape_in_image, img.points), kFoundTolPx);
+}
+
 TEST(InitOptions, InvalidOptionsAreRejected) {
   const Model& model = test::CassetteModel();
   struct Case {
@@ -186,6 +236,8 @@ TEST(InitOptions, InvalidOptionsAreRejected) {
       {"max_objects", [](InitOptions& o) { o.max_objects = 0; }},
       {"max_overlap", [](InitOptions& o) { o.max_overlap = 1.5; }},
       {"threads", [](InitOptions& o) { o.threads = -1; }},
+      {"max_configurations", [](InitOptions& o) { o.max_configurations = -1; }},
+      {"part", [](InitOptions& o) { o.part = -1; }},
       {"region", [](InitOptions& o) { o.region = Box{0, 0, 0, 10}; }},
       {"region", [](InitOptions& o) { o.region = Box{std::nan(""), 0, 10, 10}; }},
   };

@@ -333,6 +333,45 @@ TEST(Tracker, RobustNormCopesBetterWithOcclusion) {
 // cv::setNumThreads(1)). This breaks ImagePyramid's documented contract
 // ("no allocation once the frame size is steady"). Everything else in
 // Process() is allocation-free, which the second expectation checks.
+// A frame far larger than the object with the whole-frame search bounded:
+// each frame searches the next part of Psi, so the object is acquired
+// within NumParts frames and then tracked.
+TEST(Tracker, BoundedSearchCoversALargeFrameOverSeveralFrames) {
+  const synth::CassetteOptions so;
+  const auto& seq = Sequence(false);
+  const cv::Point at(1000, 520);
+  cv::Mat background;
+  cv::resize(synth::RenderBackground(so, 7), background, cv::Size(1280, 720));
+  TrackerOptions options;
+  options.init.max_configurations = 4000;
+  Tracker tracker(test::CassetteModel(), options);
+  const int parts = Initialiser(test::CassetteModel()).NumParts(1280, 720, options.init);
+  ASSERT_GT(parts, 2);
+  int acquired_at = -1;
+  double last_error = 1e9;
+  cv::Mat frame;
+  for (int i = 0; i < parts + 5; ++i) {
+    background.copyTo(frame);
+    seq[static_cast<size_t>(i)].image.copyTo(frame(cv::Rect(at, seq[0].image.size())));
+    Shape truth = seq[static_cast<size_t>(i)].points;
+    truth.row(0).array() += at.x;
+    truth.row(1).array() += at.y;
+    const std::vector<TrackedObject>& out = tracker.Process(frame);
+    if (out.empty() || out[0].state == TrackState::kLost) {
+      EXPECT_LT(acquired_at, 0) << "lost again at frame " << i;
+      continue;
+    }
+    if (acquired_at < 0) acquired_at = i;
+    last_error = MeanError(out[0].fit.shape_in_image, truth);
+  }
+  std::cout << parts << " parts at 1280x720; acquired at frame " << acquired_at << ", last error " << last_error
+            << " px\n";
+  ASSERT_GE(acquired_at, 0);
+  EXPECT_LT(acquired_at, parts);
+  EXPECT_GT(acquired_at, 0);  // the object is not in the first part
+  EXPECT_LE(last_error, kTrackMeanTolPx);
+}
+
 TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
   if (!aam::test::AllocationCountingWorks())
     GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";

@@ -23,6 +23,8 @@ void InitOptions::Validate() const {
   if (max_objects < 1 || max_objects > 64) throw Error("InitOptions.max_objects must be in [1, 64]");
   if (!(max_overlap >= 0 && max_overlap <= 1)) throw Error("InitOptions.max_overlap must be in [0, 1]");
   if (threads < 0 || threads > 256) throw Error("InitOptions.threads must be in [0, 256]");
+  if (max_configurations < 0) throw Error("InitOptions.max_configurations must be >= 0");
+  if (part < 0) throw Error("InitOptions.part must be >= 0");
   if (region && !(region->width > 0 && region->height > 0 && std::isfinite(region->x) && std::isfinite(region->y)))
     throw Error("InitOptions.region must have positive, finite size");
 }
@@ -145,6 +147,20 @@ int Initialiser::NumConfigurations(int width, int height, const InitOptions& o) 
   return static_cast<int>(Populate(fitter_.model(), width, height, o).size());
 }
 
+namespace {
+
+int PartsOf(size_t configurations, int max_configurations) {
+  if (max_configurations <= 0 || configurations <= static_cast<size_t>(max_configurations)) return 1;
+  return static_cast<int>((configurations + static_cast<size_t>(max_configurations) - 1) /
+                          static_cast<size_t>(max_configurations));
+}
+
+}  // namespace
+
+int Initialiser::NumParts(int width, int height, const InitOptions& o) const {
+  return PartsOf(Populate(fitter_.model(), width, height, o).size(), o.max_configurations);
+}
+
 std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid) const {
   return Detect(pyramid, options_);
 }
@@ -155,7 +171,14 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   if (pyramid.levels() < model.num_levels())
     throw Error("Initialiser: the pyramid has fewer levels than the model");
   const int level = model.num_levels() - 1;
-  const std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o);
+  std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o);
+  if (const int parts = PartsOf(theta.size(), o.max_configurations); parts > 1) {
+    // Consecutive parts: a band of positions at one scale, or a few.
+    const size_t p = static_cast<size_t>(o.part % parts);
+    const size_t begin = theta.size() * p / static_cast<size_t>(parts);
+    const size_t end = theta.size() * (p + 1) / static_cast<size_t>(parts);
+    theta = std::vector<Config>(theta.begin() + static_cast<long>(begin), theta.begin() + static_cast<long>(end));
+  }
   const int p0 = model.num_params(0);
   auto start_of = [&](const Config& c) {
     FitState st{c.pose, Eigen::VectorXd::Zero(p0)};

@@ -62,6 +62,7 @@ struct Tracker::Impl {
   std::vector<TrackedObject> out;
   int next_id = 1;
   long long frame = 0;
+  int search_part = 0;  // the part of Psi the next whole-frame search covers
 
   // Kalman state: (a, b, tx, ty, c...).
   void ToVector(const FitState& s, Eigen::VectorXd& v) const {
@@ -108,12 +109,14 @@ void Tracker::set_options(const TrackerOptions& options) {
   fresh->tracks = std::move(impl_->tracks);
   fresh->next_id = impl_->next_id;
   fresh->frame = impl_->frame;
+  fresh->search_part = impl_->search_part;
   impl_ = std::move(fresh);
 }
 
 void Tracker::Reset() {
   impl_->tracks.clear();
   impl_->out.clear();
+  impl_->search_part = 0;
 }
 
 const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame) {
@@ -197,7 +200,11 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const s
       InitOptions whole = o.init;
       whole.region.reset();
       whole.max_objects = o.max_objects;
+      whole.part = s.search_part;
       found = s.initialiser.Detect(s.pyramid, whole);
+      // Next frame: the next part (large frames, see max_configurations);
+      // found or not, a new track starts the next search from part 0.
+      s.search_part = found.empty() ? (s.search_part + 1) % std::max(1, s.initialiser.NumParts(s.pyramid.width(), s.pyramid.height(), whole)) : 0;
     }
     for (FitResult& f : found) {
       if (active + static_cast<int>(added.size()) >= o.max_objects) break;

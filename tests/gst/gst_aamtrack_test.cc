@@ -103,10 +103,42 @@ class AamTrack : public ::testing::Test {
   GstBus* bus_ = nullptr;
 };
 
+// A 1280x720 frame with the object near its bottom-right corner: with the
+// default bound the whole-frame search is split over several frames (the
+// first ones report nothing, then the object is found); unbounded, the first
+// frame finds it.
+TEST_F(AamTrack, LargeFramesAreSearchedInBoundedParts) {
+  cv::Mat canvas(720, 1280, CV_8UC1, cv::Scalar(90));
+  cv::randu(canvas, 60, 120);
+  const cv::Mat& object = SequenceFrame(0).image;
+  const cv::Point at(1080, 560);
+  object.copyTo(canvas(cv::Rect(at, object.size())));
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, canvas.cols, canvas.rows));
+  int first_found = -1;
+  for (int i = 0; i < 40 && first_found < 0; i++) {
+    Pulled p;
+    PushPull(Timestamped(MakeFrame(canvas, GST_VIDEO_FORMAT_GRAY8), i), &p);
+    if (p.object() != nullptr) first_found = i;
+  }
+  ASSERT_GT(first_found, 0) << "found in frame 0: the search was not split";
+  gst_harness_teardown(h_);
+  h_ = nullptr;
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, canvas.cols, canvas.rows));
+  g_object_set(h_->element, "max-search-configurations", 0, nullptr);
+  Pulled p;
+  PushPull(Timestamped(MakeFrame(canvas, GST_VIDEO_FORMAT_GRAY8), 0), &p);
+  ASSERT_NE(p.object(), nullptr) << "unbounded search misses the object";
+  aam::Shape truth = SequenceFrame(0).points;
+  truth.row(0).array() += at.x;
+  truth.row(1).array() += at.y;
+  EXPECT_LT(MeanDistance(PointsOf(*p.object()), truth), kFirstFramePx);
+}
+
 TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
   GstElement* e = gst_element_factory_make("aamtrack", nullptr);
   ASSERT_NE(e, nullptr) << "aamtrack not found: is GST_PLUGIN_PATH set?";
-  gint max_iterations = 0, max_objects = 0, redetect = -1, init = -1;
+  gint max_iterations = 0, max_objects = 0, redetect = -1, init = -1,
+       max_search = -1;
   gdouble quality = 0;
   gboolean temporal = TRUE, robust = TRUE, draw = TRUE, post = FALSE,
            qos = TRUE;
@@ -115,8 +147,10 @@ TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
                &max_objects, "redetect-interval", &redetect, "init", &init,
                "quality", &quality, "temporal-filter", &temporal, "robust",
                &robust, "draw", &draw, "post-messages", &post, "qos", &qos,
-               "model", &model, nullptr);
+               "model", &model, "max-search-configurations", &max_search,
+               nullptr);
   EXPECT_EQ(max_iterations, 3);  // as the paper
+  EXPECT_EQ(max_search, 2000);
   EXPECT_EQ(max_objects, 1);
   EXPECT_EQ(redetect, 0);
   EXPECT_EQ(init, 0);  // auto
@@ -129,7 +163,8 @@ TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
   EXPECT_EQ(model, nullptr);
   for (const char* name :
        {"model", "max-iterations", "init", "max-objects", "redetect-interval",
-        "quality", "temporal-filter", "robust", "draw", "post-messages"}) {
+        "quality", "temporal-filter", "robust", "draw", "post-messages",
+        "max-search-configurations"}) {
     GParamSpec* spec =
         g_object_class_find_property(G_OBJECT_GET_CLASS(e), name);
     ASSERT_NE(spec, nullptr) << name;

@@ -22,6 +22,13 @@ struct InitOptions {
   // fit). Positions then cover the box centre +- 1/2 box size and the scale
   // is taken from the box (+- one scale step) instead of min/max_scale.
   std::optional<Box> region;
+  // Bounded search for large frames: when Psi has more than
+  // max_configurations entries (> 0), one Detect() call examines only part
+  // `part` of K = ceil(|Psi| / max_configurations) consecutive parts, so a
+  // caller covers Psi over K calls (the Tracker: one part per frame while
+  // nothing is tracked) and each call costs a bounded time. 0 = all of Psi.
+  int max_configurations = 0;
+  int part = 0;
   int max_objects = 1;            // > 1: cluster candidates by overlap
   double max_overlap = 0.3;       // IoU above which two fits are one object
   int threads = 1;
@@ -38,8 +45,11 @@ class Initialiser {
   std::vector<FitResult> Detect(const ImagePyramid& pyramid) const;
   std::vector<FitResult> Detect(const ImagePyramid& pyramid,
                                 const InitOptions& options) const;
-  // Number of search configurations Theta for an image of this size.
+  // Number of search configurations Theta for an image of this size (all
+  // of Psi, before max_configurations splits it into parts).
   int NumConfigurations(int width, int height, const InitOptions& o) const;
+  // Number of parts Detect() splits Psi into for an image of this size.
+  int NumParts(int width, int height, const InitOptions& o) const;
 
  private:
   Fitter fitter_;
