@@ -60,6 +60,10 @@ struct FitWorkspace::Impl {
   // FitState.params are level-0 parameters; these carry them to and from
   // level l through the shape they produce (least squares on Eq. (7)).
   std::vector<Eigen::MatrixXd> from_level0, to_level0;
+  // The predictors of Eq. (10) row-major: (4 + p) dot products with the
+  // residual, contiguous and vectorised, instead of a column-major
+  // matrix-vector product over thousands of 6-element columns.
+  std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> predictors;
   void Prepare(const ModelData& m) {
     if (model == &m) return;
     model = &m;
@@ -71,6 +75,7 @@ struct FitWorkspace::Impl {
     to_finer.resize(L);
     from_level0.resize(L);
     to_level0.resize(L);
+    predictors.resize(L);
     auto shape_map = [](const Eigen::MatrixXd& to, const Eigen::MatrixXd& from) {
       if (to.cols() == 0 || from.cols() == 0) return Eigen::MatrixXd(Eigen::MatrixXd::Zero(to.cols(), from.cols()));
       return Eigen::MatrixXd(to.colPivHouseholderQr().solve(from));
@@ -78,6 +83,7 @@ struct FitWorkspace::Impl {
     for (size_t l = 0; l < L; ++l) {
       const LevelModel& lm = m.levels[l];
       evaluators[l].Reset(m, static_cast<int>(l));
+      predictors[l] = lm.predictor;
       const Eigen::Index np = lm.combined_eigenvalues.size();
       cur[l].setZero(np);
       trial[l].setZero(np);
@@ -190,7 +196,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
     while (it < o.max_iterations) {
       if (inside < 0.5) { term = Termination::kOutsideImage; break; }
       // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
-      dp.noalias() = lm.predictor * ev.weighted_residual();
+      dp.noalias() = ws.predictors[li] * ev.weighted_residual();
       bool accepted = false;
       double rel = 0;
       double k = 1.0;
@@ -212,8 +218,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
       }
       if (!accepted) {
         term = Termination::kNoImprovement;
-        ev.Evaluate(img, pose, cur);  // leave the evaluator on the accepted state
-        ev.Error(o.norm, scale);
+        ev.PlaceShape(pose, cur);  // the result's shape is the accepted one
         break;
       }
       ++it;

@@ -24,8 +24,7 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
   cf_.resize(lm_->texture_from_params.cols());
 }
 
-double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
-                                const Eigen::VectorXd& c) {
+void LevelEvaluator::PlaceShape(const Similarity& t, const Eigen::VectorXd& c) {
   const LevelModel& lm = *lm_;
   // Eq. (7): x = mean + Phi_s Ws^-1 Q_s c (model frame).
   shape_model_ = model_->shape.mean;
@@ -39,6 +38,12 @@ double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
     shape_level_(i) = a * x - b * y + tx;
     shape_level_(i + 1) = b * x + a * y + ty;
   }
+}
+
+double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
+                                const Eigen::VectorXd& c) {
+  const LevelModel& lm = *lm_;
+  PlaceShape(t, c);
   inside_ = SampleTexture(lm.warp, model_->triangles, shape_level_.data(), level_image,
                           g_image_.data());
   NormaliseTexture(g_image_.data(), static_cast<int>(g_image_.size()));

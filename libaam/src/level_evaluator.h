@@ -24,6 +24,9 @@ class LevelEvaluator {
   // (= g_image - g_model) and returns E / m under the L2 norm.
   double Evaluate(const cv::Mat& level_image, const Similarity& image_from_model,
                   const Eigen::VectorXd& c);
+  // Only the shape part of Evaluate(): fills shape_in_level(), leaves the
+  // textures and residuals as they were.
+  void PlaceShape(const Similarity& image_from_model, const Eigen::VectorXd& c);
 
   // E / m of the last residual under a norm; for robust norms the residual
   // scale is `scale` (in normalised texture units) and small residuals cost

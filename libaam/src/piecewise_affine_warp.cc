@@ -85,7 +85,33 @@ double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& 
     const float by = static_cast<float>(shape_xy[2 * triangles[t][1] + 1]);
     const float cx = static_cast<float>(shape_xy[2 * triangles[t][2]]);
     const float cy = static_cast<float>(shape_xy[2 * triangles[t][2] + 1]);
-    for (int i = warp.triangle_begin[t]; i < warp.triangle_begin[t + 1]; ++i) {
+    const int begin = warp.triangle_begin[t], end = warp.triangle_begin[t + 1];
+    // Fast path: a triangle whose corners lie where bilinear interpolation
+    // needs no clamping holds only such points (it is convex), so its
+    // samples skip the per-point tests. x = a + beta (b - a) + gamma (c - a).
+    // (Each corner tested on its own: a NaN fails every comparison.)
+    const float lim_x = static_cast<float>(w - 2), lim_y = static_cast<float>(h - 2);
+    auto interior = [&](float x, float y) { return x >= 0.f && y >= 0.f && x < lim_x && y < lim_y; };
+    if (interior(ax, ay) && interior(bx, by) && interior(cx, cy)) {
+      const float ux = bx - ax, vx = cx - ax, uy = by - ay, vy = cy - ay;
+      for (int i = begin; i < end; ++i) {
+        const float* bc = bary + 3 * i;
+        const float x = ax + bc[1] * ux + bc[2] * vx;
+        const float y = ay + bc[1] * uy + bc[2] * vy;
+        const int ix = static_cast<int>(x), iy = static_cast<int>(y);
+        const float fx = x - static_cast<float>(ix), fy = y - static_cast<float>(iy);
+        const float* p = data + static_cast<size_t>(iy) * step + static_cast<size_t>(ix) * kChannels;
+        float* o = out + static_cast<size_t>(i) * kChannels;
+        for (int k = 0; k < kChannels; ++k) {
+          const float top = p[k] + fx * (p[k + kChannels] - p[k]);
+          const float bottom = p[k + step] + fx * (p[k + step + kChannels] - p[k + step]);
+          o[k] = top + fy * (bottom - top);
+        }
+      }
+      inside += end - begin;
+      continue;
+    }
+    for (int i = begin; i < end; ++i) {
       const float* bc = bary + 3 * i;
       float x = bc[0] * ax + bc[1] * bx + bc[2] * cx;
       float y = bc[0] * ay + bc[1] * by + bc[2] * cy;
