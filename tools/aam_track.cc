@@ -410,7 +410,13 @@ void OnPadAdded(GstElement* decoder, GstPad* pad, gpointer user_data) {
 // (changing them when the size or channel count changes); nullptr with
 // `why` set when the file is not an image.
 GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
-  cv::Mat image = cv::imread(path, cv::IMREAD_UNCHANGED);
+  cv::Mat image;
+  try {  // this runs in a GStreamer callback: no exception may leave it
+    image = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const std::exception& e) {
+    *why = "cannot decode '" + path + "': " + e.what();
+    return nullptr;
+  }
   if (image.empty()) {
     *why = "cannot decode '" + path + "'";
     return nullptr;
@@ -419,7 +425,12 @@ GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
     const double scale = image.depth() == CV_16U   ? 1.0 / 256.0
                          : image.depth() == CV_32F ? 255.0
                                                    : 1.0;
-    image.convertTo(image, CV_8U, scale);
+    try {
+      image.convertTo(image, CV_8U, scale);
+    } catch (const std::exception& e) {
+      *why = "cannot convert '" + path + "' to 8 bits: " + e.what();
+      return nullptr;
+    }
   }
   GstVideoFormat format = GST_VIDEO_FORMAT_UNKNOWN;
   switch (image.channels()) {

@@ -1122,6 +1122,48 @@ TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceLosesNothing) {
   }
 }
 
+// One sequence of PNG files in every layout OpenCV writes: 8-bit grey,
+// 16-bit grey, colour, and one file larger than the rest (the object
+// offset in it): every file has its line, and each is tracked or
+// re-acquired to the truth.
+TEST_F(AamTrackBadInput, MixedImageLayoutsInASequenceAreAllTracked) {
+  const std::string seq = dir_ + "/mixed";
+  fs::create_directories(seq);
+  constexpr int kMixed = 12, kLarger = 9;
+  const cv::Point offset(30, 20);
+  for (int i = 0; i < kMixed; i++) {
+    cv::Mat grey = cv::imread(Png(i), cv::IMREAD_GRAYSCALE), image;
+    switch (i % 3) {
+      case 0: image = grey; break;
+      case 1: grey.convertTo(image, CV_16U, 257.0); break;
+      default: cv::cvtColor(grey, image, cv::COLOR_GRAY2BGR); break;
+    }
+    if (i == kLarger) {
+      cv::Mat larger(image.rows + 40, image.cols + 60, image.type(), cv::Scalar::all(0));
+      image.copyTo(larger(cv::Rect(offset, image.size())));
+      image = larger;
+    }
+    char name[32];
+    std::snprintf(name, sizeof(name), "/f_%05d.png", i);
+    ASSERT_TRUE(cv::imwrite(seq + name, image));
+  }
+  const std::string out = dir_ + "/mixed.jsonl";
+  ASSERT_EQ(Run(seq + "/f_%05d.png", out), 0) << Stderr();
+  const std::vector<Json> lines = ReadLines(out);
+  ASSERT_EQ(static_cast<int>(lines.size()), kMixed);
+  ExpectConsecutive(lines);
+  for (int i = 0; i < kMixed; i++) {
+    const std::vector<Json>& objects = lines[static_cast<size_t>(i)].at("objects").arr();
+    ASSERT_EQ(objects.size(), 1u) << "line " << i;
+    Shape truth = Truth(i);
+    if (i == kLarger) {
+      truth.row(0).array() += offset.x;
+      truth.row(1).array() += offset.y;
+    }
+    EXPECT_LT(MeanDistance(PointsOf(objects[0]), truth), kTrackPx) << "line " << i;
+  }
+}
+
 // An image pattern that printf cannot take with one int is refused before
 // anything runs (multifilesrc would have passed "%s" to printf).
 TEST_F(AamTrackBadInput, UnsafePatternIsAUsageError) {
