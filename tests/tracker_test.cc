@@ -325,14 +325,6 @@ TEST(Tracker, RobustNormCopesBetterWithOcclusion) {
   EXPECT_LE(tenth.huber, kOccludedConvergedTolPx);
 }
 
-// LIBRARY BUG (reported to the lead, not fixed here): Tracker::Process
-// allocates on the heap every frame, inside ImagePyramid::Build
-// (libaam/src/pyramid.cc, the cv::pyrDown call): OpenCV 4.6's pyrDown
-// allocates a row buffer per parallel stripe (operator new[], one per
-// worker thread: 2 per frame on this 2-core machine, 1 with
-// cv::setNumThreads(1)). This breaks ImagePyramid's documented contract
-// ("no allocation once the frame size is steady"). Everything else in
-// Process() is allocation-free, which the second expectation checks.
 // A frame far larger than the object with the whole-frame search bounded:
 // each frame searches the next part of Psi, so the object is acquired
 // within NumParts frames and then tracked.
@@ -372,6 +364,9 @@ TEST(Tracker, BoundedSearchCoversALargeFrameOverSeveralFrames) {
   EXPECT_LE(last_error, kTrackMeanTolPx);
 }
 
+// No heap allocation per frame once tracking is steady, pyramid included
+// (ImagePyramid has its own 5-tap pyrDown: OpenCV 4.6's cv::pyrDown
+// allocates a row buffer per parallel stripe on every call).
 TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
   if (!aam::test::AllocationCountingWorks())
     GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
