@@ -194,6 +194,10 @@ TEST(Fitter, StartingOutsideTheImageIsReported) {
   EXPECT_FALSE(r.passed_quality);
 }
 
+// Also under the robust norms, whose own error saturates on large residuals
+// (with a small scale a Huber or Lorentzian fit on pure background scored
+// under the threshold and was tracked 20-30 px off the object): their
+// presence test reads the inlier residuals instead.
 TEST(Fitter, FitOnABackgroundFrameFailsTheQualityTest) {
   const Model& model = test::CassetteModel();
   const Fitter fitter(model);
@@ -202,25 +206,39 @@ TEST(Fitter, FitOnABackgroundFrameFailsTheQualityTest) {
   ImagePyramid pyramid;
   FitWorkspace ws;
   FitResult r;
-  int passed = 0, fits = 0;
-  double min_ratio = 1e9;
-  for (int frame : {0, 60, 120, 180, 240, 299}) {
-    pyramid.Build(synth::RenderBackground(so, frame), model.num_levels(), model.channels());
-    // Starts where the object would be: a grid over the image at the
-    // training scale.
-    for (double cx : {50.0, 88.0, 126.0}) {
-      for (double cy : {45.0, 72.0, 99.0}) {
-        const FitState start{Similarity{size, 0, cx, cy}, {}};
-        fitter.Fit(pyramid, start, ws, &r);
-        ++fits;
-        passed += r.passed_quality;
-        min_ratio = std::min(min_ratio, r.error / r.error_threshold);
+  struct Norm {
+    const char* name;
+    ErrorNorm norm;
+    double scale;
+  };
+  for (const Norm& n : {Norm{"L2", ErrorNorm::kL2, 2.5}, Norm{"Huber 2.5", ErrorNorm::kHuber, 2.5},
+                        Norm{"Huber 0.5", ErrorNorm::kHuber, 0.5}, Norm{"Lorentzian 2.5", ErrorNorm::kLorentzian, 2.5},
+                        Norm{"Lorentzian 0.5", ErrorNorm::kLorentzian, 0.5}}) {
+    FitOptions o;
+    o.norm = n.norm;
+    o.robust_scale = n.scale;
+    int passed = 0, fits = 0;
+    for (int frame : {0, 60, 120, 180, 240, 299}) {
+      pyramid.Build(synth::RenderBackground(so, frame), model.num_levels(), model.channels());
+      // Starts where the object would be: a grid over the image at the
+      // training scale.
+      for (double cx : {50.0, 88.0, 126.0}) {
+        for (double cy : {45.0, 72.0, 99.0}) {
+          const FitState start{Similarity{size, 0, cx, cy}, {}};
+          fitter.Fit(pyramid, start, o, ws, &r);
+          ++fits;
+          passed += r.passed_quality;
+        }
       }
     }
+    std::cout << n.name << ": background fits passing the quality test: " << passed << "/" << fits << "\n";
+    EXPECT_EQ(passed, 0) << n.name;
+    // And the same norm accepts the object itself, fitted from its truth.
+    const synth::SyntheticImage img = synth::RenderCassetteFrame(so, 42);
+    pyramid.Build(img.image, model.num_levels(), model.channels());
+    fitter.Fit(pyramid, StartFromShape(model, img.points), o, ws, &r);
+    EXPECT_TRUE(r.passed_quality) << n.name << ": E " << r.error << ", threshold " << r.error_threshold;
   }
-  std::cout << "background fits passing the quality test: " << passed << "/" << fits
-            << "; smallest E / threshold " << min_ratio << "\n";
-  EXPECT_EQ(passed, 0);
 }
 
 // The second Fit with the same workspace and result allocates nothing.

@@ -14,6 +14,12 @@
 
 namespace aam {
 
+namespace {
+// The presence test under robust norms (see Fitter::Fit's end).
+constexpr double kInlierCutoff = 3.5;  // residual cutoff, in threshold sd's
+constexpr double kMinInliers = 0.5;    // fraction of samples
+}  // namespace
+
 using internal::LevelEvaluator;
 using internal::LevelModel;
 using internal::ModelData;
@@ -218,7 +224,14 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
       }
       if (!accepted) {
         term = Termination::kNoImprovement;
-        ev.PlaceShape(pose, cur);  // the result's shape is the accepted one
+        // Back on the accepted state: its shape for the result, and under a
+        // robust norm its residual too (the presence test reads it).
+        if (o.norm == ErrorNorm::kL2) {
+          ev.PlaceShape(pose, cur);
+        } else {
+          ev.Evaluate(img, pose, cur);
+          ev.Error(o.norm, scale);
+        }
         break;
       }
       ++it;
@@ -246,7 +259,16 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
     result->error = std::numeric_limits<double>::max();
     result->shape_in_image.setZero();
   }
-  result->passed_quality = finite && inside >= 0.9 && error <= result->error_threshold &&
+  // Presence: E against the learnt threshold; under a robust norm E over
+  // the inlier samples (|dg| within kInlierCutoff threshold sd's, at least
+  // kMinInliers of them), since the norm's own E saturates on outliers.
+  double presence = error;
+  if (o.norm != ErrorNorm::kL2 && finite) {
+    const LevelModel& lf = d.levels[static_cast<size_t>(finest)];
+    presence = ws.evaluators[static_cast<size_t>(finest)].InlierError(
+        kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
+  }
+  result->passed_quality = finite && inside >= 0.9 && presence <= result->error_threshold &&
                            result->termination != Termination::kOutsideImage;
 }
 

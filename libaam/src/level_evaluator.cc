@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "piecewise_affine_warp.h"
 #include "texture.h"
@@ -97,6 +98,22 @@ double LevelEvaluator::Error(ErrorNorm norm, double scale) {
     weighted_(i) = weight(r) * r;
   }
   return sum / static_cast<double>(m);
+}
+
+double LevelEvaluator::InlierError(double cutoff, double min_fraction) const {
+  const float c = static_cast<float>(cutoff);
+  double sum = 0;
+  Eigen::Index n = 0;
+  for (Eigen::Index i = 0; i < dg_.size(); ++i) {
+    const float r = dg_(i);
+    if (std::abs(r) <= c) {
+      sum += static_cast<double>(r) * r;
+      ++n;
+    }
+  }
+  if (n == 0 || static_cast<double>(n) < min_fraction * static_cast<double>(dg_.size()))
+    return std::numeric_limits<double>::infinity();
+  return sum / static_cast<double>(n);
 }
 
 void ClampParams(const LevelModel& level, double limit_sigma, Eigen::VectorXd& c) {

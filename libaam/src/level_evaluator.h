@@ -34,6 +34,13 @@ class LevelEvaluator {
   // weighted_residual() (equal to residual() for L2).
   double Error(ErrorNorm norm, double scale);
 
+  // The presence statistic of a robust fit: E / m over the samples whose
+  // last residual is within `cutoff` (outliers, e.g. an occluder, left
+  // out), or infinity when fewer than `min_fraction` of them are. A
+  // saturating norm's own error cannot tell a wrong fit from an occluded
+  // right one; this can, because a wrong fit's inliers still fit badly.
+  double InlierError(double cutoff, double min_fraction) const;
+
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }
   const Eigen::VectorXf& image_texture() const { return g_image_; }
   const Eigen::VectorXf& model_texture() const { return g_model_; }
