@@ -552,6 +552,7 @@ TEST_F(Reliability, PropertiesChangedFromAnotherThreadWhilePlaying) {
   const std::vector<int> iterations = {1, 3, 7, 20};
   const std::vector<double> qualities = {0.5, 1.0, 2.0, 4.0};
   const std::vector<int> objects = {1, 2, 4};
+  const std::vector<int> searches = {0, 300, 2000};
   const std::vector<std::string> models = {CassetteModelPath(),
                                            ColourModelPath()};
   // E/m threshold at level 0 of each model: an object's threshold is its
@@ -598,7 +599,7 @@ TEST_F(Reliability, PropertiesChangedFromAnotherThreadWhilePlaying) {
   std::thread hammer([&] {
     std::mt19937 rng(7);
     while (!stop) {
-      switch (rng() % 6) {
+      switch (rng() % 7) {
         case 0:
           g_object_set(track, "max-iterations",
                        iterations[rng() % iterations.size()], nullptr);
@@ -622,6 +623,10 @@ TEST_F(Reliability, PropertiesChangedFromAnotherThreadWhilePlaying) {
         case 5:
           g_object_set(track, "model", models[rng() % 2].c_str(), nullptr);
           break;
+        case 6:
+          g_object_set(track, "max-search-configurations",
+                       searches[rng() % searches.size()], nullptr);
+          break;
       }
       sets++;
       std::this_thread::sleep_for(std::chrono::microseconds(500));
@@ -629,17 +634,19 @@ TEST_F(Reliability, PropertiesChangedFromAnotherThreadWhilePlaying) {
   });
   std::thread reader([&] {
     while (!stop) {
-      gint it = 0, n = 0;
+      gint it = 0, n = 0, search = -1;
       gdouble q = 0;
       gboolean robust = 2, temporal = 2;
       gchar* model = nullptr;
       g_object_get(track, "max-iterations", &it, "quality", &q, "robust",
                    &robust, "temporal-filter", &temporal, "max-objects", &n,
-                   "model", &model, nullptr);
+                   "model", &model, "max-search-configurations", &search,
+                   nullptr);
       const bool ok = contains(iterations, it) && contains(qualities, q) &&
                       (robust == TRUE || robust == FALSE) &&
                       (temporal == TRUE || temporal == FALSE) &&
-                      contains(objects, n) && model != nullptr &&
+                      contains(objects, n) && contains(searches, search) &&
+                      model != nullptr &&
                       contains(models, std::string(model));
       if (!ok) {
         torn++;
