@@ -294,12 +294,17 @@ int Run() {
 
   Row our_start{"start: our mean shape in box"}, fm_start{"start: FacemarkAAM s0 in box"};
   Row detect{"ours Initialiser::Detect(region=box)"}, fit{"ours Fitter::Fit(StartFromBox)"};
+  // The box search without the +-sigma starts of the first mode: a third of
+  // the configurations.
+  Row light{"ours Detect(region=box, param_modes=0)"};
   Row fm1{"FacemarkAAM fitConfig scale 1"}, fm2{"FacemarkAAM fitConfig scale 2"};
   Placement our_place, fm_place;
 
   aam::InitOptions io;
   io.threads = 1;
   const aam::Initialiser initialiser(model, io);
+  aam::InitOptions io_light = io;
+  io_light.param_modes = 0;
   const aam::Fitter fitter(model);
   aam::ImagePyramid pyramid;
   aam::FitWorkspace workspace;
@@ -325,6 +330,17 @@ int Run() {
     }
     detect.ms.push_back(1e3 * Seconds(t0));
     detect.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
+
+    io_light.region = box;
+    t0 = Clock::now();
+    pyramid.Build(sample.image, model.num_levels(), model.channels());
+    found = initialiser.Detect(pyramid, io_light);
+    if (found.empty()) {
+      fitter.Fit(pyramid, start, workspace, &result);
+      ++light.failures;
+    }
+    light.ms.push_back(1e3 * Seconds(t0));
+    light.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
 
     t0 = Clock::now();
     pyramid.Build(sample.image, model.num_levels(), model.channels());
@@ -355,7 +371,8 @@ int Run() {
       }
     }
   }
-  if (detect.failures) detect.note = std::to_string(detect.failures) + " fell back to Fit(StartFromBox)";
+  for (Row* r : {&detect, &light})
+    if (r->failures) r->note = std::to_string(r->failures) + " fell back to Fit(StartFromBox)";
   for (Row* r : {&fm1, &fm2})
     if (r->failures) r->note = std::to_string(r->failures) + " threw (error = inf)";
   our_start.note = "max centre offset " + std::to_string(our_place.max_centre_px).substr(0, 5) +
@@ -367,13 +384,13 @@ int Run() {
               "error = mean point-to-point / inter-ocular distance; times include building the pyramid\n"
               "(ours) or the grey conversion and resize (FacemarkAAM); medians over the images\n\n",
               100 * kBoxJitter, test.samples.size());
-  PrintTable({our_start, fm_start, detect, fit, fm1, fm2});
+  PrintTable({our_start, fm_start, detect, light, fit, fm1, fm2});
 
   std::printf("\nratios FacemarkAAM / ours (this run):\n");
   std::printf("%-32s %-38s %12s %12s %12s\n", "FacemarkAAM", "ours", "median time", "mean error",
               "median error");
   for (const Row* f : {&fm1, &fm2})
-    for (const Row* o : {&detect, &fit})
+    for (const Row* o : {&detect, &light, &fit})
       std::printf("%-32s %-38s %11.1fx %11.2fx %11.2fx\n", f->name.c_str(), o->name.c_str(),
                   Median(f->ms) / Median(o->ms), Mean(f->errors) / Mean(o->errors),
                   Median(f->errors) / Median(o->errors));
