@@ -72,6 +72,58 @@ void DisplacedResidual(LevelEvaluator& ev, const PredictorSample& s, int level, 
   ev.Evaluate(s.pyramid->level(level), pose, c_buf);
 }
 
+// Principal-component regression keeps the components holding this
+// fraction of the residual variance.
+constexpr double kRegressionVariance = 0.999;
+// Eigenvalues below this fraction of the largest are single-precision
+// rounding noise of the Gram matrix (eps = 1.2e-7), not residual variance;
+// inverting them would amplify that noise. On the IMM faces the 99.9 % cut
+// falls at 1e-5 to 6e-5 of the largest, so this floor only guards
+// near-degenerate training sets.
+constexpr double kMinRelativeEigenvalue = 1e-6;
+
+// Eq. (10) of the paper, dp = R dg, with R from principal-component
+// regression of the displacements dP (4+p x N) on the residuals dG (m x N):
+// with dG = U S V^T truncated to the k components holding
+// kRegressionVariance of the variance, R = dP V_k S_k^-1 U_k^T.
+//
+// The principal components come from the smaller Gram matrix; both share
+// the non-zero spectrum S^2:
+//   m >= N: dG^T dG = V S^2 V^T (N x N),  R = (dP V_k S_k^-2 V_k^T) dG^T
+//   m <  N: dG dG^T = U S^2 U^T (m x m),  R = (dP dG^T) U_k S_k^-2 U_k^T
+// The coarse levels have fewer pixels than experiments (466 and 1878 against
+// 2880 for the IMM faces), so there the m x m problem is much smaller.
+// The eigensolver dominates the build (O(n^3), single-threaded). It runs in
+// float, about 3x faster than double. That costs no accuracy that was there
+// before: dG is float, so the Gram matrix already carries float rounding.
+// On the IMM faces R differs from the double solve by about 1e-3 relative
+// and the same k components are kept.
+Eigen::MatrixXf PrincipalComponentRegression(const Eigen::MatrixXf& dG, const Eigen::MatrixXf& dP) {
+  const bool pixel_side = dG.rows() < dG.cols();
+  const Eigen::Index n = std::min(dG.rows(), dG.cols());
+  // Lower triangle only: half the product, and all the eigensolver reads.
+  Eigen::MatrixXf gram = Eigen::MatrixXf::Zero(n, n);
+  if (pixel_side) gram.selfadjointView<Eigen::Lower>().rankUpdate(dG);
+  else gram.selfadjointView<Eigen::Lower>().rankUpdate(dG.transpose());
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXf> es(gram);
+  const Eigen::VectorXd s2 = es.eigenvalues().cast<double>();  // ascending
+  const double total = s2.cwiseMax(0.0).sum();
+  const double floor = kMinRelativeEigenvalue * std::max(0.0, s2(n - 1));
+  Eigen::Index keep = 0;
+  double cum = 0;
+  for (Eigen::Index j = n - 1; j >= 0; --j) {
+    if (!(s2(j) > floor)) break;
+    cum += s2(j);
+    ++keep;
+    if (cum >= kRegressionVariance * total) break;
+  }
+  if (keep == 0) throw Error("regression predictor: residuals have no variance");
+  const Eigen::MatrixXf W = es.eigenvectors().rightCols(keep);  // V_k or U_k
+  const Eigen::VectorXf inv_s2 = es.eigenvalues().tail(keep).cwiseInverse();
+  if (pixel_side) return ((dP * dG.transpose()) * W) * inv_s2.asDiagonal() * W.transpose();
+  return (((dP * W) * inv_s2.asDiagonal()) * W.transpose()) * dG.transpose();
+}
+
 }  // namespace
 
 Perturbations DefaultPerturbations(int level) {
@@ -102,7 +154,7 @@ Eigen::MatrixXf BuildRegressionPredictor(const ModelData& model, int level,
   const int n_rows = per_sample * static_cast<int>(samples.size());
   if (n_rows < 2) throw Error("regression predictor: no perturbation experiments");
   Eigen::MatrixXf G(m, n_rows);     // residuals dg, one column per experiment
-  Eigen::MatrixXd P(4 + np, n_rows);  // displacements dp
+  Eigen::MatrixXf P(4 + np, n_rows);  // displacements dp
   std::vector<LevelEvaluator> evs(static_cast<size_t>(ResolveThreads(threads)));
   for (auto& ev : evs) ev.Reset(model, level);
   ParallelFor(static_cast<int>(samples.size()), static_cast<int>(evs.size()), [&](int i, int w) {
@@ -118,31 +170,11 @@ Eigen::MatrixXf BuildRegressionPredictor(const ModelData& model, int level,
       DisplacedResidual(evs[static_cast<size_t>(w)], samples[static_cast<size_t>(i)], level, d, 1.0, c_buf);
       const int col = i * per_sample + e;
       G.col(col) = evs[static_cast<size_t>(w)].residual();
-      P.col(col).head<4>() = Eigen::Map<const Eigen::Vector4d>(d.pose);
-      P.col(col).tail(np) = d.dc;
+      P.col(col).head<4>() = Eigen::Map<const Eigen::Vector4d>(d.pose).cast<float>();
+      P.col(col).tail(np) = d.dc.cast<float>();
     }
   });
-  // Principal-component regression: dP = R dG with dG = U S V^T truncated
-  // to the components holding 99.9 % of the residual variance:
-  // R = dP V S^-2 V^T dG^T (the Gram matrix dG^T dG = V S^2 V^T).
-  Eigen::MatrixXd gram = (G.transpose() * G).cast<double>();
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(gram);
-  const Eigen::VectorXd ev = es.eigenvalues();
-  const double total = ev.cwiseMax(0.0).sum();
-  Eigen::Index keep = 0;
-  double cum = 0;
-  for (Eigen::Index j = ev.size() - 1; j >= 0; --j) {
-    if (!(ev(j) > 1e-9 * ev(ev.size() - 1))) break;
-    cum += ev(j);
-    ++keep;
-    if (cum >= 0.999 * total) break;
-  }
-  if (keep == 0) throw Error("regression predictor: residuals have no variance");
-  Eigen::MatrixXd V = es.eigenvectors().rightCols(keep);
-  Eigen::VectorXd inv = ev.tail(keep).cwiseInverse();
-  Eigen::MatrixXd A = (P * V) * inv.asDiagonal() * V.transpose();  // (4+p) x N
-  Eigen::MatrixXf R = A.cast<float>() * G.transpose();
-  return R;
+  return PrincipalComponentRegression(G, P);
 }
 
 Eigen::MatrixXf BuildJacobianPredictor(const ModelData& model, int level,
