@@ -91,12 +91,19 @@ double LevelEvaluator::Error(ErrorNorm norm, double scale) {
     for (Eigen::Index i = 0; i < m; ++i)
       dg_(i) = static_cast<float>(a * g_image_(i) + b) - g_model_(i);
   }
-  double sum = 0;
+  double sum = 0, wsum = 0;
   for (Eigen::Index i = 0; i < m; ++i) {
     const float r = dg_(i), ar = std::abs(r);
     sum += norm == ErrorNorm::kHuber ? (ar <= k ? r * r : 2 * k * ar - k2) : k2 * std::log1p(r * r / k2);
-    weighted_(i) = weight(r) * r;
+    const float w = weight(r);
+    wsum += w;
+    weighted_(i) = w * r;
   }
+  // The fixed predictor R = (J^T J)^-1 J^T expects unweighted residuals;
+  // the IRLS step is (J^T W J)^-1 J^T W dg, approximated by dividing by the
+  // mean weight, so down-weighted outliers do not also shrink the step the
+  // inliers ask for (the fixed point, J^T W dg = 0, is unchanged).
+  if (wsum > 0) weighted_ *= static_cast<float>(static_cast<double>(m) / wsum);
   return sum / static_cast<double>(m);
 }
 
