@@ -5,15 +5,20 @@
 // Per-frame tracking (3 iterations per level, 2 levels) of the synthetic
 // cassette at QCIF, with the image-pyramid build alone as the in-run
 // baseline; Algorithm 1 over a whole QCIF frame (1 and 2 threads); a face
-// model built from the IMM images tracked on 640x480 frames (skipped when
-// ../shared/data is absent).
+// model built from the IMM images tracked on 640x480 frames, and the
+// talking-face model on its 720x576 video (both skipped when ../shared/data
+// is absent).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
 
+#include <opencv2/imgcodecs.hpp>
+
+#include "aam/annotation_io.h"
 #include "aam/initialiser.h"
 #include "aam/model_builder.h"
 #include "aam/tracker.h"
@@ -136,6 +141,45 @@ void BM_TrackFace640x480(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(tracker.Process(test.samples[0].image).data());
 }
 BENCHMARK(BM_TrackFace640x480);
+
+// The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
+// (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
+// (no jump) at 720x576.
+void BM_TrackTalking720x576(benchmark::State& state) {
+  const char* env = std::getenv("AAM_DATA_DIR");
+  const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
+  if (!std::filesystem::is_directory(dir + "/images")) {
+    state.SkipWithError("../shared/data/talking_face is absent (set AAM_DATA_DIR)");
+    return;
+  }
+  auto sample = [&](int i) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "franck_%05d", i);
+    aam::TrainingSample s;
+    s.name = dir + "/images/" + name + ".jpg";
+    s.image = cv::imread(s.name, cv::IMREAD_GRAYSCALE);
+    s.points = aam::ReadPts(dir + "/points/" + name + ".pts").points;
+    return s;
+  };
+  aam::TrainingSet train;
+  for (int i = 0; i <= 90; i += 10) train.samples.push_back(sample(i));
+  aam::BuildOptions bo;
+  bo.shape_variance = 0.99;
+  bo.combined_variance = 0.99;
+  bo.texture_variance = 0.98;
+  const aam::Model model = aam::BuildModel(train, bo);
+  std::vector<cv::Mat> frames;
+  for (int i = 100; i < 200; ++i) frames.push_back(sample(i).image);
+  for (int i = 198; i > 100; --i) frames.push_back(frames[static_cast<size_t>(i - 100)]);
+  aam::Tracker tracker(model);
+  tracker.Process(frames[0]);  // Algorithm 1 over the first frame
+  size_t i = 1;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(tracker.Process(frames[i]).data());
+    i = i + 1 < frames.size() ? i + 1 : 0;
+  }
+}
+BENCHMARK(BM_TrackTalking720x576);
 
 }  // namespace
 
