@@ -187,6 +187,7 @@ std::string ImagePath(const std::string& pattern, guint64 index) {
 struct Sequence {
   std::string pattern;
   guint64 next = 0;     // index of the next file to read
+  guint64 decoded = 0;  // files pushed downstream
   int width = 0, height = 0;
   GstVideoFormat format = GST_VIDEO_FORMAT_UNKNOWN;
   std::mutex mutex;     // guards `skipped`: reader and writer threads
@@ -491,6 +492,7 @@ void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
       seq.skipped[index] = why;
       continue;
     }
+    seq.decoded++;
     GST_BUFFER_OFFSET(buffer) = index;
     GST_BUFFER_PTS(buffer) = SequencePts(app, index);
     GST_BUFFER_DURATION(buffer) = gst_util_uint64_scale(1, GST_SECOND, kSequenceFps);
@@ -661,6 +663,14 @@ int Run(App& app) {
   // NULL stops the streaming threads: no probe runs after this line.
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
   WriteSkipped(app, G_MAXUINT64);  // undecodable files after the last frame
+  if (app.kind == InputKind::kSequence && app.sequence.decoded == 0 &&
+      app.exit_code == kExitOk) {
+    std::fprintf(stderr,
+                 "aam-track: error: no file of '%s' could be decoded as an "
+                 "image\n",
+                 app.options.input.c_str());
+    app.exit_code = kExitFailure;
+  }
   ShowProgress(app, true);
   if (tick != 0) g_source_remove(tick);
   g_source_remove(sigint);

@@ -1171,6 +1171,25 @@ TEST_F(AamTrackBadInput, MixedImageLayoutsInASequenceAreAllTracked) {
   }
 }
 
+// A sequence in which no file decodes: a line per file saying so, and a
+// clear error (exit 1), as for an MP4 with nothing playable.
+TEST_F(AamTrackBadInput, SequenceWithNothingDecodableIsAClearError) {
+  const std::string seq = dir_ + "/garbage";
+  fs::create_directories(seq);
+  for (int i = 0; i < 3; i++) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "/f_%05d.png", i);
+    std::ofstream(seq + name) << "not an image " << i;
+  }
+  const std::string out = dir_ + "/garbage.jsonl";
+  EXPECT_EQ(Run(seq + "/f_%05d.png", out), 1) << Stderr();
+  EXPECT_NE(Stderr().find("could be decoded"), std::string::npos) << Stderr();
+  const std::vector<Json> lines = ReadLines(out);
+  ASSERT_EQ(lines.size(), 3u);
+  ExpectConsecutive(lines);
+  for (const Json& line : lines) EXPECT_TRUE(line.has("error"));
+}
+
 // An image pattern that printf cannot take with one int is refused before
 // anything runs (multifilesrc would have passed "%s" to printf).
 TEST_F(AamTrackBadInput, UnsafePatternIsAUsageError) {
