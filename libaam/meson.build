@@ -14,6 +14,7 @@ libaam_sources = [
   'src/model_builder.cc',
   'src/model_io.cc',
   'src/update_predictor.cc',
+  'src/project_out.cc',
   'src/fitter.cc',
   'src/initialiser.cc',
   'src/kalman.cc',

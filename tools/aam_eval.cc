@@ -59,6 +59,12 @@ constexpr char kUsage[] =
     "  --combined-variance F  model-building options, as aam-build (any subcommand)\n"
     "  --box-search          fit from the box by Algorithm 1 narrowed to the box (the\n"
     "                        search ranges of a prior) instead of one fit from it\n"
+    "  --from-truth          diagnostic: one fit started at the ground truth projected\n"
+    "                        on the model (where the error minimum lies, not the search)\n"
+    "  --refine N            final project-out refinement of pose and shape at level 0,\n"
+    "                        at most N Gauss-Newton iterations (default 0 = off)\n"
+    "  --refine-modes K      texture modes projected out (default -1 = all of level 0)\n"
+    "  --refine-prior W      weight of the shape prior in the refinement (default 0)\n"
     "  --auto                also run Algorithm 1 over the whole image, without a box\n"
     "  --auto-stride K       ... on every Kth test image only (default 1; the whole-image\n"
     "                        search can take minutes per image when the model's\n"
@@ -343,8 +349,9 @@ int RunImm(int argc, char** argv) {
   Common c;
   std::string train_text = "1-24", test_text = "25-30";
   double perturb = 0.1;
-  bool run_auto = false, box_search = false;
+  bool run_auto = false, box_search = false, from_truth = false;
   int auto_stride = 1;
+  aam::FitOptions fit_options;
   for (aam::tools::ArgList args(argc, argv, 2); args.Next();) {
     if (ParseCommon(args, c)) continue;
     if (args.Is("--train")) train_text = args.Value();
@@ -352,6 +359,10 @@ int RunImm(int argc, char** argv) {
     else if (args.Is("--perturb")) perturb = ParseDouble(args.arg(), args.Value(), 0, 0.5);
     else if (args.Is("--auto")) run_auto = true;
     else if (args.Is("--box-search")) box_search = true;
+    else if (args.Is("--from-truth")) from_truth = true;
+    else if (args.Is("--refine")) fit_options.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
+    else if (args.Is("--refine-modes")) fit_options.refine_texture_modes = ParseInt(args.arg(), args.Value(), -1, 100000);
+    else if (args.Is("--refine-prior")) fit_options.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
     else if (args.Is("--auto-stride")) auto_stride = ParseInt(args.arg(), args.Value(), 1, 100000);
     else throw UsageError("imm: unknown option or argument '" + args.arg() + "'");
   }
@@ -384,12 +395,12 @@ int RunImm(int argc, char** argv) {
   const aam::Model model = BuildTimed(training, bo, c);
   const aam::TrainingSet tests = aam::LoadTrainingSet(test_files);
 
-  const aam::Fitter fitter(model);
+  const aam::Fitter fitter(model, fit_options);
   aam::FitWorkspace workspace;
   aam::ImagePyramid pyramid;
   aam::InitOptions init_options;
   init_options.threads = c.threads;
-  const aam::Initialiser initialiser(model, init_options);
+  const aam::Initialiser initialiser(model, init_options, fit_options);
   std::mt19937 rng(c.seed);
   std::uniform_real_distribution<double> u(-perturb, perturb);
   if (run_auto)
@@ -419,12 +430,13 @@ int RunImm(int argc, char** argv) {
     const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
     const aam::Box box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w,
                        gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w, h};
-    const aam::FitState start = aam::StartFromBox(model, box);
+    const aam::FitState start =
+        from_truth ? aam::StartFromShape(model, s.points) : aam::StartFromBox(model, box);
     row.start_error = MeanPointError(start.image_from_model * model.ShapeInstance(0, start.params), s.points) / iod;
     pyramid.Build(s.image, model.num_levels(), model.channels());
     aam::tools::Stopwatch clock;
     bool searched = false;
-    if (box_search) {
+    if (box_search && !from_truth) {
       // Algorithm 1 narrowed by the box (the "prior knowledge").
       aam::InitOptions io = init_options;
       io.region = box;

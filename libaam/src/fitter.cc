@@ -11,6 +11,7 @@
 #include "level_evaluator.h"
 #include "model_data.h"
 #include "procrustes.h"
+#include "project_out.h"
 
 namespace aam {
 
@@ -53,6 +54,11 @@ void FitOptions::Validate() const {
   if (!(quality_factor > 0 && std::isfinite(quality_factor))) throw Error("FitOptions.quality_factor must be > 0");
   if (!(param_limit_sigma > 0 && std::isfinite(param_limit_sigma)))
     throw Error("FitOptions.param_limit_sigma must be > 0");
+  if (refine_iterations < 0 || refine_iterations > 1000)
+    throw Error("FitOptions.refine_iterations must be in [0, 1000]");
+  if (refine_texture_modes < -1) throw Error("FitOptions.refine_texture_modes must be >= -1");
+  if (!(refine_shape_prior >= 0 && std::isfinite(refine_shape_prior)))
+    throw Error("FitOptions.refine_shape_prior must be >= 0");
 }
 
 struct FitWorkspace::Impl {
@@ -70,6 +76,11 @@ struct FitWorkspace::Impl {
   // residual, contiguous and vectorised, instead of a column-major
   // matrix-vector product over thousands of 6-element columns.
   std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> predictors;
+  // The project-out stage at level 0 works on the shape parameters b_s:
+  // b_s = Phi_s^T S c, and back by least squares on the shape.
+  internal::ProjectOutRefiner refiner;
+  Eigen::VectorXd shape_params;
+  Eigen::MatrixXd shape_params_from_params, params_from_shape_params;
   void Prepare(const ModelData& m) {
     if (model == &m) return;
     model = &m;
@@ -98,6 +109,11 @@ struct FitWorkspace::Impl {
       from_level0[l] = shape_map(lm.shape_from_params, m.levels[0].shape_from_params);
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
+    refiner.Reset(m, 0);
+    const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
+    shape_params.setZero(m.shape.modes.cols());
+    shape_params_from_params = m.shape.modes.transpose() * s0;
+    params_from_shape_params = shape_map(s0, m.shape.modes);
   }
 };
 
@@ -248,6 +264,25 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
         result->shape_in_image(0, i) = sx(2 * i) * up;
         result->shape_in_image(1, i) = sx(2 * i + 1) * up;
       }
+    }
+  }
+  result->refine_iterations = 0;
+  if (finest == 0 && o.refine_iterations > 0 && std::isfinite(error) &&
+      result->termination != Termination::kOutsideImage) {
+    internal::ProjectOutOptions po;
+    po.max_iterations = o.refine_iterations;
+    po.texture_modes = o.refine_texture_modes;
+    po.shape_prior = o.refine_shape_prior;
+    po.shape_limit_sigma = o.param_limit_sigma;
+    ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
+    result->refine_iterations = ws.refiner.Refine(pyramid.level(0), po, pose, ws.shape_params);
+    if (result->refine_iterations > 0) {
+      const Eigen::VectorXd& sx = ws.refiner.shape_in_level();
+      for (int i = 0; i < d.num_points; ++i) {
+        result->shape_in_image(0, i) = sx(2 * i);
+        result->shape_in_image(1, i) = sx(2 * i + 1);
+      }
+      ws.cur[0].noalias() = ws.params_from_shape_params * ws.shape_params;
     }
   }
   result->state.image_from_model = pose;

@@ -31,11 +31,15 @@ void LevelEvaluator::PlaceShape(const Similarity& t, const Eigen::VectorXd& c) {
   shape_model_ = model_->shape.mean;
   if (c.size() == lm.shape_from_params.cols() && c.size() > 0)
     shape_model_.noalias() += lm.shape_from_params * c;
+  ToLevel(t, shape_model_);
+}
+
+void LevelEvaluator::ToLevel(const Similarity& t, const Eigen::VectorXd& shape_in_model) {
   // Into this level's pixels: level-0 pixels scaled by 2^-level (pyrDown).
   const double a = t.a * level_scale_, b = t.b * level_scale_;
   const double tx = t.tx * level_scale_, ty = t.ty * level_scale_;
-  for (Eigen::Index i = 0; i < shape_model_.size(); i += 2) {
-    const double x = shape_model_(i), y = shape_model_(i + 1);
+  for (Eigen::Index i = 0; i < shape_in_model.size(); i += 2) {
+    const double x = shape_in_model(i), y = shape_in_model(i + 1);
     shape_level_(i) = a * x - b * y + tx;
     shape_level_(i + 1) = b * x + a * y + ty;
   }
@@ -45,9 +49,7 @@ double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
                                 const Eigen::VectorXd& c) {
   const LevelModel& lm = *lm_;
   PlaceShape(t, c);
-  inside_ = SampleTexture(lm.warp, model_->triangles, shape_level_.data(), level_image,
-                          g_image_.data());
-  NormaliseTexture(g_image_.data(), static_cast<int>(g_image_.size()));
+  Sample(level_image);
   // Eq. (8): g = mean + Phi_g Q_g c.
   g_model_ = lm.texture_mean;
   if (c.size() == lm.texture_from_params.cols() && c.size() > 0) {
@@ -57,6 +59,19 @@ double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
   dg_ = g_image_ - g_model_;
   // Eq. (9), per sample.
   return static_cast<double>(dg_.squaredNorm()) / static_cast<double>(dg_.size());
+}
+
+double LevelEvaluator::SampleShape(const cv::Mat& level_image, const Similarity& t,
+                                   const Eigen::VectorXd& shape_in_model) {
+  ToLevel(t, shape_in_model);
+  Sample(level_image);
+  return inside_;
+}
+
+void LevelEvaluator::Sample(const cv::Mat& level_image) {
+  inside_ = SampleTexture(lm_->warp, model_->triangles, shape_level_.data(), level_image,
+                          g_image_.data());
+  NormaliseTexture(g_image_.data(), static_cast<int>(g_image_.size()));
 }
 
 double LevelEvaluator::Error(ErrorNorm norm, double scale) {

@@ -28,6 +28,13 @@ class LevelEvaluator {
   // textures and residuals as they were.
   void PlaceShape(const Similarity& image_from_model, const Eigen::VectorXd& c);
 
+  // The image part of Evaluate() alone: samples and normalises the texture
+  // under a shape given in the model frame (2n, interleaved). Fills
+  // shape_in_level() and image_texture() (model_texture() and residual()
+  // are left as they were); returns the fraction of samples inside the image.
+  double SampleShape(const cv::Mat& level_image, const Similarity& image_from_model,
+                     const Eigen::VectorXd& shape_in_model);
+
   // E / m of the last residual under a norm; for robust norms the residual
   // scale is `scale` (in normalised texture units) and small residuals cost
   // r^2 as under L2. Also writes the IRLS-weighted residual w .* dg into
@@ -50,6 +57,10 @@ class LevelEvaluator {
   int level() const { return level_; }
 
  private:
+  // shape_level_ from a model-frame shape; the image texture under it.
+  void ToLevel(const Similarity& image_from_model, const Eigen::VectorXd& shape_in_model);
+  void Sample(const cv::Mat& level_image);
+
   const ModelData* model_ = nullptr;
   const LevelModel* lm_ = nullptr;
   int level_ = 0;

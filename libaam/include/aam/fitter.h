@@ -65,6 +65,15 @@ struct FitOptions {
   double robust_scale = 2.5;         // in units of the residual sd
   double quality_factor = 1.0;       // multiplies the model's E threshold
   double param_limit_sigma = 3.0;    // clamp |c_i| <= limit * sigma_i
+  // Optional last stage when the fit reaches level 0: pose and shape
+  // parameters alone, by Gauss-Newton on the texture residual with the
+  // texture model's subspace projected out (Matthews & Baker's
+  // "project-out"), which does not tie the shape to the texture of the
+  // training faces. Costs 2 (4 + shape modes) texture samplings per
+  // iteration. 0 = off.
+  int refine_iterations = 0;
+  int refine_texture_modes = -1;     // texture modes projected out; -1 = all
+  double refine_shape_prior = 0;     // weight of a Gaussian prior on the shape parameters
   void Validate() const;
 };
 
@@ -72,10 +81,13 @@ struct FitResult {
   FitState state;
   Shape shape_in_image;              // landmarks, level-0 pixels
   double error = 0;                  // E / m at the finest level fitted
+                                     // (before the project-out stage, whose
+                                     // error is not comparable)
   double error_threshold = 0;        // the quality threshold it was tested against
   bool passed_quality = false;       // error <= threshold and inside the image
   Termination termination = Termination::kMaxIterations;
   std::vector<int> iterations_per_level;  // index = level
+  int refine_iterations = 0;         // of the project-out stage (FitOptions)
   int total_iterations() const;
 };
 
