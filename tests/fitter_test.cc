@@ -261,9 +261,16 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
   FitResult r;
   fitter.Fit(pyramid, start, ws, &r);  // warm-up: sizes the buffers
   const FitResult first = r;
-  for (ErrorNorm norm : {ErrorNorm::kL2, ErrorNorm::kHuber, ErrorNorm::kLorentzian}) {
+  // The last pass is L2 with the project-out stage.
+  const ErrorNorm norms[] = {ErrorNorm::kL2, ErrorNorm::kHuber, ErrorNorm::kLorentzian, ErrorNorm::kL2};
+  for (int pass = 0; pass < 4; ++pass) {
+    const ErrorNorm norm = norms[pass];
     FitOptions o = fitter.options();
     o.norm = norm;
+    if (pass == 3) {
+      o.refine_iterations = 3;
+      o.refine_shape_prior = 10;
+    }
     fitter.Fit(pyramid, start, o, ws, &r);  // warm-up for this norm (no new buffers expected)
     g_allocations = 0;
     Eigen::internal::set_is_malloc_allowed(false);
@@ -292,6 +299,39 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
   EXPECT_EQ(r.shape_in_image, first.shape_in_image);
 }
 
+// The project-out stage alone (no combined iterations): from a start 2 px
+// and 3 % off, Gauss-Newton on the projected-out residual brings the
+// landmarks back to the truth of a synthetic frame.
+TEST(Fitter, ProjectOutStageConvergesFromASmallOffset) {
+  constexpr double kRefinedTolPx = 0.5;
+  const Model& model = test::CassetteModel();
+  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
+  ImagePyramid pyramid;
+  pyramid.Build(img.image, model.num_levels(), model.channels());
+  const FitState truth = StartFromShape(model, img.points);
+  const FitState start{AboutCentre(img.points.rowwise().mean(), 1.03, 0.02, 2, -1.5) * truth.image_from_model,
+                       truth.params};
+  FitOptions o;
+  o.max_iterations = 0;
+  FitWorkspace ws;
+  FitResult plain, refined;
+  Fitter(model, o).Fit(pyramid, start, ws, &plain);
+  o.refine_iterations = 10;
+  Fitter(model, o).Fit(pyramid, start, ws, &refined);
+  const double before = MeanError(plain.shape_in_image, img.points);
+  const double after = MeanError(refined.shape_in_image, img.points);
+  std::cout << "project-out stage: " << before << " px -> " << after << " px in " << refined.refine_iterations
+            << " iterations\n";
+  EXPECT_EQ(plain.refine_iterations, 0);
+  EXPECT_GT(refined.refine_iterations, 0);
+  EXPECT_LE(refined.refine_iterations, o.refine_iterations);
+  EXPECT_GT(before, 1.0);
+  EXPECT_LT(after, kRefinedTolPx);
+  // The state is the combined-model state nearest the refined shape.
+  const Shape instance = refined.state.image_from_model * model.ShapeInstance(0, refined.state.params);
+  EXPECT_LT(MeanError(instance, refined.shape_in_image), kRefinedTolPx);
+}
+
 TEST(FitOptions, InvalidOptionsAreRejected) {
   const Model& model = test::CassetteModel();
   struct Case {
@@ -311,6 +351,10 @@ TEST(FitOptions, InvalidOptionsAreRejected) {
       {"quality_factor", [](FitOptions& o) { o.quality_factor = -1; }},
       {"param_limit_sigma", [](FitOptions& o) { o.param_limit_sigma = 0; }},
       {"param_limit_sigma", [](FitOptions& o) { o.param_limit_sigma = std::nan(""); }},
+      {"refine_iterations", [](FitOptions& o) { o.refine_iterations = -1; }},
+      {"refine_texture_modes", [](FitOptions& o) { o.refine_texture_modes = -2; }},
+      {"refine_shape_prior", [](FitOptions& o) { o.refine_shape_prior = -1; }},
+      {"refine_shape_prior", [](FitOptions& o) { o.refine_shape_prior = INFINITY; }},
   };
   for (const Case& c : cases) {
     FitOptions o;

@@ -78,6 +78,9 @@ struct FitOptions {
 };
 
 struct FitResult {
+  // With the project-out stage (FitOptions.refine_iterations) the landmarks
+  // are its shape and `state` the combined-model state nearest to them (the
+  // combined model may hold fewer shape modes); without it they agree exactly.
   FitState state;
   Shape shape_in_image;              // landmarks, level-0 pixels
   double error = 0;                  // E / m at the finest level fitted
