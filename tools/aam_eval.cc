@@ -490,7 +490,7 @@ int RunImm(int argc, char** argv) {
   PrintRow("start (mean shape in box)", start_e, "");
   std::snprintf(extra, sizeof extra, "passed quality %d/%zu, median %.1f ms/fit", passed, rows.size(),
                 Median(fit_ms));
-  PrintRow("fit from box", fit_e, extra);
+  PrintRow(from_truth ? "fit from ground truth" : "fit from box", fit_e, extra);
   std::printf("  (box: ground-truth landmark box, +-%g of its size in position and size, seed %u)\n", perturb,
               c.seed);
   if (run_auto) {
