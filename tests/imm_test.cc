@@ -63,7 +63,13 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
 
   InitOptions io;
   io.threads = 2;
-  const Initialiser initialiser(model, io);
+  // The project-out stage with the settings chosen by cross-validation on
+  // persons 01-24 (README); without it the combined model reaches 44 %
+  // below 0.06.
+  FitOptions fit;
+  fit.refine_iterations = 20;
+  fit.refine_shape_prior = 100;
+  const Initialiser initialiser(model, io, fit);
   std::mt19937 rng(1);
   std::uniform_real_distribution<double> u(-0.1, 0.1);
   std::vector<double> start_e, box_e, auto_e;
@@ -89,9 +95,8 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
   EXPECT_GT(Mean(start_e), 0.25);  // the starts really are far off
   constexpr double kMeanTarget = 0.07;
   EXPECT_LE(Mean(box_e), kMeanTarget);
-  // The issue asks for >= 50 % below 0.06; this build reaches 44 % (see
-  // README), so the test guards what is reached rather than the target.
-  EXPECT_GE(FractionBelow(box_e, 0.06), 0.40);
+  constexpr double kBelowTarget = 0.50;  // of the faces below 0.06
+  EXPECT_GE(FractionBelow(box_e, 0.06), kBelowTarget);
   constexpr double kAutoFound = 0.90;
   EXPECT_GE(FractionBelow(auto_e, 0.10), kAutoFound);
 }
