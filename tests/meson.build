@@ -32,6 +32,7 @@ unit_tests = {
   'reliability_test' : [120, 'core'],
   'imm_test' : [1200, 'realdata'],
   'talking_face_test' : [1200, 'realdata'],
+  'tools_test' : [300, 'core'],
 }
 foreach name, spec : unit_tests
   if fs.exists(name + '.cc')
@@ -40,8 +41,16 @@ foreach name, spec : unit_tests
       srcs += 'alloc_counter.cc'
     endif
     exe = executable(name, srcs, dependencies : test_util_dep)
-    test(name, exe, env : test_env, timeout : spec[0], suite : spec[1],
-         is_parallel : true)
+    env = test_env
+    depends = []
+    if name == 'tools_test'
+      env.set('AAM_TOOLS_DIR', meson.project_build_root() / 'tools')
+      foreach tool_name, tool_exe : tool_exes
+        depends += tool_exe
+      endforeach
+    endif
+    test(name, exe, env : env, timeout : spec[0], suite : spec[1],
+         is_parallel : true, depends : depends)
   endif
 endforeach
 

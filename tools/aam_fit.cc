@@ -21,6 +21,7 @@ constexpr char kTool[] = "aam-fit";
 constexpr int kExitNotFound = 2;
 constexpr char kUsage[] =
     "usage: aam-fit --model MODEL [--init auto|box:X,Y,W,H|shape:FILE.pts]\n"
+    "               [--box-search] [--refine N] [--refine-prior W]\n"
     "               [--out OUT.pts] [--overlay OUT.png] [--max-iterations N] IMAGE\n"
     "\n"
     "Fits MODEL to IMAGE coarse to fine and prints the fit error E/m, the quality\n"
@@ -30,6 +31,13 @@ constexpr char kUsage[] =
     "  --init auto           search the whole image with Algorithm 1 (default)\n"
     "  --init box:X,Y,W,H    start from the mean shape placed in this box (pixels)\n"
     "  --init shape:F.pts    start from the landmarks in F.pts (pixels)\n"
+    "  --box-search          with --init box: Algorithm 1 narrowed to the box (its\n"
+    "                        positions, scales and modes) instead of one fit from it;\n"
+    "                        slower, far more accurate on unseen faces (README)\n"
+    "  --refine N            finish with N iterations of the project-out stage at\n"
+    "                        level 0 (pose and shape alone; default 0 = off)\n"
+    "  --refine-prior W      weight of its Gaussian shape prior (default 0; the README\n"
+    "                        IMM settings: --refine 20 --refine-prior 100)\n"
     "  --out OUT.pts         write the fitted landmarks (ibug .pts, image pixels)\n"
     "  --overlay OUT.png     write the image with the fitted mesh and points\n"
     "  --max-iterations N    iterations per pyramid level (default 20)\n"
@@ -56,6 +64,7 @@ int Run(int argc, char** argv) {
   std::string model_path, image_path, out_pts, overlay_path, init = "auto";
   aam::FitOptions fit_options;
   int threads = 0;
+  bool box_search = false;
   for (aam::tools::ArgList args(argc, argv); args.Next();) {
     if (args.Is("--help") || args.Is("-h")) {
       std::fputs(kUsage, stdout);
@@ -72,6 +81,12 @@ int Run(int argc, char** argv) {
       fit_options.max_iterations = aam::tools::ParseInt(args.arg(), args.Value(), 0, 10000);
     } else if (args.Is("--threads")) {
       threads = aam::tools::ParseInt(args.arg(), args.Value(), 0, 256);
+    } else if (args.Is("--box-search")) {
+      box_search = true;
+    } else if (args.Is("--refine")) {
+      fit_options.refine_iterations = aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000);
+    } else if (args.Is("--refine-prior")) {
+      fit_options.refine_shape_prior = aam::tools::ParseDouble(args.arg(), args.Value(), 0, 1e6);
     } else if (args.IsOption()) {
       throw UsageError("unknown option '" + args.arg() + "'");
     } else if (!image_path.empty()) {
@@ -97,6 +112,7 @@ int Run(int argc, char** argv) {
   } else {
     throw UsageError("--init: expected auto, box:X,Y,W,H or shape:FILE.pts, got '" + init + "'");
   }
+  if (box_search && kind != InitKind::kBox) throw UsageError("--box-search needs --init box:X,Y,W,H");
   if (!out_pts.empty()) aam::tools::CheckOutputDirectory("--out", out_pts);
   if (!overlay_path.empty()) aam::tools::CheckOutputDirectory("--overlay", overlay_path);
   fit_options.Validate();
@@ -109,9 +125,10 @@ int Run(int argc, char** argv) {
   aam::FitWorkspace workspace;
   aam::FitResult result;
   aam::tools::Stopwatch clock;
-  if (kind == InitKind::kAuto) {
+  if (kind == InitKind::kAuto || box_search) {
     aam::InitOptions init_options;
     init_options.threads = threads;
+    if (box_search) init_options.region = box;
     const aam::Initialiser initialiser(model, init_options, fit_options);
     std::printf("initialiser: %d search configurations over %dx%d\n",
                 initialiser.NumConfigurations(image.cols, image.rows, init_options), image.cols, image.rows);
