@@ -142,6 +142,23 @@ void BM_TrackFace640x480(benchmark::State& state) {
 }
 BENCHMARK(BM_TrackFace640x480);
 
+// Algorithm 1 over a whole 640x480 IMM image with the face model (no prior).
+void BM_InitialiseFace640x480(benchmark::State& state) {
+  const aam::Model* model = Face();
+  if (!model) {
+    state.SkipWithError("../shared/data is absent (set AAM_DATA_DIR)");
+    return;
+  }
+  aam::TrainingSet test = aam::LoadTrainingSet({DataDir() + "/imm_face_db/25-1m.jpg"});
+  aam::InitOptions io;
+  io.threads = static_cast<int>(state.range(0));
+  const aam::Initialiser init(*model, io);
+  aam::ImagePyramid pyramid;
+  pyramid.Build(test.samples[0].image, model->num_levels(), model->channels());
+  for (auto _ : state) benchmark::DoNotOptimize(init.Detect(pyramid));
+}
+BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
 // (no jump) at 720x576.
