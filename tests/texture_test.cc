@@ -71,13 +71,17 @@ TEST(NormaliseTexture, IsInvariantToPositiveGainAndOffset) {
 }
 
 TEST(NormaliseTexture, ConstantTextureBecomesZerosWithoutNaN) {
-  for (float value : {0.0f, 1.0f, 128.0f, 1e6f}) {
-    std::vector<float> g(500, value);
+  // Values whose float sums are inexact too (17.37, 200.3) and sizes of
+  // the models' levels.
+  for (float value : {0.0f, 1.0f, 128.0f, 1e6f, 17.37f, 200.3f, 0.1f}) {
+    for (int n : {500, 466, 3315, 7549}) {
+    std::vector<float> g(static_cast<size_t>(n), value);
     const float sd = NormaliseTexture(g.data(), static_cast<int>(g.size()));
-    EXPECT_EQ(sd, 0.0f) << "value " << value;
+    EXPECT_EQ(sd, 0.0f) << "value " << value << ", n " << n;
     for (float v : g) {
       ASSERT_FALSE(std::isnan(v)) << "value " << value;
-      ASSERT_EQ(v, 0.0f) << "value " << value;
+      ASSERT_EQ(v, 0.0f) << "value " << value << ", n " << n;
+    }
     }
   }
   // A texture with a non-finite sample is treated as unusable, not spread.

@@ -364,6 +364,36 @@ TEST(Tracker, BoundedSearchCoversALargeFrameOverSeveralFrames) {
   EXPECT_LE(last_error, kTrackMeanTolPx);
 }
 
+// Two objects in a large frame, one near the top (an early part of Psi)
+// and one near the bottom, with re-detection every frame: the search keeps
+// moving on to later parts while the first object is tracked, so the second
+// is found too.
+TEST(Tracker, BoundedSearchFindsASecondObjectInALaterPart) {
+  const synth::CassetteOptions so;
+  const auto& seq = Sequence(false);
+  const cv::Point at[2] = {cv::Point(20, 10), cv::Point(1000, 520)};
+  cv::Mat background;
+  cv::resize(synth::RenderBackground(so, 7), background, cv::Size(1280, 720));
+  TrackerOptions options;
+  options.init.max_configurations = 4000;
+  options.max_objects = 2;
+  options.redetect_interval = 1;
+  Tracker tracker(test::CassetteModel(), options);
+  const int parts = Initialiser(test::CassetteModel()).NumParts(1280, 720, options.init);
+  cv::Mat frame;
+  int both_at = -1;
+  for (int i = 0; i < 3 * parts && both_at < 0; ++i) {
+    background.copyTo(frame);
+    for (const cv::Point& p : at) seq[static_cast<size_t>(i)].image.copyTo(frame(cv::Rect(p, seq[0].image.size())));
+    int tracked = 0;
+    for (const TrackedObject& o : tracker.Process(frame)) tracked += o.state != TrackState::kLost;
+    if (tracked == 2) both_at = i;
+  }
+  std::cout << parts << " parts; both objects tracked from frame " << both_at << "\n";
+  ASSERT_GE(both_at, 0) << "the second object was never found";
+  EXPECT_LT(both_at, 2 * parts);
+}
+
 // No heap allocation per frame once tracking is steady, pyramid included
 // (ImagePyramid has its own 5-tap pyrDown: OpenCV 4.6's cv::pyrDown
 // allocates a row buffer per parallel stripe on every call).

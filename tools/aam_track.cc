@@ -460,7 +460,11 @@ GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
   }
   GstBuffer* buffer = gst_buffer_new_allocate(nullptr, info.size, nullptr);
   GstMapInfo map;
-  gst_buffer_map(buffer, &map, GST_MAP_WRITE);
+  if (buffer == nullptr || !gst_buffer_map(buffer, &map, GST_MAP_WRITE)) {
+    if (buffer != nullptr) gst_buffer_unref(buffer);
+    *why = "no memory for '" + path + "' (" + std::to_string(info.size) + " bytes)";
+    return nullptr;
+  }
   const size_t row = static_cast<size_t>(image.cols) * image.elemSize();
   for (int y = 0; y < image.rows; y++)
     std::memcpy(map.data + static_cast<size_t>(y) * GST_VIDEO_INFO_PLANE_STRIDE(&info, 0),
@@ -471,9 +475,7 @@ GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
 
 // appsrc "need-data": the next decodable file, or end of stream at the
 // first missing one.
-void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
-  (void)length;
-  App& app = *static_cast<App*>(user_data);
+void FeedNextImage(GstAppSrc* src, App& app) {
   Sequence& seq = app.sequence;
   for (;;) {
     const guint64 index = seq.next;
@@ -498,6 +500,20 @@ void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
     GST_BUFFER_DURATION(buffer) = gst_util_uint64_scale(1, GST_SECOND, kSequenceFps);
     gst_app_src_push_buffer(src, buffer);  // takes the buffer
     return;
+  }
+}
+
+void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
+  (void)length;
+  try {  // a GStreamer callback: nothing may be thrown through it
+    FeedNextImage(src, *static_cast<App*>(user_data));
+  } catch (const std::exception& e) {
+    // Reported on the bus like any element error: the run ends, exit 1.
+    GError* error = g_error_new(GST_RESOURCE_ERROR, GST_RESOURCE_ERROR_READ,
+                                "reading the image sequence: %s", e.what());
+    gst_element_post_message(GST_ELEMENT(src),
+                             gst_message_new_error(GST_OBJECT(src), error, nullptr));
+    g_error_free(error);
   }
 }
 
@@ -662,7 +678,9 @@ int Run(App& app) {
 
   // NULL stops the streaming threads: no probe runs after this line.
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
-  WriteSkipped(app, G_MAXUINT64);  // undecodable files after the last frame
+  // Undecodable files after the last frame (not after an abort or an
+  // error: frames between may not have been written).
+  if (app.exit_code == kExitOk) WriteSkipped(app, G_MAXUINT64);
   if (app.kind == InputKind::kSequence && app.sequence.decoded == 0 &&
       app.exit_code == kExitOk) {
     std::fprintf(stderr,

@@ -158,6 +158,7 @@ int PartsOf(size_t configurations, int max_configurations) {
 }  // namespace
 
 int Initialiser::NumParts(int width, int height, const InitOptions& o) const {
+  if (o.region) return 1;
   return PartsOf(Populate(fitter_.model(), width, height, o).size(), o.max_configurations);
 }
 
@@ -172,7 +173,8 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
     throw Error("Initialiser: the pyramid has fewer levels than the model");
   const int level = model.num_levels() - 1;
   std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o);
-  if (const int parts = PartsOf(theta.size(), o.max_configurations); parts > 1) {
+  // A prior region is searched whole: the bound is for whole frames.
+  if (const int parts = o.region ? 1 : PartsOf(theta.size(), o.max_configurations); parts > 1) {
     // Consecutive parts: a band of positions at one scale, or a few.
     const size_t p = static_cast<size_t>(o.part % parts);
     const size_t begin = theta.size() * p / static_cast<size_t>(parts);

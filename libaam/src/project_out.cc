@@ -85,6 +85,7 @@ int ProjectOutRefiner::Refine(const cv::Mat& img, const ProjectOutOptions& o, Si
   // Differences of about one pixel of this level per parameter: small enough
   // for the linearisation, large enough to average over the image's noise.
   int it = 0;
+  bool jacobian_ok = true;
   for (; it < o.max_iterations; ++it) {
     const double h_pixel = std::ldexp(1.0, level_) / std::max(pose.scale(), 1e-12);
     for (Eigen::Index j = 0; j < np; ++j) {
@@ -96,18 +97,22 @@ int ProjectOutRefiner::Refine(const cv::Mat& img, const ProjectOutOptions& o, Si
         inc[j] = h;
         plus = pose * PoseIncrement(inc, 1.0);
         minus = pose * PoseIncrement(inc, -1.0);
-        Residual(img, plus, b, r_plus_);
-        Residual(img, minus, b, r_minus_);
+        jacobian_ok = std::isfinite(Residual(img, plus, b, r_plus_)) &&
+                      std::isfinite(Residual(img, minus, b, r_minus_));
       } else {
         h = h_pixel * std::sqrt(static_cast<double>(model_->num_points));
         b_trial_ = b;
         b_trial_(j - 4) += h;
-        Residual(img, pose, b_trial_, r_plus_);
+        jacobian_ok = std::isfinite(Residual(img, pose, b_trial_, r_plus_));
         b_trial_(j - 4) -= 2 * h;
-        Residual(img, pose, b_trial_, r_minus_);
+        jacobian_ok = jacobian_ok && std::isfinite(Residual(img, pose, b_trial_, r_minus_));
       }
+      // A difference that left the image has no residual to difference:
+      // stop at the last accepted state rather than step on a stale column.
+      if (!jacobian_ok) break;
       jacobian_.col(j) = (r_plus_ - r_minus_) / static_cast<float>(2 * h);
     }
+    if (!jacobian_ok) break;
     // Normal equations column by column (no GEMM, so no blocking buffers).
     for (Eigen::Index i = 0; i < np; ++i) {
       grad_(i) = static_cast<double>(jacobian_.col(i).dot(r_));

@@ -6,10 +6,11 @@ namespace aam::internal {
 
 float NormaliseTexture(float* g, int n) {
   if (n <= 0) return 0.f;
-  // Vectorised float reductions (Eigen sums in several lanes, which also
-  // keeps the rounding error well below what a sequential float sum has).
+  // Vectorised reductions (Eigen sums in several lanes). The mean in double:
+  // a flat texture then gives exactly zero deviations, not a float rounding
+  // residue that the division by sd would blow up to +-1.
   Eigen::Map<Eigen::VectorXf> v(g, n);
-  const float mean = v.sum() / static_cast<float>(n);
+  const float mean = static_cast<float>(v.cast<double>().sum() / n);
   v.array() -= mean;
   const double sd = std::sqrt(static_cast<double>(v.squaredNorm()) / n);
   if (!(sd > 1e-6) || !std::isfinite(sd)) {

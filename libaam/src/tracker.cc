@@ -62,7 +62,9 @@ struct Tracker::Impl {
   std::vector<TrackedObject> out;
   int next_id = 1;
   long long frame = 0;
-  int search_part = 0;  // the part of Psi the next whole-frame search covers
+  // The part of Psi the next whole-frame search covers (Detect() takes it
+  // modulo the number of parts); wraps long before int overflow.
+  int search_part = 0;
 
   // Kalman state: (a, b, tx, ty, c...).
   void ToVector(const FitState& s, Eigen::VectorXd& v) const {
@@ -202,9 +204,10 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const s
       whole.max_objects = o.max_objects;
       whole.part = s.search_part;
       found = s.initialiser.Detect(s.pyramid, whole);
-      // Next frame: the next part (large frames, see max_configurations);
-      // found or not, a new track starts the next search from part 0.
-      s.search_part = found.empty() ? (s.search_part + 1) % std::max(1, s.initialiser.NumParts(s.pyramid.width(), s.pyramid.height(), whole)) : 0;
+      // The next search covers the next part (large frames, see
+      // max_configurations), also when this one only found objects already
+      // tracked; a new track (below) starts the next search from part 0.
+      s.search_part = (s.search_part + 1) % (1 << 30);
     }
     for (FitResult& f : found) {
       if (active + static_cast<int>(added.size()) >= o.max_objects) break;
@@ -227,6 +230,7 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const s
   for (const Impl::Track& t : added) emit(t, TrackState::kInitialised);
   for (size_t i = static_cast<size_t>(active); i < s.tracks.size(); ++i) emit(s.tracks[i], TrackState::kLost);
   s.tracks.resize(static_cast<size_t>(active));
+  if (!added.empty()) s.search_part = 0;
   for (Impl::Track& t : added) s.tracks.push_back(std::move(t));
   s.out.resize(n_out);
   return s.out;

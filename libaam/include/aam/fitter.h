@@ -63,6 +63,8 @@ struct FitOptions {
   double min_relative_decrease = 1e-4;
   ErrorNorm norm = ErrorNorm::kL2;
   double robust_scale = 2.5;         // in units of the residual sd
+  // (Under a robust norm the presence test uses E over the samples within
+  // 3.5 threshold sd's, at least half of them; see passed_quality.)
   double quality_factor = 1.0;       // multiplies the model's E threshold
   double param_limit_sigma = 3.0;    // clamp |c_i| <= limit * sigma_i
   // Optional last stage when the fit reaches level 0: pose and shape
@@ -73,7 +75,10 @@ struct FitOptions {
   // iteration. 0 = off.
   int refine_iterations = 0;
   int refine_texture_modes = -1;     // texture modes projected out; -1 = all
-  double refine_shape_prior = 0;     // weight of a Gaussian prior on the shape parameters
+  // Weight k of a Gaussian prior on the shape parameters b: the stage
+  // minimises E + k s^2 sum_i b_i^2 / lambda_i, s^2 the start's per-sample
+  // residual variance (k = 1: the MAP estimate for independent pixel noise).
+  double refine_shape_prior = 0;
   void Validate() const;
 };
 
@@ -87,7 +92,10 @@ struct FitResult {
                                      // (before the project-out stage, whose
                                      // error is not comparable)
   double error_threshold = 0;        // the quality threshold it was tested against
-  bool passed_quality = false;       // error <= threshold and inside the image
+  // error <= threshold (under a robust norm: E over the inlier samples) and
+  // >= 90 % of the samples inside the image; like `error`, this describes
+  // the state before the project-out stage.
+  bool passed_quality = false;
   Termination termination = Termination::kMaxIterations;
   std::vector<int> iterations_per_level;  // index = level
   int refine_iterations = 0;         // of the project-out stage (FitOptions)

@@ -24,9 +24,10 @@ struct InitOptions {
   std::optional<Box> region;
   // Bounded search for large frames: when Psi has more than
   // max_configurations entries (> 0), one Detect() call examines only part
-  // `part` of K = ceil(|Psi| / max_configurations) consecutive parts, so a
-  // caller covers Psi over K calls (the Tracker: one part per frame while
-  // nothing is tracked) and each call costs a bounded time. 0 = all of Psi.
+  // `part` modulo K of K = ceil(|Psi| / max_configurations) consecutive
+  // parts, so a caller covers Psi over K calls (the Tracker: one part per
+  // frame while nothing is tracked) and each call costs a bounded time.
+  // 0 = all of Psi. Ignored when `region` is set (a prior is searched whole).
   int max_configurations = 0;
   int part = 0;
   int max_objects = 1;            // > 1: cluster candidates by overlap
