@@ -297,6 +297,9 @@ int Run() {
   // The box search without the +-sigma starts of the first mode: a third of
   // the configurations.
   Row light{"ours Detect(region=box, param_modes=0)"};
+  // The box search followed by the project-out stage (README: settings from
+  // cross-validation on persons 01-24).
+  Row refined{"ours Detect(region=box) + project-out"};
   Row fm1{"FacemarkAAM fitConfig scale 1"}, fm2{"FacemarkAAM fitConfig scale 2"};
   Placement our_place, fm_place;
 
@@ -305,6 +308,10 @@ int Run() {
   const aam::Initialiser initialiser(model, io);
   aam::InitOptions io_light = io;
   io_light.param_modes = 0;
+  aam::FitOptions refine_options;
+  refine_options.refine_iterations = 20;
+  refine_options.refine_shape_prior = 100;
+  const aam::Initialiser refining(model, io, refine_options);
   const aam::Fitter fitter(model);
   aam::ImagePyramid pyramid;
   aam::FitWorkspace workspace;
@@ -330,6 +337,16 @@ int Run() {
     }
     detect.ms.push_back(1e3 * Seconds(t0));
     detect.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
+
+    t0 = Clock::now();
+    pyramid.Build(sample.image, model.num_levels(), model.channels());
+    found = refining.Detect(pyramid, io);
+    if (found.empty()) {
+      fitter.Fit(pyramid, start, workspace, &result);
+      ++refined.failures;
+    }
+    refined.ms.push_back(1e3 * Seconds(t0));
+    refined.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
 
     io_light.region = box;
     t0 = Clock::now();
@@ -371,7 +388,7 @@ int Run() {
       }
     }
   }
-  for (Row* r : {&detect, &light})
+  for (Row* r : {&detect, &light, &refined})
     if (r->failures) r->note = std::to_string(r->failures) + " fell back to Fit(StartFromBox)";
   for (Row* r : {&fm1, &fm2})
     if (r->failures) r->note = std::to_string(r->failures) + " threw (error = inf)";
@@ -384,13 +401,13 @@ int Run() {
               "error = mean point-to-point / inter-ocular distance; times include building the pyramid\n"
               "(ours) or the grey conversion and resize (FacemarkAAM); medians over the images\n\n",
               100 * kBoxJitter, test.samples.size());
-  PrintTable({our_start, fm_start, detect, light, fit, fm1, fm2});
+  PrintTable({our_start, fm_start, detect, light, refined, fit, fm1, fm2});
 
   std::printf("\nratios FacemarkAAM / ours (this run):\n");
   std::printf("%-32s %-38s %12s %12s %12s\n", "FacemarkAAM", "ours", "median time", "mean error",
               "median error");
   for (const Row* f : {&fm1, &fm2})
-    for (const Row* o : {&detect, &light, &fit})
+    for (const Row* o : {&detect, &light, &refined, &fit})
       std::printf("%-32s %-38s %11.1fx %11.2fx %11.2fx\n", f->name.c_str(), o->name.c_str(),
                   Median(f->ms) / Median(o->ms), Mean(f->errors) / Mean(o->errors),
                   Median(f->errors) / Median(o->errors));
