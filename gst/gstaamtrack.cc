@@ -78,7 +78,7 @@ constexpr gboolean kDefaultRobust = FALSE;
 constexpr gboolean kDefaultDraw = FALSE;
 constexpr gboolean kDefaultPostMessages = TRUE;
 // Whole-frame searches examine at most this many configurations per frame
-// (about 40 ms on one core), the rest in the following frames: a 1080p
+// (25-45 ms on one core, by model), the rest in the following frames: a 1080p
 // frame without the object costs a bounded time, not seconds.
 constexpr int kDefaultMaxSearchConfigurations = 2000;
 
@@ -953,7 +953,7 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
           "parameters) a whole-frame search examines in one frame; a larger "
           "search is split into parts searched in consecutive frames while "
           "nothing is tracked, so each frame costs a bounded time (2000 is "
-          "about 40 ms on one core; a 640x480 face search fits in one "
+          "25-45 ms on one core, by model; a 640x480 face search fits in one "
           "part). 0 = the whole search in every frame. Applies from the "
           "next frame.",
           0, G_MAXINT, kDefaultMaxSearchConfigurations, rw));
