@@ -282,6 +282,7 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
     std::cout << "norm " << static_cast<int>(norm) << ": " << g_allocations.load() << " heap allocations in Fit ("
               << r.total_iterations() << " iterations)\n";
     EXPECT_GT(r.total_iterations(), 0);
+    if (pass == 3) EXPECT_GT(r.refine_iterations, 0) << "the project-out stage did not run";
   }
   // The counter does count: a fresh workspace must allocate.
   g_allocations = 0;
