@@ -12,8 +12,8 @@ if [ ! -f "$dir/build.ninja" ]; then
   meson setup "$dir" --buildtype=plain -Doptimization=1 -Db_sanitize=address,undefined -Db_lundef=false \
     -Dgstreamer=disabled -Dbenchmarks=disabled >/dev/null
 fi
-# Only the core tests (not the tools) are run under the sanitizers.
-targets=()
+# The core tests run under the sanitizers, with the tools tools_test runs.
+targets=(tools/aam-synth tools/aam-build tools/aam-fit)
 for f in tests/*_test.cc; do
   name=$(basename "$f" .cc)
   case "$name" in imm_test|talking_face_test) continue ;; esac

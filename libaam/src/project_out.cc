@@ -33,7 +33,9 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level) {
   proj_.resize(lm_->texture_modes.cols());
   jacobian_.resize(m, np);
   hessian_.resize(np, np);
-  ldlt_ = Eigen::LDLT<Eigen::MatrixXd>(np);
+  // Sized by a first factorisation (not by assigning LDLT(np): that copies
+  // its not-yet-computed status field, which UBSan rightly flags).
+  ldlt_.compute(Eigen::MatrixXd::Identity(np, np));
 }
 
 double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b,
