@@ -327,37 +327,23 @@ int Run() {
     our_start.errors.push_back(NormalisedError(start_shape, truth));
     our_place.Add(start_shape, box);
 
-    io.region = box;
-    t0 = Clock::now();
-    pyramid.Build(sample.image, model.num_levels(), model.channels());
-    std::vector<aam::FitResult> found = initialiser.Detect(pyramid, io);
-    if (found.empty()) {
-      fitter.Fit(pyramid, start, workspace, &result);
-      ++detect.failures;
-    }
-    detect.ms.push_back(1e3 * Seconds(t0));
-    detect.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
-
-    t0 = Clock::now();
-    pyramid.Build(sample.image, model.num_levels(), model.channels());
-    found = refining.Detect(pyramid, io);
-    if (found.empty()) {
-      fitter.Fit(pyramid, start, workspace, &result);
-      ++refined.failures;
-    }
-    refined.ms.push_back(1e3 * Seconds(t0));
-    refined.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
-
-    io_light.region = box;
-    t0 = Clock::now();
-    pyramid.Build(sample.image, model.num_levels(), model.channels());
-    found = initialiser.Detect(pyramid, io_light);
-    if (found.empty()) {
-      fitter.Fit(pyramid, start, workspace, &result);
-      ++light.failures;
-    }
-    light.ms.push_back(1e3 * Seconds(t0));
-    light.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
+    // A box-narrowed Algorithm 1 into `row`, timed with its pyramid; when
+    // nothing passes, the plain fit from the box is what it returns.
+    auto search = [&](const aam::Initialiser& searcher, aam::InitOptions options, Row& row) {
+      options.region = box;
+      t0 = Clock::now();
+      pyramid.Build(sample.image, model.num_levels(), model.channels());
+      const std::vector<aam::FitResult> found = searcher.Detect(pyramid, options);
+      if (found.empty()) {
+        fitter.Fit(pyramid, start, workspace, &result);
+        ++row.failures;
+      }
+      row.ms.push_back(1e3 * Seconds(t0));
+      row.errors.push_back(NormalisedError(found.empty() ? result.shape_in_image : found[0].shape_in_image, truth));
+    };
+    search(initialiser, io, detect);
+    search(refining, io, refined);
+    search(initialiser, io_light, light);
 
     t0 = Clock::now();
     pyramid.Build(sample.image, model.num_levels(), model.channels());
