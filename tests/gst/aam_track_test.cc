@@ -67,16 +67,6 @@ std::vector<Json> ReadFits(const std::string& path, int num_points) {
   return lines;
 }
 
-Shape PointsOf(const Json& object) {
-  const std::vector<Json>& pts = object.at("points").arr();
-  Shape s(2, static_cast<Eigen::Index>(pts.size()));
-  for (size_t k = 0; k < pts.size(); k++) {
-    s(0, static_cast<Eigen::Index>(k)) = pts[k].arr()[0].num();
-    s(1, static_cast<Eigen::Index>(k)) = pts[k].arr()[1].num();
-  }
-  return s;
-}
-
 std::string Quote(const std::string& s) {
   std::string out = "'";
   for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);

@@ -180,16 +180,20 @@ TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
   gst_object_unref(e);
 }
 
-// Runs frame 0 at `width` through a fresh element in `format` (optionally
-// with padded rows) and returns the first object's points (empty if none).
-Shape FitFirstFrame(GstVideoFormat format, int width, int stride_pad) {
+// Runs frame 0 at `width` through a fresh element with `model` in `format`
+// (optionally with padded rows, or neutral chroma/alpha: see MakeFrame) and
+// returns the first object's points (empty if none).
+Shape FitFirstFrame(GstVideoFormat format, int width, int stride_pad,
+                    const std::string& model = CassetteModelPath(),
+                    bool neutral = false) {
   const cv::Mat image = SequenceFrame(0).image.colRange(0, width);
   GstBus* bus = nullptr;
-  GstHarness* h = TrackHarness(CassetteModelPath(),
-                               CapsFor(format, width, image.rows), &bus);
+  GstHarness* h =
+      TrackHarness(model, CapsFor(format, width, image.rows), &bus);
   Shape points(2, 0);
   if (h == nullptr) return points;
-  GstBuffer* in = Timestamped(MakeFrame(image, format, stride_pad), 0);
+  GstBuffer* in =
+      Timestamped(MakeFrame(image, format, stride_pad, neutral), 0);
   EXPECT_EQ(gst_harness_push(h, in), GST_FLOW_OK)
       << gst_video_format_to_string(format) << ": "
       << PopError(bus).value_or("");
@@ -426,16 +430,7 @@ TEST_F(AamTrack, InitNoneStartsFromTheFrameCentre) {
 // (YUV only up to its limited range, a gain the normalised texture ignores).
 TEST_F(AamTrack, ColourModelReadsEveryFormatFamily) {
   constexpr double kColourPx = 0.5;
-  TrainingSet training;
-  const std::vector<synth::SyntheticImage> views =
-      synth::RenderCassetteTrainingSet({});
-  for (size_t i = 0; i < views.size(); i++) {
-    cv::Mat bgr;
-    cv::cvtColor(views[i].image, bgr, cv::COLOR_GRAY2BGR);
-    training.samples.push_back(
-        {"view" + std::to_string(i), bgr, views[i].points});
-  }
-  training.topology = synth::CassetteTopology();
+  const TrainingSet training = ColourCassetteTrainingSet();
   BuildOptions options;
   options.colour = true;
   const Model model = BuildModel(training, options);
@@ -444,26 +439,7 @@ TEST_F(AamTrack, ColourModelReadsEveryFormatFamily) {
   model.Save(path);
 
   auto fit = [&](GstVideoFormat format) {
-    GstBus* bus = nullptr;
-    GstHarness* h = TrackHarness(
-        path, CapsFor(format, synth::kQcifWidth, synth::kQcifHeight), &bus);
-    Shape points(2, 0);
-    EXPECT_EQ(
-        gst_harness_push(
-            h,
-            Timestamped(MakeFrame(SequenceFrame(0).image, format, 0, true), 0)),
-        GST_FLOW_OK)
-        << PopError(bus).value_or("");
-    if (GstBuffer* out = gst_harness_try_pull(h)) {
-      const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(out);
-      if (meta != nullptr && meta->n_objects > 0)
-        points = PointsOf(meta->objects[0]);
-      gst_buffer_unref(out);
-    }
-    gst_harness_teardown(h);
-    gst_bus_set_flushing(bus, TRUE);
-    gst_object_unref(bus);
-    return points;
+    return FitFirstFrame(format, synth::kQcifWidth, 0, path, true);
   };
   const Shape reference = fit(GST_VIDEO_FORMAT_BGR);
   ASSERT_EQ(reference.cols(), NumPoints());

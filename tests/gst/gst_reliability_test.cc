@@ -222,16 +222,7 @@ const std::string& ColourModelPath() {
   static std::once_flag once;
   static std::string path;
   std::call_once(once, [] {
-    TrainingSet training;
-    const std::vector<synth::SyntheticImage> views =
-        synth::RenderCassetteTrainingSet({});
-    for (size_t i = 0; i < views.size(); i++) {
-      cv::Mat bgr;
-      cv::cvtColor(views[i].image, bgr, cv::COLOR_GRAY2BGR);
-      training.samples.push_back(
-          {"view" + std::to_string(i), bgr, views[i].points});
-    }
-    training.topology = synth::CassetteTopology();
+    const TrainingSet training = ColourCassetteTrainingSet();
     BuildOptions options;
     options.colour = true;
     options.levels = 3;
@@ -853,16 +844,6 @@ std::vector<Json> ReadLines(const std::string& path) {
     }
   }
   return lines;
-}
-
-Shape PointsOf(const Json& object) {
-  const std::vector<Json>& pts = object.at("points").arr();
-  Shape s(2, static_cast<Eigen::Index>(pts.size()));
-  for (size_t k = 0; k < pts.size(); k++) {
-    s(0, static_cast<Eigen::Index>(k)) = pts[k].arr()[0].num();
-    s(1, static_cast<Eigen::Index>(k)) = pts[k].arr()[1].num();
-  }
-  return s;
 }
 
 // Lines numbered 0, 1, ... with increasing timestamps, each object with the

@@ -11,6 +11,8 @@
 #include <map>
 #include <mutex>
 
+#include <opencv2/imgproc.hpp>
+
 #include "test_util.h"
 
 namespace aam::gsttest {
@@ -44,6 +46,18 @@ const std::vector<GstVideoFormat>& AllFormats() {
       GST_VIDEO_FORMAT_ARGB,  GST_VIDEO_FORMAT_ABGR,
   };
   return formats;
+}
+
+TrainingSet ColourCassetteTrainingSet() {
+  TrainingSet training;
+  const std::vector<synth::SyntheticImage> views = synth::RenderCassetteTrainingSet({});
+  for (size_t i = 0; i < views.size(); i++) {
+    cv::Mat bgr;
+    cv::cvtColor(views[i].image, bgr, cv::COLOR_GRAY2BGR);
+    training.samples.push_back({"view" + std::to_string(i), bgr, views[i].points});
+  }
+  training.topology = synth::CassetteTopology();
+  return training;
 }
 
 const std::string& CassetteModelPath() {

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "aam/model_builder.h"
 #include "aam/shape.h"
 #include "synthetic.h"
 
@@ -22,6 +23,10 @@ const std::vector<GstVideoFormat>& AllFormats();
 
 // aam::test::CassetteModel() saved once per process; its path.
 const std::string& CassetteModelPath();
+
+// The cassette training views as BGR images (grey content), for colour
+// models.
+TrainingSet ColourCassetteTrainingSet();
 
 // Frame `index` of the default synthetic test sequence (cached).
 const synth::SyntheticImage& SequenceFrame(int index);

@@ -10,6 +10,8 @@
 #include <variant>
 #include <vector>
 
+#include "aam/shape.h"
+
 namespace aam::gsttest {
 
 struct Json {
@@ -136,5 +138,16 @@ class JsonParser {
   const std::string& s_;
   size_t i_ = 0;
 };
+
+// An aam-track object's "points" ([[x, y], ...]) as a 2 x n shape.
+inline Shape PointsOf(const Json& object) {
+  const std::vector<Json>& pts = object.at("points").arr();
+  Shape s(2, static_cast<Eigen::Index>(pts.size()));
+  for (size_t k = 0; k < pts.size(); k++) {
+    s(0, static_cast<Eigen::Index>(k)) = pts[k].arr()[0].num();
+    s(1, static_cast<Eigen::Index>(k)) = pts[k].arr()[1].num();
+  }
+  return s;
+}
 
 }  // namespace aam::gsttest
