@@ -329,11 +329,12 @@ int Run() {
 
     // A box-narrowed Algorithm 1 into `row`, timed with its pyramid; when
     // nothing passes, the plain fit from the box is what it returns.
-    auto search = [&](const aam::Initialiser& searcher, aam::InitOptions options, Row& row) {
-      options.region = box;
+    auto search = [&](const aam::Initialiser& searcher, const aam::InitOptions& options, Row& row) {
+      aam::SearchArea area;
+      area.region = box;
       t0 = Clock::now();
       pyramid.Build(sample.image, model.num_levels(), model.channels());
-      const std::vector<aam::FitResult> found = searcher.Detect(pyramid, options);
+      const std::vector<aam::FitResult> found = searcher.Detect(pyramid, options, area);
       if (found.empty()) {
         fitter.Fit(pyramid, start, workspace, &result);
         ++row.failures;

@@ -130,10 +130,7 @@ void BM_TrackFace640x480(benchmark::State& state) {
   // Start from the annotation and keep tracking the same frame: the cost of
   // a steady-state frame (3 iterations per level, 3 levels).
   aam::FitState start = aam::StartFromShape(*model, test.samples[0].points);
-  aam::InitOptions io;
-  io.region = aam::BoundingBox(test.samples[0].points);
   aam::TrackerOptions to;
-  to.init = io;
   tracker.set_options(to);
   std::vector<aam::Box> prior = {aam::BoundingBox(test.samples[0].points)};
   tracker.Process(test.samples[0].image, prior);

@@ -1,5 +1,4 @@
-fs = import('fs')
-libaam_sources = [
+libaam_sources = files(
   'src/shape.cc',
   'src/annotation_io.cc',
   'src/training_set.cc',
@@ -19,27 +18,29 @@ libaam_sources = [
   'src/initialiser.cc',
   'src/kalman.cc',
   'src/tracker.cc',
-  'src/synthetic.cc',
-]
-# During bring-up some units may not exist yet.
-libaam_existing = []
-foreach s : libaam_sources
-  if fs.exists(s)
-    libaam_existing += s
-  endif
-endforeach
+)
 
 libaam_inc = include_directories('include')
 libaam_private_inc = include_directories('src')
-libaam = static_library('aam', libaam_existing,
+libaam = static_library('aam', libaam_sources,
   include_directories : [libaam_inc, libaam_private_inc],
   dependencies : [eigen_dep, opencv_dep, thread_dep],
   cpp_args : ['-DEIGEN_MPL2_ONLY'],
   pic : true)
+# What applications, the tools and the plugin use: the public API only.
 libaam_dep = declare_dependency(link_with : libaam,
   include_directories : libaam_inc,
   dependencies : [eigen_dep, opencv_dep, thread_dep])
-# For tests, tools and benchmarks that reach aam::internal.
+# For the unit tests and benchmarks that reach aam::internal.
 libaam_internal_dep = declare_dependency(link_with : libaam,
   include_directories : [libaam_inc, libaam_private_inc],
   dependencies : [eigen_dep, opencv_dep, thread_dep])
+
+# The synthetic cassette data of the paper's experiment: for aam-synth, the
+# tests and the benchmarks, never linked into applications.
+libaam_synth = static_library('aam_synth', files('synth/synthetic.cc'),
+  dependencies : [libaam_dep],
+  pic : true)
+libaam_synth_dep = declare_dependency(link_with : libaam_synth,
+  include_directories : include_directories('synth'),
+  dependencies : [libaam_dep])

@@ -139,7 +139,7 @@ TEST(Fitter, ResultFieldsAreConsistent) {
   EXPECT_NE(r.termination, Termination::kOutsideImage);
   EXPECT_STRNE(TerminationName(r.termination), "?");
   // The reported error is E/m of the final state, re-evaluated here.
-  internal::LevelEvaluator ev(model.data(), 0);
+  internal::LevelEvaluator ev(internal::DataOf(model), 0);
   const double e = ev.Evaluate(pyramid.level(0), r.state.image_from_model, r.state.params);
   EXPECT_NEAR(r.error, e, 1e-6 * e);
   EXPECT_EQ(r.error_threshold, model.Summary().levels[0].fit_error_threshold * o.quality_factor);
@@ -282,7 +282,7 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
     std::cout << "norm " << static_cast<int>(norm) << ": " << g_allocations.load() << " heap allocations in Fit ("
               << r.total_iterations() << " iterations)\n";
     EXPECT_GT(r.total_iterations(), 0);
-    if (pass == 3) EXPECT_GT(r.refine_iterations, 0) << "the project-out stage did not run";
+    if (pass == 3) EXPECT_GT(r.project_out.iterations, 0) << "the project-out stage did not run";
   }
   // The counter does count: a fresh workspace must allocate.
   g_allocations = 0;
@@ -321,16 +321,80 @@ TEST(Fitter, ProjectOutStageConvergesFromASmallOffset) {
   Fitter(model, o).Fit(pyramid, start, ws, &refined);
   const double before = MeanError(plain.shape_in_image, img.points);
   const double after = MeanError(refined.shape_in_image, img.points);
-  std::cout << "project-out stage: " << before << " px -> " << after << " px in " << refined.refine_iterations
+  std::cout << "project-out stage: " << before << " px -> " << after << " px in " << refined.project_out.iterations
             << " iterations\n";
-  EXPECT_EQ(plain.refine_iterations, 0);
-  EXPECT_GT(refined.refine_iterations, 0);
-  EXPECT_LE(refined.refine_iterations, o.refine_iterations);
+  EXPECT_EQ(plain.project_out.iterations, 0);
+  EXPECT_GT(refined.project_out.iterations, 0);
+  EXPECT_LE(refined.project_out.iterations, o.refine_iterations);
   EXPECT_GT(before, 1.0);
   EXPECT_LT(after, kRefinedTolPx);
   // The state is the combined-model state nearest the refined shape.
   const Shape instance = refined.state.image_from_model * model.ShapeInstance(0, refined.state.params);
   EXPECT_LT(MeanError(instance, refined.shape_in_image), kRefinedTolPx);
+}
+
+// The project-out stage's own outcome is reported apart from the search's:
+// `ran` and its error only when it ran, the search's error unchanged by it.
+TEST(Fitter, ProjectOutResultIsNestedAndTheSearchErrorIsItsOwn) {
+  const Model& model = test::CassetteModel();
+  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
+  ImagePyramid pyramid;
+  pyramid.Build(img.image, model.num_levels(), model.channels());
+  const FitState truth = StartFromShape(model, img.points);
+  const FitState start{AboutCentre(img.points.rowwise().mean(), 1.03, 0.02, 2, -1.5) * truth.image_from_model,
+                       truth.params};
+  FitOptions o;
+  FitWorkspace ws;
+  FitResult plain, refined;
+  Fitter(model, o).Fit(pyramid, start, ws, &plain);
+  EXPECT_FALSE(plain.project_out.ran);
+  EXPECT_EQ(plain.project_out.iterations, 0);
+  o.refine_iterations = 10;
+  Fitter(model, o).Fit(pyramid, start, ws, &refined);
+  EXPECT_TRUE(refined.project_out.ran);
+  EXPECT_GT(refined.project_out.error, 0.0);
+  // The search before the stage is the same search: same E, same verdict.
+  EXPECT_EQ(refined.error, plain.error);
+  EXPECT_EQ(refined.passed_quality, plain.passed_quality);
+  // A workspace reused after a refined fit reports a plain one as plain.
+  o.refine_iterations = 0;
+  FitResult again;
+  Fitter(model, o).Fit(pyramid, start, ws, &again);
+  EXPECT_FALSE(again.project_out.ran);
+  EXPECT_EQ(again.shape_in_image, plain.shape_in_image);
+}
+
+// A workspace is keyed by the model's identity, not its address: a new
+// model frozen where a freed one lived (malloc hands the same block back)
+// gets its own buffers and predictors, so the fit equals a fresh one.
+TEST(FitWorkspace, ANewModelAtAFreedAddressIsNotMistakenForTheOld) {
+  const Model& cassette = test::CassetteModel();
+  internal::ModelData changed = internal::DataOf(cassette);
+  for (internal::LevelModel& l : changed.levels) l.predictor *= 0.5f;  // other steps, other fits
+  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
+  ImagePyramid pyramid;
+  pyramid.Build(img.image, cassette.num_levels(), cassette.channels());
+  const FitState truth = StartFromShape(cassette, img.points);
+  const FitState start{AboutCentre(img.points.rowwise().mean(), 1.05, 0.05, 3, -2) * truth.image_from_model,
+                       truth.params};
+  FitWorkspace ws;
+  FitResult first_fit;
+  const void* first_address = nullptr;
+  {
+    const Model first = internal::Freeze(internal::DataOf(cassette));
+    first_address = &internal::DataOf(first);
+    Fitter(first).Fit(pyramid, start, ws, &first_fit);
+  }
+  const Model second = internal::Freeze(std::move(changed));
+  const bool same_address = &internal::DataOf(second) == first_address;
+  FitResult reused, fresh;
+  Fitter(second).Fit(pyramid, start, ws, &reused);
+  FitWorkspace new_ws;
+  Fitter(second).Fit(pyramid, start, new_ws, &fresh);
+  std::cout << "second model " << (same_address ? "at the freed model's address" : "at a new address") << "\n";
+  EXPECT_EQ(reused.shape_in_image, fresh.shape_in_image);
+  EXPECT_EQ(reused.error, fresh.error);
+  EXPECT_NE(fresh.shape_in_image, first_fit.shape_in_image) << "the two models must fit differently";
 }
 
 TEST(FitOptions, InvalidOptionsAreRejected) {

@@ -83,7 +83,7 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
     const FitState start = StartFromBox(model, box);
     start_e.push_back(NormalisedError(start.image_from_model * model.ShapeInstance(0, start.params), s.points));
     pyramid.Build(s.image, model.num_levels(), model.channels());
-    InitOptions narrowed = io;
+    SearchArea narrowed;
     narrowed.region = box;
     const std::vector<FitResult> from_box = initialiser.Detect(pyramid, narrowed);
     box_e.push_back(from_box.empty() ? 1e9 : NormalisedError(from_box[0].shape_in_image, s.points));

@@ -101,14 +101,14 @@ TEST(Initialiser, APriorRegionFindsTheObjectWithFewerConfigurations) {
     // A box around the truth, a little larger and off-centre, like a
     // detector's.
     const Box t = BoundingBox(img.points);
-    InitOptions o = TwoThreads();
-    o.region = Box{t.x - 0.15 * t.width, t.y - 0.05 * t.height, 1.2 * t.width, 1.2 * t.height};
-    const std::vector<FitResult> r = init.Detect(pyramid, o);
+    SearchArea area;
+    area.region = Box{t.x - 0.15 * t.width, t.y - 0.05 * t.height, 1.2 * t.width, 1.2 * t.height};
+    const std::vector<FitResult> r = init.Detect(pyramid, area);
     ASSERT_EQ(r.size(), 1u) << "frame " << f;
     const double e = MeanError(r[0].shape_in_image, img.points);
     EXPECT_LE(e, kFoundTolPx) << "frame " << f;
     const int whole = init.NumConfigurations(pyramid.width(), pyramid.height(), TwoThreads());
-    searched_region = init.NumConfigurations(pyramid.width(), pyramid.height(), o);
+    searched_region = init.NumConfigurations(pyramid.width(), pyramid.height(), TwoThreads(), area);
     std::cout << "frame " << f << " with a prior region: error " << e << " px, " << searched_region
               << " configurations (whole image " << whole << ")\n";
     EXPECT_LT(searched_region, whole);
@@ -200,8 +200,9 @@ TEST(Initialiser, SplitsALargeSearchIntoBoundedParts) {
   EXPECT_EQ(init.NumParts(img.image.cols, img.image.rows, TwoThreads()), 1);
   int found_in = 0;
   double best = 1e9;
-  for (o.part = 0; o.part < parts; ++o.part) {
-    const std::vector<FitResult> r = init.Detect(pyramid, o);
+  SearchArea area;
+  for (area.part = 0; area.part < parts; ++area.part) {
+    const std::vector<FitResult> r = init.Detect(pyramid, o, area);
     if (r.empty()) continue;
     ++found_in;
     best = std::min(best, MeanError(r[0].shape_in_image, img.points));
@@ -237,9 +238,6 @@ TEST(InitOptions, InvalidOptionsAreRejected) {
       {"max_overlap", [](InitOptions& o) { o.max_overlap = 1.5; }},
       {"threads", [](InitOptions& o) { o.threads = -1; }},
       {"max_configurations", [](InitOptions& o) { o.max_configurations = -1; }},
-      {"part", [](InitOptions& o) { o.part = -1; }},
-      {"region", [](InitOptions& o) { o.region = Box{0, 0, 0, 10}; }},
-      {"region", [](InitOptions& o) { o.region = Box{std::nan(""), 0, 10, 10}; }},
   };
   const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 0);
   ImagePyramid pyramid;
@@ -258,6 +256,26 @@ TEST(InitOptions, InvalidOptionsAreRejected) {
     EXPECT_THROW(init.Detect(pyramid, o), Error) << c.what;
   }
   EXPECT_NO_THROW(InitOptions{}.Validate());
+  // The per-call search area.
+  struct AreaCase {
+    const char* what;
+    void (*set)(SearchArea&);
+  };
+  const AreaCase area_cases[] = {
+      {"part", [](SearchArea& a) { a.part = -1; }},
+      {"max_objects", [](SearchArea& a) { a.max_objects = -1; }},
+      {"max_objects", [](SearchArea& a) { a.max_objects = 65; }},
+      {"region", [](SearchArea& a) { a.region = Box{0, 0, 0, 10}; }},
+      {"region", [](SearchArea& a) { a.region = Box{std::nan(""), 0, 10, 10}; }},
+      {"region", [](SearchArea& a) { a.region = Box{0, 0, 10, INFINITY}; }},
+  };
+  for (const AreaCase& c : area_cases) {
+    SearchArea a;
+    c.set(a);
+    EXPECT_NE(test::ErrorOf([&] { a.Validate(); }).find(c.what), std::string::npos) << c.what;
+    EXPECT_NE(test::ErrorOf([&] { init.Detect(pyramid, a); }).find(c.what), std::string::npos) << c.what;
+  }
+  EXPECT_NO_THROW(SearchArea{}.Validate());
   // A pyramid with fewer levels than the model cannot be searched.
   ImagePyramid shallow;
   shallow.Build(img.image, 1, 1);

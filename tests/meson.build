@@ -2,7 +2,6 @@ gtest_dep = dependency('gtest', main : false, required : get_option('tests'))
 if not gtest_dep.found()
   subdir_done()
 endif
-fs = import('fs')
 data_dir = meson.project_source_root() / '..' / 'shared' / 'data'
 test_env = environment()
 test_env.set('AAM_DATA_DIR', data_dir)
@@ -10,9 +9,9 @@ test_env.set('AAM_BUILD_DIR', meson.project_build_root())
 test_env.set('AAM_SOURCE_DIR', meson.project_source_root())
 
 test_util = static_library('test_util', ['test_main.cc', 'test_util.cc', 'test_model_cache.cc'],
-  dependencies : [libaam_internal_dep, gtest_dep])
+  dependencies : [libaam_internal_dep, libaam_synth_dep, gtest_dep])
 test_util_dep = declare_dependency(link_with : test_util,
-  dependencies : [libaam_internal_dep, gtest_dep])
+  dependencies : [libaam_internal_dep, libaam_synth_dep, gtest_dep])
 
 # name : [timeout seconds, suite]
 unit_tests = {
@@ -35,23 +34,21 @@ unit_tests = {
   'tools_test' : [300, 'core'],
 }
 foreach name, spec : unit_tests
-  if fs.exists(name + '.cc')
-    srcs = [name + '.cc']
-    if name in ['fitter_test', 'tracker_test']
-      srcs += 'alloc_counter.cc'
-    endif
-    exe = executable(name, srcs, dependencies : test_util_dep)
-    env = test_env
-    depends = []
-    if name == 'tools_test'
-      env.set('AAM_TOOLS_DIR', meson.project_build_root() / 'tools')
-      foreach tool_name, tool_exe : tool_exes
-        depends += tool_exe
-      endforeach
-    endif
-    test(name, exe, env : env, timeout : spec[0], suite : spec[1],
-         is_parallel : true, depends : depends)
+  srcs = [name + '.cc']
+  if name in ['fitter_test', 'tracker_test']
+    srcs += 'alloc_counter.cc'
   endif
+  exe = executable(name, srcs, dependencies : test_util_dep)
+  env = test_env
+  depends = []
+  if name == 'tools_test'
+    env.set('AAM_TOOLS_DIR', meson.project_build_root() / 'tools')
+    foreach tool_name, tool_exe : tool_exes
+      depends += tool_exe
+    endforeach
+  endif
+  test(name, exe, env : env, timeout : spec[0], suite : spec[1],
+       is_parallel : true, depends : depends)
 endforeach
 
 if gst_found

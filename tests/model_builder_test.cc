@@ -138,7 +138,7 @@ struct Reconstruction {
 // how well the instance reproduces its landmarks and its texture.
 Reconstruction Reconstruct(const Model& model, const TrainingSet& ts) {
   Reconstruction r;
-  internal::LevelEvaluator ev(model.data(), 0);
+  internal::LevelEvaluator ev(internal::DataOf(model), 0);
   for (const TrainingSample& s : ts.samples) {
     const FitState st = StartFromShape(model, s.points);
     const Shape rebuilt = st.image_from_model * model.ShapeInstance(0, st.params);
@@ -314,10 +314,10 @@ Eigen::VectorXf PredictedUpdate(const Model& model, const TrainingSample& s, con
   const FitState truth = StartFromShape(model, s.points);
   ImagePyramid pyramid;
   pyramid.Build(s.image, model.num_levels(), model.channels());
-  internal::LevelEvaluator ev(model.data(), 0);
+  internal::LevelEvaluator ev(internal::DataOf(model), 0);
   const Similarity pose = truth.image_from_model * internal::PoseIncrement(inc, 1.0);
   ev.Evaluate(pyramid.level(0), pose, Eigen::VectorXd(truth.params + dc));
-  return model.data().levels[0].predictor * ev.residual();
+  return internal::DataOf(model).levels[0].predictor * ev.residual();
 }
 
 TEST(BuildModel, BothPredictorsBuildAndPredictKnownDisplacements) {
@@ -330,7 +330,7 @@ TEST(BuildModel, BothPredictorsBuildAndPredictKnownDisplacements) {
     EXPECT_EQ(model.Summary().predictor, predictor);
     const int p = model.num_params(0);
     for (int l = 0; l < model.num_levels(); ++l) {
-      const internal::LevelModel& lm = model.data().levels[static_cast<size_t>(l)];
+      const internal::LevelModel& lm = internal::DataOf(model).levels[static_cast<size_t>(l)];
       EXPECT_EQ(lm.predictor.rows(), 4 + model.num_params(l));
       EXPECT_EQ(lm.predictor.cols(), lm.texture_mean.size());
       EXPECT_TRUE(lm.predictor.allFinite());
@@ -380,8 +380,8 @@ TEST(BuildModel, IsDeterministic) {
     for (int rep = 0; rep < 3; ++rep) {
       const Model b = BuildModel(ts, o);
       for (int l = 0; l < a.num_levels(); ++l) {
-        const internal::LevelModel& la = a.data().levels[static_cast<size_t>(l)];
-        const internal::LevelModel& lb = b.data().levels[static_cast<size_t>(l)];
+        const internal::LevelModel& la = internal::DataOf(a).levels[static_cast<size_t>(l)];
+        const internal::LevelModel& lb = internal::DataOf(b).levels[static_cast<size_t>(l)];
         ASSERT_EQ(la.predictor.rows(), lb.predictor.rows());
         ASSERT_EQ(la.predictor.cols(), lb.predictor.cols());
         EXPECT_EQ((la.predictor - lb.predictor).cwiseAbs().maxCoeff(), 0.0f) << "level " << l;
@@ -393,7 +393,7 @@ TEST(BuildModel, IsDeterministic) {
     // A single-threaded build gives the same predictor.
     o.threads = 1;
     const Model c = BuildModel(ts, o);
-    EXPECT_EQ((a.data().levels[0].predictor - c.data().levels[0].predictor).cwiseAbs().maxCoeff(), 0.0f);
+    EXPECT_EQ((internal::DataOf(a).levels[0].predictor - internal::DataOf(c).levels[0].predictor).cwiseAbs().maxCoeff(), 0.0f);
   }
 }
 

@@ -341,7 +341,7 @@ class ModelIoTest : public ::testing::Test {
   void SetUp() override {
     path_ = (fs::path(test::TempDir()) / "model.aam").string();
     data_ = MakeModelData(5, 1, Predictor::kRegression);
-    Model(data_).Save(path_);
+    internal::Freeze(*data_).Save(path_);
     bytes_ = ReadBytes(path_);
     layout_ = WalkLayout(bytes_);
     ASSERT_EQ(layout_.end, bytes_.size() - kChecksumBytes) << "the layout documented in model_io.cc";
@@ -374,9 +374,9 @@ TEST(ModelIo, SaveLoadRoundTripIsBitwiseExact) {
     for (Predictor predictor : {Predictor::kRegression, Predictor::kJacobian}) {
       std::shared_ptr<ModelData> d = MakeModelData(++seed, channels, predictor);
       const std::string path = (fs::path(dir) / ("m" + std::to_string(seed) + ".aam")).string();
-      Model(d).Save(path);
+      internal::Freeze(*d).Save(path);
       Model loaded = Model::Load(path);
-      ExpectSameModel(*d, loaded.data());
+      ExpectSameModel(*d, internal::DataOf(loaded));
       EXPECT_EQ(loaded.num_points(), 5);
       EXPECT_EQ(loaded.num_levels(), 2);
       EXPECT_EQ(loaded.channels(), channels);
@@ -393,9 +393,9 @@ TEST(ModelIo, SaveReplacesAtomicallyAndLeavesNoTemporaryFile) {
   const std::string path = (fs::path(dir) / "model.aam").string();
   std::shared_ptr<ModelData> first = MakeModelData(1, 1, Predictor::kRegression);
   std::shared_ptr<ModelData> second = MakeModelData(2, 3, Predictor::kJacobian);
-  Model(first).Save(path);
-  Model(second).Save(path);
-  ExpectSameModel(*second, Model::Load(path).data());
+  internal::Freeze(*first).Save(path);
+  internal::Freeze(*second).Save(path);
+  ExpectSameModel(*second, internal::DataOf(Model::Load(path)));
   int files = 0;
   for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
     EXPECT_EQ(e.path().filename(), "model.aam");
@@ -407,12 +407,12 @@ TEST(ModelIo, SaveReplacesAtomicallyAndLeavesNoTemporaryFile) {
 
 TEST(ModelIo, SaveFailuresThrowNamingTheFile) {
   const std::string path = (fs::path(test::TempDir()) / "no_such_dir" / "model.aam").string();
-  EXPECT_THAT(ErrorOf([&] { Model(MakeModelData(1, 1, Predictor::kRegression)).Save(path); }),
+  EXPECT_THAT(ErrorOf([&] { internal::Freeze(*MakeModelData(1, 1, Predictor::kRegression)).Save(path); }),
               HasSubstr(path));
   std::shared_ptr<ModelData> bad = MakeModelData(1, 1, Predictor::kRegression);
   bad->levels[1].predictor.resize(3, 3);
   const std::string ok_dir = (fs::path(test::TempDir()) / "bad.aam").string();
-  std::string message = ErrorOf([&] { Model(bad).Save(ok_dir); });
+  std::string message = ErrorOf([&] { internal::Freeze(*bad).Save(ok_dir); });
   EXPECT_THAT(message, HasSubstr("bad.aam"));
   EXPECT_THAT(message, HasSubstr("level 1 predictor is 3x3, expected 9x12"));
   EXPECT_FALSE(fs::exists(ok_dir));
@@ -601,7 +601,7 @@ TEST(ModelIo, FuzzSeedLoads) {
   const char* source = std::getenv("AAM_SOURCE_DIR");
   if (!source || !*source) GTEST_SKIP() << "AAM_SOURCE_DIR is not set (run through meson test)";
   const fs::path seed = fs::path(source) / "tests" / "fuzz" / "corpus" / "model" / "tiny.aam";
-  ExpectSameModel(*MakeModelData(1, 1, Predictor::kRegression), Model::Load(seed.string()).data());
+  ExpectSameModel(*MakeModelData(1, 1, Predictor::kRegression), internal::DataOf(Model::Load(seed.string())));
 }
 
 // Writes the seed corpus of fuzz_model when AAM_FUZZ_SEED_DIR is set
@@ -611,8 +611,8 @@ TEST(ModelIo, WritesAFuzzSeedWhenAsked) {
   if (!dir || !*dir) GTEST_SKIP() << "AAM_FUZZ_SEED_DIR is not set";
   std::shared_ptr<ModelData> d = MakeModelData(1, 1, Predictor::kRegression);
   const std::string path = (fs::path(dir) / "tiny.aam").string();
-  Model(d).Save(path);
-  ExpectSameModel(*d, Model::Load(path).data());
+  internal::Freeze(*d).Save(path);
+  ExpectSameModel(*d, internal::DataOf(Model::Load(path)));
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <new>
 #include <random>
+#include <type_traits>
 
 #include <malloc.h>
 
@@ -166,6 +167,82 @@ TEST(Tracker, ResetMakesTheNextFrameInitialise) {
   const std::vector<TrackedObject>& next = tracker.Process(seq[6].image);
   ASSERT_EQ(next.size(), 1u);
   EXPECT_EQ(next[0].state, TrackState::kTracking);
+}
+
+// A Tracker owns its tracks: it cannot be copied, and a moved one carries
+// on with the same tracks and ids while a new one starts afresh.
+static_assert(!std::is_copy_constructible_v<Tracker> && !std::is_copy_assignable_v<Tracker>);
+static_assert(std::is_nothrow_move_constructible_v<Tracker> && std::is_nothrow_move_assignable_v<Tracker>);
+
+TEST(Tracker, AMovedTrackerKeepsItsTracks) {
+  const auto& seq = Sequence(false);
+  Tracker tracker(test::CassetteModel());
+  int id = 0;
+  for (int i = 0; i < 5; ++i) id = tracker.Process(seq[static_cast<size_t>(i)].image).at(0).id;
+  Tracker moved(std::move(tracker));
+  const std::vector<TrackedObject>& out = moved.Process(seq[5].image);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].state, TrackState::kTracking);
+  EXPECT_EQ(out[0].id, id);
+  EXPECT_LE(MeanError(out[0].fit.shape_in_image, seq[5].points), kTrackMeanTolPx);
+  Tracker assigned(test::CassetteModel());
+  assigned = std::move(moved);
+  EXPECT_EQ(assigned.Process(seq[6].image).at(0).state, TrackState::kTracking);
+}
+
+// NewObjects::kFromPriors starts objects only in the prior boxes: none
+// given, none started, although the object is in view; a box around it
+// starts it.
+TEST(Tracker, FromPriorsStartsObjectsOnlyInThePriorBoxes) {
+  const auto& seq = Sequence(false);
+  TrackerOptions o;
+  o.new_objects = NewObjects::kFromPriors;
+  Tracker tracker(test::CassetteModel(), o);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(tracker.Process(seq[static_cast<size_t>(i)].image).empty()) << i;
+  EXPECT_TRUE(tracker.Process(seq[3].image, {Box{}}).empty()) << "an empty box starts nothing";
+  const Box t = BoundingBox(seq[4].points);
+  const std::vector<TrackedObject>& out =
+      tracker.Process(seq[4].image, {Box{t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height}});
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].state, TrackState::kInitialised);
+  EXPECT_LE(MeanError(out[0].fit.shape_in_image, seq[4].points), kTrackMeanTolPx);
+  // Then it is tracked without priors.
+  const std::vector<TrackedObject>& next = tracker.Process(seq[5].image);
+  ASSERT_EQ(next.size(), 1u);
+  EXPECT_EQ(next[0].state, TrackState::kTracking);
+}
+
+// NewObjects::kAtCentre starts from the mean shape at the frame centre: an
+// object placed there is found, the same object in a corner is not (the
+// whole-frame search would find both).
+TEST(Tracker, AtCentreStartsOnlyAnObjectAtTheCentre) {
+  const Model& model = test::CassetteModel();
+  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 0);
+  const Box t = BoundingBox(img.points);
+  auto shifted = [&](double cx, double cy) {
+    cv::Mat out;
+    const cv::Mat m = (cv::Mat_<double>(2, 3) << 1, 0, cx - (t.x + 0.5 * t.width), 0, 1, cy - (t.y + 0.5 * t.height));
+    cv::warpAffine(img.image, out, m, img.image.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    return out;
+  };
+  const cv::Mat centred = shifted(0.5 * img.image.cols, 0.5 * img.image.rows);
+  const cv::Mat corner = shifted(0.5 * t.width + 4, 0.5 * t.height + 4);
+  TrackerOptions o;
+  o.new_objects = NewObjects::kAtCentre;
+  {
+    Tracker tracker(model, o);
+    const std::vector<TrackedObject>& out = tracker.Process(centred);
+    ASSERT_EQ(out.size(), 1u) << "the object at the centre is started";
+    const Box b = BoundingBox(out[0].fit.shape_in_image);
+    EXPECT_NEAR(b.x + 0.5 * b.width, 0.5 * img.image.cols, 1.0);
+    EXPECT_NEAR(b.y + 0.5 * b.height, 0.5 * img.image.rows, 1.0);
+  }
+  {
+    Tracker tracker(model, o);
+    for (int i = 0; i < 3; ++i) EXPECT_TRUE(tracker.Process(corner).empty()) << "nothing at the centre";
+  }
+  Tracker searching(model);
+  EXPECT_EQ(searching.Process(corner).size(), 1u) << "the whole-frame search finds the corner object";
 }
 
 TEST(Tracker, ReportsTheObjectLeavingAndReacquiresIt) {

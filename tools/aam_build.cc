@@ -9,7 +9,6 @@
 
 #include "aam/error.h"
 #include "aam/model_builder.h"
-#include "parallel.h"
 #include "tool_common.h"
 
 namespace {
@@ -163,7 +162,7 @@ int Run(int argc, char** argv) {
   model.Save(out_path);
 
   aam::tools::PrintModelSummary(stdout, model.Summary());
-  const int threads = aam::internal::ResolveThreads(options.threads);
+  const int threads = aam::EffectiveThreads(options.threads);
   std::printf("build time: %.1f s (%zu images, %d thread%s); wrote %s\n", build_seconds,
               training.samples.size(), threads, threads == 1 ? "" : "s", out_path.c_str());
   return 0;

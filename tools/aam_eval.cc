@@ -22,7 +22,6 @@
 #include "aam/initialiser.h"
 #include "aam/model_builder.h"
 #include "aam/tracker.h"
-#include "parallel.h"
 #include "synthetic.h"
 #include "tool_common.h"
 
@@ -293,7 +292,7 @@ aam::Model BuildTimed(const aam::TrainingSet& training, const aam::BuildOptions&
               "level 0, %d threads)\n",
               seconds, training.samples.size(), aam::PredictorName(options.predictor), model.num_levels(),
               s.shape_variance.size(), s.levels[0].texture_variance.size(), model.num_params(0),
-              aam::internal::ResolveThreads(options.threads));
+              aam::EffectiveThreads(options.threads));
   if (!c.model_out.empty()) {
     model.Save(c.model_out);
     std::printf("wrote model %s\n", c.model_out.c_str());
@@ -438,9 +437,9 @@ int RunImm(int argc, char** argv) {
     bool searched = false;
     if (box_search && !from_truth) {
       // Algorithm 1 narrowed by the box (the "prior knowledge").
-      aam::InitOptions io = init_options;
-      io.region = box;
-      const std::vector<aam::FitResult> found = initialiser.Detect(pyramid, io);
+      aam::SearchArea area;
+      area.region = box;
+      const std::vector<aam::FitResult> found = initialiser.Detect(pyramid, area);
       if (!found.empty()) {
         row.fit = found[0];
         searched = true;
@@ -502,7 +501,7 @@ int RunImm(int argc, char** argv) {
                 "auto (Algorithm 1)", Mean(found_e), Median(found_e), Percent(FractionBelow(auto_e, 0.06)).c_str(),
                 Percent(FractionBelow(auto_e, 0.10)).c_str(), found, auto_e.size(),
                 Percent(FractionBelow(auto_e, 0.10)).c_str(), Median(auto_ms),
-                aam::internal::ResolveThreads(c.threads));
+                aam::EffectiveThreads(c.threads));
     std::printf("  (auto: mean and median over the faces found; the fractions over all %zu searched%s)\n",
                 auto_e.size(), auto_stride > 1 ? (", one test image in " + std::to_string(auto_stride)).c_str()
                                                : "");
@@ -733,7 +732,7 @@ int RunSynth(int argc, char** argv) {
     std::printf("(a) Algorithm 1 on every 10th frame: found %d/%d (%s), point error mean %.2f px, max %.2f px; "
                 "%.1f ms/detection median (%d threads, %d configurations)\n",
                 found, tried, Percent(tried ? static_cast<double>(found) / tried : 0).c_str(), Mean(errors),
-                Max(errors), Median(ms), aam::internal::ResolveThreads(c.threads),
+                Max(errors), Median(ms), aam::EffectiveThreads(c.threads),
                 initialiser.NumConfigurations(aam::synth::kQcifWidth, aam::synth::kQcifHeight, io));
   }
   // (b) Tracking the whole sequence with the default tracker.

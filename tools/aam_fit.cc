@@ -128,11 +128,12 @@ int Run(int argc, char** argv) {
   if (kind == InitKind::kAuto || box_search) {
     aam::InitOptions init_options;
     init_options.threads = threads;
-    if (box_search) init_options.region = box;
+    aam::SearchArea area;
+    if (box_search) area.region = box;
     const aam::Initialiser initialiser(model, init_options, fit_options);
     std::printf("initialiser: %d search configurations over %dx%d\n",
-                initialiser.NumConfigurations(image.cols, image.rows, init_options), image.cols, image.rows);
-    const std::vector<aam::FitResult> found = initialiser.Detect(pyramid);
+                initialiser.NumConfigurations(image.cols, image.rows, init_options, area), image.cols, image.rows);
+    const std::vector<aam::FitResult> found = initialiser.Detect(pyramid, area);
     if (found.empty()) {
       std::printf("search time %.1f ms\n", 1000 * clock.Seconds());
       std::fprintf(stderr,

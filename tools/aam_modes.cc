@@ -14,7 +14,6 @@
 
 #include "aam/error.h"
 #include "aam/model.h"
-#include "model_data.h"
 #include "tool_common.h"
 
 namespace {
@@ -50,11 +49,10 @@ const cv::Scalar kMeanOnWhite(190, 190, 190);
 // The appearance at parameters c, upscaled by `zoom`, with the instance
 // mesh in reference pixels (ref_pixel = ref_scale * model + ref_offset).
 cv::Mat AppearancePanel(const aam::Model& model, int level, const Eigen::VectorXd& c, int zoom) {
-  const aam::internal::LevelModel& lm = model.data().levels[static_cast<size_t>(level)];
   cv::Mat texture = aam::tools::ToBgr(model.RenderInstance(level, c));
   cv::Mat panel;
   cv::resize(texture, panel, cv::Size(), zoom, zoom, cv::INTER_LINEAR);
-  aam::Shape in_ref = (lm.ref_scale * model.ShapeInstance(level, c)).colwise() + lm.ref_offset;
+  const aam::Shape in_ref = model.ReferenceShapeInstance(level, c);
   // Pixel centres: x_panel = zoom * (x_ref + 0.5) - 0.5 under cv::resize.
   aam::Shape in_panel = ((in_ref.array() + 0.5) * zoom - 0.5).matrix();
   aam::tools::DrawMesh(panel, in_panel, model.triangles(), kMeshOnTexture, 1);
@@ -91,12 +89,12 @@ aam::Shape Apply(const Frame& f, const aam::Shape& s) {
   return out;
 }
 
-cv::Mat ModePicture(const aam::Model& model, int level, int mode) {
+cv::Mat ModePicture(const aam::Model& model, const aam::ModelSummary& summary, int level, int mode) {
   const int p = model.num_params(level);
   const double sigma = model.ParamSigma(level, mode);
-  const aam::internal::LevelModel& lm = model.data().levels[static_cast<size_t>(level)];
-  const int zoom = std::max(1, static_cast<int>(std::lround(
-                                   static_cast<double>(kTargetPanelPx) / std::max(lm.warp.width, lm.warp.height))));
+  const aam::ModelSummary::Level& ls = summary.levels[static_cast<size_t>(level)];
+  const int zoom = std::max(1, static_cast<int>(std::lround(static_cast<double>(kTargetPanelPx) /
+                                                            std::max(ls.reference_width, ls.reference_height))));
   std::vector<cv::Mat> appearance;
   std::vector<aam::Shape> shapes;
   for (double k : kSigmas) {
@@ -111,8 +109,7 @@ cv::Mat ModePicture(const aam::Model& model, int level, int mode) {
 
   const int width = 3 * panel.width + 4 * kGapPx;
   cv::Mat out(kHeaderPx + 2 * panel.height + 3 * kGapPx, width, CV_8UC3, cv::Scalar(80, 80, 80));
-  const double total = model.data().levels[static_cast<size_t>(level)].combined_total_variance;
-  const double fraction = total > 0 ? sigma * sigma / total : 0;
+  const double fraction = ls.combined_variance[static_cast<size_t>(mode)];
   char title[160];
   std::snprintf(title, sizeof title, "level %d, combined mode %d: %.1f %% of variance, sd %.3g", level,
                 mode + 1, 100 * fraction, sigma);
@@ -175,9 +172,10 @@ int Run(int argc, char** argv) {
   fs::create_directories(out_dir, ec);
   if (ec) throw aam::Error(out_dir + ": cannot create directory: " + ec.message());
 
+  const aam::ModelSummary summary = model.Summary();
   std::vector<cv::Mat> pictures;
   for (int i = 0; i < modes; ++i) {
-    pictures.push_back(ModePicture(model, level, i));
+    pictures.push_back(ModePicture(model, summary, level, i));
     char name[32];
     std::snprintf(name, sizeof name, "mode_%02d.png", i + 1);
     const std::string path = (fs::path(out_dir) / name).string();

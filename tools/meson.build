@@ -1,14 +1,15 @@
-fs = import('fs')
 # Command-line tools: all printing, progress bars and pictures live here.
-tool_names = ['aam-synth', 'aam-build', 'aam-info', 'aam-modes', 'aam-fit', 'aam-eval', 'aam-score']
+# They use libaam's public API only; aam-synth and aam-eval also the
+# synthetic data library.
 tool_common = static_library('tool_common', 'tool_common.cc',
-  dependencies : [libaam_internal_dep])
+  dependencies : [libaam_dep])
 tool_common_dep = declare_dependency(link_with : tool_common,
-  dependencies : [libaam_internal_dep])
+  dependencies : [libaam_dep])
 tool_exes = {}
-foreach t : tool_names
-  src = t.underscorify() + '.cc'
-  if fs.exists(src)
-    tool_exes += {t : executable(t, src, dependencies : tool_common_dep, install : true)}
+foreach t : ['aam-synth', 'aam-build', 'aam-info', 'aam-modes', 'aam-fit', 'aam-eval', 'aam-score']
+  deps = [tool_common_dep]
+  if t in ['aam-synth', 'aam-eval']
+    deps += libaam_synth_dep
   endif
+  tool_exes += {t : executable(t, t.underscorify() + '.cc', dependencies : deps, install : true)}
 endforeach

@@ -21,9 +21,11 @@ constexpr double kInlierCutoff = 3.5;  // residual cutoff, in threshold sd's
 constexpr double kMinInliers = 0.5;    // fraction of samples
 }  // namespace
 
+using internal::ClampParams;
 using internal::LevelEvaluator;
 using internal::LevelModel;
 using internal::ModelData;
+using internal::PoseIncrement;
 
 const char* TerminationName(Termination t) {
   switch (t) {
@@ -61,8 +63,10 @@ void FitOptions::Validate() const {
     throw Error("FitOptions.refine_shape_prior must be >= 0");
 }
 
-struct FitWorkspace::Impl {
-  const ModelData* model = nullptr;
+namespace internal {
+
+struct FitScratch {
+  uint64_t model_identity = 0;  // the model the buffers below are sized for
   std::vector<LevelEvaluator> evaluators;
   // Per level: current and trial parameters, the predicted update, and the
   // map that carries c to the next finer level (least squares on shape).
@@ -78,12 +82,13 @@ struct FitWorkspace::Impl {
   std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> predictors;
   // The project-out stage at level 0 works on the shape parameters b_s:
   // b_s = Phi_s^T S c, and back by least squares on the shape.
-  internal::ProjectOutRefiner refiner;
+  ProjectOutRefiner refiner;
   Eigen::VectorXd shape_params;
   Eigen::MatrixXd shape_params_from_params, params_from_shape_params;
+
   void Prepare(const ModelData& m) {
-    if (model == &m) return;
-    model = &m;
+    if (model_identity == m.identity && m.identity != 0) return;
+    model_identity = m.identity;
     const size_t L = m.levels.size();
     evaluators.resize(L);
     cur.resize(L);
@@ -117,7 +122,11 @@ struct FitWorkspace::Impl {
   }
 };
 
-FitWorkspace::FitWorkspace() : impl_(std::make_unique<Impl>()) {}
+}  // namespace internal
+
+using internal::FitScratch;
+
+FitWorkspace::FitWorkspace() : scratch_(std::make_unique<FitScratch>()) {}
 FitWorkspace::~FitWorkspace() = default;
 FitWorkspace::FitWorkspace(FitWorkspace&&) noexcept = default;
 FitWorkspace& FitWorkspace::operator=(FitWorkspace&&) noexcept = default;
@@ -140,7 +149,7 @@ FitState StartFromShape(const Model& model, const Shape& shape_in_image) {
     throw Error("StartFromShape: shape has " + std::to_string(shape_in_image.cols()) + " points, model has " +
                 std::to_string(model.num_points()));
   if (!shape_in_image.allFinite()) throw Error("StartFromShape: shape is not finite");
-  const ModelData& d = model.data();
+  const ModelData& d = internal::DataOf(model);
   const LevelModel& l0 = d.levels[0];
   FitState st;
   st.params = Eigen::VectorXd::Zero(model.num_params(0));
@@ -167,144 +176,186 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, FitWorkspac
   Fit(pyramid, start, options_, workspace, result);
 }
 
-void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOptions& o,
-                 FitWorkspace& workspace, FitResult* result) const {
-  o.Validate();
-  const ModelData& d = model_.data();
-  FitWorkspace::Impl& ws = workspace.impl();
-  ws.Prepare(d);
-  const int num_levels = static_cast<int>(d.levels.size());
-  const int coarsest = std::min(o.coarsest_level < 0 ? num_levels - 1 : o.coarsest_level,
-                                std::min(num_levels, pyramid.levels()) - 1);
-  const int finest = std::min(o.finest_level, coarsest);
-  if (pyramid.levels() == 0) throw Error("Fitter: empty image pyramid");
+namespace {
 
-  Similarity pose = start.image_from_model;
+// The levels one call fits, coarsest first.
+struct LevelRange {
+  int coarsest = 0, finest = 0;
+};
+
+LevelRange LevelsToFit(const ModelData& d, const ImagePyramid& pyramid, const FitOptions& o) {
+  if (pyramid.levels() == 0) throw Error("Fitter: empty image pyramid");
+  const int num_levels = static_cast<int>(d.levels.size());
+  LevelRange r;
+  r.coarsest = std::min(o.coarsest_level < 0 ? num_levels - 1 : o.coarsest_level,
+                        std::min(num_levels, pyramid.levels()) - 1);
+  r.finest = std::min(o.finest_level, r.coarsest);
+  return r;
+}
+
+// Phase 1: the start's level-0 parameters carried to the coarsest level.
+void StartAtCoarsest(const ModelData& d, const FitState& start, int coarsest, const FitOptions& o,
+                     FitScratch& ws) {
+  const Similarity& pose = start.image_from_model;
   if (!(pose.scale() > 0) || !std::isfinite(pose.scale()) || !std::isfinite(pose.tx) ||
       !std::isfinite(pose.ty))
     throw Error("Fitter: start pose must have positive, finite scale");
-  {
-    Eigen::VectorXd& c0 = ws.cur[static_cast<size_t>(coarsest)];
-    const Eigen::Index p0 = d.levels[0].combined_eigenvalues.size();
-    if (start.params.size() != 0 && start.params.size() != p0)
-      throw Error("Fitter: start has " + std::to_string(start.params.size()) +
-                  " parameters, the model has " + std::to_string(p0));
-    if (start.params.size() == 0) c0.setZero();
-    else if (coarsest == 0) c0 = start.params;
-    else c0.noalias() = ws.from_level0[static_cast<size_t>(coarsest)] * start.params;
-    internal::ClampParams(d.levels[static_cast<size_t>(coarsest)], o.param_limit_sigma, c0);
-  }
+  Eigen::VectorXd& c0 = ws.cur[static_cast<size_t>(coarsest)];
+  const Eigen::Index p0 = d.levels[0].combined_eigenvalues.size();
+  if (start.params.size() != 0 && start.params.size() != p0)
+    throw Error("Fitter: start has " + std::to_string(start.params.size()) +
+                " parameters, the model has " + std::to_string(p0));
+  if (start.params.size() == 0) c0.setZero();
+  else if (coarsest == 0) c0 = start.params;
+  else c0.noalias() = ws.from_level0[static_cast<size_t>(coarsest)] * start.params;
+  ClampParams(d.levels[static_cast<size_t>(coarsest)], o.param_limit_sigma, c0);
+}
 
-  result->iterations_per_level.assign(static_cast<size_t>(num_levels), 0);
+struct LevelOutcome {
+  double error = 0;    // E / m of the accepted state
+  double inside = 1;   // fraction of samples inside the image
+  Termination termination = Termination::kMaxIterations;
+  int iterations = 0;
+};
+
+// Phase 2, once per level: the search of section 2.4 from ws.cur[level] and
+// `pose`, both updated in place. The evaluator is left on the accepted state.
+LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions& o, size_t li,
+                      FitScratch& ws, Similarity& pose) {
+  LevelEvaluator& ev = ws.evaluators[li];
+  const Eigen::Index np = lm.combined_eigenvalues.size();
+  Eigen::VectorXd& cur = ws.cur[li];
+  Eigen::VectorXd& trial = ws.trial[li];
+  Eigen::VectorXf& dp = ws.dp[li];
+  const double scale = o.robust_scale * std::sqrt(std::max(lm.error_threshold, 1e-6));
+  ev.Evaluate(img, pose, cur);
+  LevelOutcome out;
+  out.error = ev.Error(o.norm, scale);
+  out.inside = ev.inside_fraction();
+  while (out.iterations < o.max_iterations) {
+    if (out.inside < 0.5) { out.termination = Termination::kOutsideImage; break; }
+    // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
+    dp.noalias() = ws.predictors[li] * ev.weighted_residual();
+    bool accepted = false;
+    double rel = 0;
+    double k = 1.0;
+    for (int s = 0; s < 4 && !accepted; ++s, k *= 0.5) {
+      trial = cur - k * dp.tail(np).cast<double>();
+      ClampParams(lm, o.param_limit_sigma, trial);
+      const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
+      const Similarity trial_pose = pose * Inverse(PoseIncrement(inc, k));
+      ev.Evaluate(img, trial_pose, trial);
+      const double e = ev.Error(o.norm, scale);
+      if (std::isfinite(e) && e < out.error) {
+        rel = (out.error - e) / std::max(out.error, 1e-300);
+        pose = trial_pose;
+        cur.swap(trial);
+        out.error = e;
+        out.inside = ev.inside_fraction();
+        accepted = true;
+      }
+    }
+    if (!accepted) {
+      out.termination = Termination::kNoImprovement;
+      // Back on the accepted state: its shape for the result, and under a
+      // robust norm its residual too (the presence test reads it).
+      if (o.norm == ErrorNorm::kL2) {
+        ev.PlaceShape(pose, cur);
+      } else {
+        ev.Evaluate(img, pose, cur);
+        ev.Error(o.norm, scale);
+      }
+      break;
+    }
+    ++out.iterations;
+    if (rel < o.min_relative_decrease) { out.termination = Termination::kConverged; break; }
+  }
+  return out;
+}
+
+// The landmarks of a shape vector in a level's pixels, in level-0 pixels.
+void ShapeToImage(const Eigen::VectorXd& shape_in_level, int level, Shape& out) {
+  const double up = std::ldexp(1.0, level);
+  const Eigen::Index n = shape_in_level.size() / 2;
+  out.resize(2, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    out(0, i) = shape_in_level(2 * i) * up;
+    out(1, i) = shape_in_level(2 * i + 1) * up;
+  }
+}
+
+// Phase 3 (optional): the project-out stage at level 0 on pose and b_s.
+void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws, Similarity& pose,
+                      FitResult* result) {
+  internal::ProjectOutOptions po;
+  po.max_iterations = o.refine_iterations;
+  po.texture_modes = o.refine_texture_modes;
+  po.shape_prior = o.refine_shape_prior;
+  po.shape_limit_sigma = o.param_limit_sigma;
+  ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
+  ProjectOutResult& r = result->project_out;
+  r.ran = true;
+  r.iterations = ws.refiner.Refine(level0, po, pose, ws.shape_params, &r.error);
+  if (r.iterations > 0) {
+    ShapeToImage(ws.refiner.shape_in_level(), 0, result->shape_in_image);
+    ws.cur[0].noalias() = ws.params_from_shape_params * ws.shape_params;
+  }
+}
+
+// Phase 4: presence. E against the learnt threshold; under a robust norm E
+// over the inlier samples (|dg| within kInlierCutoff threshold sd's, at
+// least kMinInliers of them), since the norm's own E saturates on outliers.
+bool PassesQuality(const LevelModel& lf, LevelEvaluator& ev, const FitOptions& o, const LevelOutcome& last,
+                   const FitResult& result) {
+  if (result.termination == Termination::kOutsideImage || last.inside < 0.9) return false;
+  double presence = last.error;
+  if (o.norm != ErrorNorm::kL2)
+    presence = ev.InlierError(kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
+  return presence <= result.error_threshold;
+}
+
+}  // namespace
+
+void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOptions& o,
+                 FitWorkspace& workspace, FitResult* result) const {
+  o.Validate();
+  const ModelData& d = internal::DataOf(model_);
+  FitScratch& ws = *workspace.scratch_;
+  ws.Prepare(d);
+  const LevelRange levels = LevelsToFit(d, pyramid, o);
+  StartAtCoarsest(d, start, levels.coarsest, o, ws);
+
+  Similarity pose = start.image_from_model;
+  result->iterations_per_level.assign(d.levels.size(), 0);
   result->termination = Termination::kMaxIterations;
-  double error = 0;
-  double inside = 1;
-  for (int level = coarsest; level >= finest; --level) {
+  result->project_out = ProjectOutResult{};
+  LevelOutcome last;
+  for (int level = levels.coarsest; level >= levels.finest; --level) {
     const size_t li = static_cast<size_t>(level);
-    const LevelModel& lm = d.levels[li];
-    LevelEvaluator& ev = ws.evaluators[li];
-    const cv::Mat& img = pyramid.level(level);
-    const Eigen::Index np = lm.combined_eigenvalues.size();
-    Eigen::VectorXd& cur = ws.cur[li];
-    Eigen::VectorXd& trial = ws.trial[li];
-    Eigen::VectorXf& dp = ws.dp[li];
-    if (level < coarsest) cur.noalias() = ws.to_finer[li + 1] * ws.cur[li + 1];
-    const double scale = o.robust_scale * std::sqrt(std::max(lm.error_threshold, 1e-6));
-    ev.Evaluate(img, pose, cur);
-    error = ev.Error(o.norm, scale);
-    inside = ev.inside_fraction();
-    Termination term = Termination::kMaxIterations;
-    int it = 0;
-    while (it < o.max_iterations) {
-      if (inside < 0.5) { term = Termination::kOutsideImage; break; }
-      // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
-      dp.noalias() = ws.predictors[li] * ev.weighted_residual();
-      bool accepted = false;
-      double rel = 0;
-      double k = 1.0;
-      for (int s = 0; s < 4 && !accepted; ++s, k *= 0.5) {
-        trial = cur - k * dp.tail(np).cast<double>();
-        internal::ClampParams(lm, o.param_limit_sigma, trial);
-        const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
-        const Similarity trial_pose = pose * Inverse(internal::PoseIncrement(inc, k));
-        ev.Evaluate(img, trial_pose, trial);
-        const double e = ev.Error(o.norm, scale);
-        if (std::isfinite(e) && e < error) {
-          rel = (error - e) / std::max(error, 1e-300);
-          pose = trial_pose;
-          cur.swap(trial);
-          error = e;
-          inside = ev.inside_fraction();
-          accepted = true;
-        }
-      }
-      if (!accepted) {
-        term = Termination::kNoImprovement;
-        // Back on the accepted state: its shape for the result, and under a
-        // robust norm its residual too (the presence test reads it).
-        if (o.norm == ErrorNorm::kL2) {
-          ev.PlaceShape(pose, cur);
-        } else {
-          ev.Evaluate(img, pose, cur);
-          ev.Error(o.norm, scale);
-        }
-        break;
-      }
-      ++it;
-      if (rel < o.min_relative_decrease) { term = Termination::kConverged; break; }
-    }
-    result->iterations_per_level[li] = it;
-    result->termination = term;
-    if (level == finest) {
-      result->error_threshold = lm.error_threshold * o.quality_factor;
-      const Eigen::VectorXd& sx = ev.shape_in_level();
-      const double up = std::ldexp(1.0, level);
-      result->shape_in_image.resize(2, d.num_points);
-      for (int i = 0; i < d.num_points; ++i) {
-        result->shape_in_image(0, i) = sx(2 * i) * up;
-        result->shape_in_image(1, i) = sx(2 * i + 1) * up;
-      }
-    }
+    if (level < levels.coarsest) ws.cur[li].noalias() = ws.to_finer[li + 1] * ws.cur[li + 1];
+    last = FitLevel(d.levels[li], pyramid.level(level), o, li, ws, pose);
+    result->iterations_per_level[li] = last.iterations;
+    result->termination = last.termination;
   }
-  result->refine_iterations = 0;
-  if (finest == 0 && o.refine_iterations > 0 && std::isfinite(error) &&
-      result->termination != Termination::kOutsideImage) {
-    internal::ProjectOutOptions po;
-    po.max_iterations = o.refine_iterations;
-    po.texture_modes = o.refine_texture_modes;
-    po.shape_prior = o.refine_shape_prior;
-    po.shape_limit_sigma = o.param_limit_sigma;
-    ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
-    result->refine_iterations = ws.refiner.Refine(pyramid.level(0), po, pose, ws.shape_params);
-    if (result->refine_iterations > 0) {
-      const Eigen::VectorXd& sx = ws.refiner.shape_in_level();
-      for (int i = 0; i < d.num_points; ++i) {
-        result->shape_in_image(0, i) = sx(2 * i);
-        result->shape_in_image(1, i) = sx(2 * i + 1);
-      }
-      ws.cur[0].noalias() = ws.params_from_shape_params * ws.shape_params;
-    }
-  }
+  const size_t fi = static_cast<size_t>(levels.finest);
+  const LevelModel& lf = d.levels[fi];
+  result->error_threshold = lf.error_threshold * o.quality_factor;
+  ShapeToImage(ws.evaluators[fi].shape_in_level(), levels.finest, result->shape_in_image);
+
+  if (levels.finest == 0 && o.refine_iterations > 0 && std::isfinite(last.error) &&
+      result->termination != Termination::kOutsideImage)
+    RefineProjectOut(pyramid.level(0), o, ws, pose, result);
+
   result->state.image_from_model = pose;
-  if (finest == 0) result->state.params = ws.cur[0];
-  else result->state.params.noalias() = ws.to_level0[static_cast<size_t>(finest)] * ws.cur[static_cast<size_t>(finest)];
-  result->error = error;
-  const bool finite = std::isfinite(error) && result->shape_in_image.allFinite();
+  if (levels.finest == 0) result->state.params = ws.cur[0];
+  else result->state.params.noalias() = ws.to_level0[fi] * ws.cur[fi];
+  result->error = last.error;
+  const bool finite = std::isfinite(last.error) && result->shape_in_image.allFinite();
   if (!finite) {
     result->error = std::numeric_limits<double>::max();
     result->shape_in_image.setZero();
   }
-  // Presence: E against the learnt threshold; under a robust norm E over
-  // the inlier samples (|dg| within kInlierCutoff threshold sd's, at least
-  // kMinInliers of them), since the norm's own E saturates on outliers.
-  double presence = error;
-  if (o.norm != ErrorNorm::kL2 && finite) {
-    const LevelModel& lf = d.levels[static_cast<size_t>(finest)];
-    presence = ws.evaluators[static_cast<size_t>(finest)].InlierError(
-        kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
-  }
-  result->passed_quality = finite && inside >= 0.9 && presence <= result->error_threshold &&
-                           result->termination != Termination::kOutsideImage;
+  result->passed_quality = finite && PassesQuality(lf, ws.evaluators[fi], o, last, *result);
 }
 
 FitResult Fitter::Fit(const cv::Mat& image, const FitState& start) const {

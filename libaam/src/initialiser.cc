@@ -24,9 +24,14 @@ void InitOptions::Validate() const {
   if (!(max_overlap >= 0 && max_overlap <= 1)) throw Error("InitOptions.max_overlap must be in [0, 1]");
   if (threads < 0 || threads > 256) throw Error("InitOptions.threads must be in [0, 256]");
   if (max_configurations < 0) throw Error("InitOptions.max_configurations must be >= 0");
-  if (part < 0) throw Error("InitOptions.part must be >= 0");
-  if (region && !(region->width > 0 && region->height > 0 && std::isfinite(region->x) && std::isfinite(region->y)))
-    throw Error("InitOptions.region must have positive, finite size");
+}
+
+void SearchArea::Validate() const {
+  if (part < 0) throw Error("SearchArea.part must be >= 0");
+  if (max_objects < 0 || max_objects > 64) throw Error("SearchArea.max_objects must be in [0, 64]");
+  if (region && !(region->width > 0 && region->height > 0 && std::isfinite(region->x) && std::isfinite(region->y) &&
+                  std::isfinite(region->width) && std::isfinite(region->height)))
+    throw Error("SearchArea.region must have positive, finite size");
 }
 
 namespace {
@@ -62,8 +67,9 @@ class CandidateSet {
 };
 
 // Step 1: populate Psi as sparsely as the predictor's convergence range allows.
-std::vector<Config> Populate(const Model& model, int width, int height, const InitOptions& o) {
-  const internal::ModelData& d = model.data();
+std::vector<Config> Populate(const Model& model, int width, int height, const InitOptions& o,
+                             const std::optional<Box>& region) {
+  const internal::ModelData& d = internal::DataOf(model);
   const int level = model.num_levels() - 1;
   const internal::LevelModel& lm = d.levels[static_cast<size_t>(level)];
   const Shape mean = model.ShapeInstance(0, Eigen::VectorXd());
@@ -72,8 +78,8 @@ std::vector<Config> Populate(const Model& model, int width, int height, const In
   const double s_train = d.mean_size;  // the mean shape has RMS radius 1
   const double ratio = 1.0 + std::max(0.05, 1.5 * lm.convergence_scale);
   double s_lo = o.min_scale * s_train, s_hi = o.max_scale * s_train;
-  if (o.region) {
-    const double s_box = 0.5 * (o.region->width / mb.width + o.region->height / mb.height);
+  if (region) {
+    const double s_box = 0.5 * (region->width / mb.width + region->height / mb.height);
     s_lo = s_box / ratio;
     s_hi = s_box * ratio;
   }
@@ -102,11 +108,11 @@ std::vector<Config> Populate(const Model& model, int width, int height, const In
     const double step = std::sqrt(2.0) * r;
     // Centre positions: where the object lies inside the image (or region).
     double x0, x1, y0, y1;
-    if (o.region) {
-      x0 = o.region->x + 0.25 * o.region->width;
-      x1 = o.region->x + 0.75 * o.region->width;
-      y0 = o.region->y + 0.25 * o.region->height;
-      y1 = o.region->y + 0.75 * o.region->height;
+    if (region) {
+      x0 = region->x + 0.25 * region->width;
+      x1 = region->x + 0.75 * region->width;
+      y0 = region->y + 0.25 * region->height;
+      y1 = region->y + 0.75 * region->height;
     } else {
       x0 = -mb.x * s;
       x1 = width - (mb.x + mb.width) * s;
@@ -143,8 +149,8 @@ Initialiser::Initialiser(const Model& model, const InitOptions& options, const F
   options_.Validate();
 }
 
-int Initialiser::NumConfigurations(int width, int height, const InitOptions& o) const {
-  return static_cast<int>(Populate(fitter_.model(), width, height, o).size());
+int Initialiser::NumConfigurations(int width, int height, const InitOptions& o, const SearchArea& area) const {
+  return static_cast<int>(Populate(fitter_.model(), width, height, o, area.region).size());
 }
 
 namespace {
@@ -158,25 +164,27 @@ int PartsOf(size_t configurations, int max_configurations) {
 }  // namespace
 
 int Initialiser::NumParts(int width, int height, const InitOptions& o) const {
-  if (o.region) return 1;
-  return PartsOf(Populate(fitter_.model(), width, height, o).size(), o.max_configurations);
+  return PartsOf(Populate(fitter_.model(), width, height, o, std::nullopt).size(), o.max_configurations);
 }
 
-std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid) const {
-  return Detect(pyramid, options_);
+std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const SearchArea& area) const {
+  return Detect(pyramid, options_, area);
 }
 
-std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const InitOptions& o) const {
+std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const InitOptions& o,
+                                           const SearchArea& area) const {
   o.Validate();
+  area.Validate();
+  const int max_objects = area.max_objects > 0 ? area.max_objects : o.max_objects;
   const Model& model = fitter_.model();
   if (pyramid.levels() < model.num_levels())
     throw Error("Initialiser: the pyramid has fewer levels than the model");
   const int level = model.num_levels() - 1;
-  std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o);
+  std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o, area.region);
   // A prior region is searched whole: the bound is for whole frames.
-  if (const int parts = o.region ? 1 : PartsOf(theta.size(), o.max_configurations); parts > 1) {
+  if (const int parts = area.region ? 1 : PartsOf(theta.size(), o.max_configurations); parts > 1) {
     // Consecutive parts: a band of positions at one scale, or a few.
-    const size_t p = static_cast<size_t>(o.part % parts);
+    const size_t p = static_cast<size_t>(area.part % parts);
     const size_t begin = theta.size() * p / static_cast<size_t>(parts);
     const size_t end = theta.size() * (p + 1) / static_cast<size_t>(parts);
     theta = std::vector<Config>(theta.begin() + static_cast<long>(begin), theta.begin() + static_cast<long>(end));
@@ -192,7 +200,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   transient.finest_level = level;
   transient.max_iterations = o.transient_iterations;
   const int threads = internal::ResolveThreads(o.threads);
-  const int n = o.candidates * o.max_objects;
+  const int n = o.candidates * max_objects;
 
   // Steps 2-12: m transient iterations per configuration; the bounded set
   // keeps the n best. Each worker keeps its own set; merged below.
@@ -230,7 +238,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   std::vector<FitResult> found;
   std::vector<Box> taken;
   for (size_t j : order) {
-    if (static_cast<int>(found.size()) >= o.max_objects) break;
+    if (static_cast<int>(found.size()) >= max_objects) break;
     const Box b = BoundingBox(refined[j].shape_in_image);
     bool overlaps = false;
     for (const Box& t : taken) overlaps = overlaps || Iou(b, t) > o.max_overlap;
@@ -241,7 +249,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
     if (!r.passed_quality) {
       // A single object: Algorithm 1 returns its initial configuration; the
       // caller learns from passed_quality that nothing passed.
-      if (o.max_objects == 1) break;
+      if (max_objects == 1) break;
       continue;
     }
     found.push_back(r);

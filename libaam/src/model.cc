@@ -1,6 +1,7 @@
 #include "aam/model.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include "aam/error.h"
@@ -19,6 +20,25 @@ const char* PredictorName(Predictor p) {
 Model::Model(std::shared_ptr<const internal::ModelData> data) : data_(std::move(data)) {
   if (!data_) throw Error("Model: null model data");
 }
+
+namespace internal {
+
+struct ModelAccess {
+  static Model Make(std::shared_ptr<const ModelData> data) { return Model(std::move(data)); }
+  static const ModelData& Data(const Model& m) { return *m.data_; }
+};
+
+Model Freeze(ModelData&& data) {
+  static std::atomic<uint64_t> next_identity{1};
+  data.identity = next_identity.fetch_add(1, std::memory_order_relaxed);
+  return ModelAccess::Make(std::make_shared<const ModelData>(std::move(data)));
+}
+
+Model Freeze(const ModelData& data) { return Freeze(ModelData(data)); }
+
+const ModelData& DataOf(const Model& model) { return ModelAccess::Data(model); }
+
+}  // namespace internal
 
 int Model::num_points() const { return data_->num_points; }
 int Model::num_levels() const { return static_cast<int>(data_->levels.size()); }
@@ -75,6 +95,11 @@ Shape Model::ShapeInstance(int level, const Eigen::VectorXd& c) const {
   Eigen::VectorXd x = data_->shape.mean;
   if (c.size()) x += l.shape_from_params * c;  // Eq. (7)
   return Eigen::Map<const Shape>(x.data(), 2, data_->num_points);
+}
+
+Shape Model::ReferenceShapeInstance(int level, const Eigen::VectorXd& c) const {
+  const internal::LevelModel& l = data_->levels.at(level);
+  return (l.ref_scale * ShapeInstance(level, c)).colwise() + l.ref_offset;
 }
 
 cv::Mat Model::RenderInstance(int level, const Eigen::VectorXd& c) const {

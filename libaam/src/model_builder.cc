@@ -98,15 +98,16 @@ double Percentile(std::vector<double> v, double q) {
 // Measures, for one level, how far the fitter converges from (translation,
 // scale, rotation), and learns the E threshold between converged fits and
 // fits that ended off the object.
-void Calibrate(const Model& model, ModelData& d, int level, const std::vector<ImagePyramid>& pyramids,
+// `draft` is the model as built so far (a frozen copy); the results go to
+// `lm`, the same level of the data that is frozen at the end.
+void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& pyramids,
                const std::vector<Similarity>& poses, const std::vector<Eigen::VectorXd>& params_level0,
-               uint32_t seed, int threads) {
-  LevelModel& lm = d.levels[static_cast<size_t>(level)];
+               uint32_t seed, int threads, LevelModel& lm) {
   FitOptions fo;
   fo.coarsest_level = level;
   fo.finest_level = level;
   fo.max_iterations = 15;
-  Fitter fitter(model, fo);
+  Fitter fitter(draft, fo);
   const int ns = std::min<int>(static_cast<int>(pyramids.size()), 40);
   const double kTol = 0.06;  // RMS point error, model units (RMS radius = 1)
   enum Kind { kTrans, kScale, kRot, kFar };
@@ -193,8 +194,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   auto report = [&](const std::string& stage, double f) { if (progress) progress(stage, f); };
   const int threads = internal::ResolveThreads(o.threads);
   const int N = static_cast<int>(training.samples.size());
-  auto data = std::make_shared<ModelData>();
-  ModelData& d = *data;
+  ModelData d;
   d.num_points = static_cast<int>(training.samples[0].points.cols());
   d.channels = o.colour ? 3 : 1;
   d.num_samples = N;
@@ -302,14 +302,18 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
     if (!lm.predictor.allFinite()) throw Error("model building: the update predictor is not finite");
   }
 
-  // Convergence ranges and presence thresholds, from fits on the training set.
-  Model model(data);
+  // Convergence ranges and presence thresholds, from fits on the training
+  // set. Each level is calibrated on a frozen draft holding the levels
+  // calibrated so far; the model itself is frozen once, complete.
   for (int level = 0; level < o.levels; ++level) {
     report("calibration", 0.8 + 0.2 * level / o.levels);
-    Calibrate(model, d, level, pyramids, poses, level_params[0], o.seed, threads);
+    const Model draft = internal::Freeze(d);
+    Calibrate(draft, level, pyramids, poses, level_params[0], o.seed, threads, d.levels[static_cast<size_t>(level)]);
   }
   report("done", 1.0);
-  return model;
+  return internal::Freeze(std::move(d));
 }
+
+int EffectiveThreads(int requested) { return internal::ResolveThreads(requested); }
 
 }  // namespace aam

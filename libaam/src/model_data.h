@@ -80,6 +80,18 @@ struct ModelData {
   double mean_size = 0;     // mean RMS radius of the training shapes, pixels
   Predictor predictor = Predictor::kRegression;
   std::vector<LevelModel> levels;
+  // Process-unique identity, set by Freeze() and never saved: caches keyed
+  // by it (FitWorkspace) cannot mistake a new model for a freed one that
+  // happened to live at the same address.
+  uint64_t identity = 0;
 };
+
+// The one way libaam turns finished data into a Model: it takes the data,
+// stamps a fresh identity and from then on the data never changes.
+Model Freeze(ModelData&& data);
+// Freezes a copy (for tests and tools that build data by hand).
+Model Freeze(const ModelData& data);
+// The data behind a model, for libaam's own algorithms.
+const ModelData& DataOf(const Model& model);
 
 }  // namespace aam::internal

@@ -529,9 +529,9 @@ Model Model::Load(const std::string& path) {
   if (trailer.Get<uint64_t>("checksum") != Fnv1a64(data, body))
     throw Error(path + ": checksum mismatch: the file is truncated or corrupted");
   Reader payload(path, data + kHeaderBytes, body - kHeaderBytes);
-  auto model = std::make_shared<ModelData>(Parse(payload));
-  Validate(path, *model);
-  return Model(std::move(model));
+  ModelData model = Parse(payload);
+  Validate(path, model);
+  return internal::Freeze(std::move(model));
 }
 
 void Model::Save(const std::string& path) const {

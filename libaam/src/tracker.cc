@@ -19,6 +19,15 @@ const char* TrackStateName(TrackState s) {
   return "?";
 }
 
+const char* NewObjectsName(NewObjects n) {
+  switch (n) {
+    case NewObjects::kSearchFrame: return "search-frame";
+    case NewObjects::kFromPriors: return "from-priors";
+    case NewObjects::kAtCentre: return "at-centre";
+  }
+  return "?";
+}
+
 TrackerOptions::TrackerOptions() { fit.max_iterations = 3; }
 
 void TrackerOptions::Validate() const {
@@ -28,12 +37,22 @@ void TrackerOptions::Validate() const {
   if (redetect_interval < 0) throw Error("TrackerOptions.redetect_interval must be >= 0");
   if (!(process_noise > 0 && std::isfinite(process_noise))) throw Error("TrackerOptions.process_noise must be > 0");
   if (!(keep_factor >= 1 && keep_factor <= 100)) throw Error("TrackerOptions.keep_factor must be in [1, 100]");
+  if (new_objects != NewObjects::kSearchFrame && new_objects != NewObjects::kFromPriors &&
+      new_objects != NewObjects::kAtCentre)
+    throw Error("TrackerOptions.new_objects is not a NewObjects value");
 }
 
 namespace {
 
 Box Grow(const Box& b, double f) {
   return {b.x - 0.5 * (f - 1) * b.width, b.y - 0.5 * (f - 1) * b.height, b.width * f, b.height * f};
+}
+
+// The mean shape at the training objects' size, centred at the origin.
+Box MeanShapeBox(const Model& model) {
+  const Shape mean = model.ShapeInstance(0, Eigen::VectorXd::Zero(model.num_params(0)));
+  const Box box = BoundingBox(mean * model.Summary().mean_size);
+  return {-box.width / 2, -box.height / 2, box.width, box.height};
 }
 
 }  // namespace
@@ -47,18 +66,24 @@ struct Tracker::Impl {
   };
 
   Impl(const Model& model, const TrackerOptions& o)
-      : fitter(model, o.fit), initialiser(model, o.init, o.fit), keep_options(o.fit) {
+      : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, o.fit), keep_options(o.fit),
+        centre_box(MeanShapeBox(model)) {
     keep_options.quality_factor *= o.keep_factor;
   }
 
+  Model model;
+  TrackerOptions options;
   ImagePyramid pyramid;
   Fitter fitter;
   Initialiser initialiser;
   FitOptions keep_options;  // fit options of tracks being propagated
+  Box centre_box;           // NewObjects::kAtCentre, relative to the frame centre
   FitWorkspace workspace;
   FitState start;
   Eigen::VectorXd z, q, r;
-  std::vector<Track> tracks;
+  std::vector<Track> tracks;     // [0, active) tracked, then those lost this frame
+  std::vector<Track> added;      // found in this frame
+  std::vector<Box> existing;     // boxes of the tracked objects (searches only)
   std::vector<TrackedObject> out;
   int next_id = 1;
   long long frame = 0;
@@ -80,34 +105,173 @@ struct Tracker::Impl {
     s.params.resize(v.size() - 4);
     s.params = v.tail(v.size() - 4);
   }
-  void StartKalman(Track& t, const TrackerOptions& o) {
-    const Model& m = fitter.model();
+  void StartKalman(Track& t) {
     const double scale = t.fit.state.image_from_model.scale();
     ToVector(t.fit.state, z);
     q.resize(z.size());
     r.resize(z.size());
-    q.head<2>().setConstant(o.process_noise * 0.1);
-    q.segment<2>(2).setConstant(o.process_noise * scale);
+    q.head<2>().setConstant(options.process_noise * 0.1);
+    q.segment<2>(2).setConstant(options.process_noise * scale);
     r.head<2>().setConstant(0.01);
     r.segment<2>(2).setConstant(0.01 * scale);
     for (Eigen::Index i = 0; i < z.size() - 4; ++i) {
-      q(4 + i) = o.process_noise * m.ParamSigma(0, static_cast<int>(i));
-      r(4 + i) = 0.05 * m.ParamSigma(0, static_cast<int>(i));
+      q(4 + i) = options.process_noise * model.ParamSigma(0, static_cast<int>(i));
+      r(4 + i) = 0.05 * model.ParamSigma(0, static_cast<int>(i));
     }
     t.kalman.Reset(z, q, r);
   }
+
+  int PropagateTracks();
+  void SearchNewObjects(int active, const std::vector<Box>& priors);
+  const std::vector<TrackedObject>& Emit(int active);
 };
 
-Tracker::Tracker(const Model& model, const TrackerOptions& options)
-    : model_(model), options_(options) {
-  options_.Validate();
-  impl_ = std::make_shared<Impl>(model_, options_);
+// Phase 1: each track from its last fit (or the Kalman prediction), with the
+// paper's few iterations; a failed fit is re-initialised around its last
+// position (Algorithm 1 with the last box as the prior). Tracks still failing
+// move behind the others. Returns the number still tracked.
+int Tracker::Impl::PropagateTracks() {
+  size_t lost_begin = tracks.size();
+  for (size_t i = 0; i < tracks.size();) {
+    Track& t = tracks[i];
+    t.fresh = false;
+    if (options.temporal_filter && t.kalman.initialised()) FromVector(t.kalman.Predict(), start);
+    else start = t.fit.state;
+    fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
+    if (!t.fit.passed_quality) {
+      SearchArea around;
+      around.max_objects = 1;
+      around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
+      std::vector<FitResult> found = initialiser.Detect(pyramid, around);
+      if (!found.empty()) {
+        t.fit = found[0];
+        t.fresh = true;
+        if (options.temporal_filter) StartKalman(t);
+      }
+    } else if (options.temporal_filter) {
+      if (t.kalman.initialised()) {
+        ToVector(t.fit.state, z);
+        t.kalman.Update(z);
+      } else {
+        StartKalman(t);
+      }
+    }
+    if (!t.fit.passed_quality) {
+      // Lost: move to the end, reported once by Emit, then dropped.
+      std::rotate(tracks.begin() + static_cast<long>(i), tracks.begin() + static_cast<long>(i) + 1, tracks.end());
+      --lost_begin;
+      if (i >= lost_begin) break;
+      continue;
+    }
+    ++i;
+  }
+  return static_cast<int>(lost_begin);
 }
+
+// Phase 2: new objects, when below max_objects, by the NewObjects policy:
+// in the prior boxes, at the frame centre, or over the whole frame (when
+// nothing is tracked or the re-detection interval is due). Fills `added`.
+void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors) {
+  added.clear();
+  if (active >= options.max_objects) return;
+  const bool due = options.redetect_interval > 0 && frame % options.redetect_interval == 0;
+  std::vector<Box> centre;
+  const std::vector<Box>* regions = nullptr;  // null: the whole frame
+  switch (options.new_objects) {
+    case NewObjects::kSearchFrame:
+      if (!priors.empty()) regions = &priors;
+      else if (active != 0 && !due) return;
+      break;
+    case NewObjects::kFromPriors:
+      if (priors.empty()) return;
+      regions = &priors;
+      break;
+    case NewObjects::kAtCentre:
+      centre.push_back(centre_box);
+      centre[0].x += pyramid.width() / 2.0;
+      centre[0].y += pyramid.height() / 2.0;
+      regions = &centre;
+      break;
+  }
+  existing.clear();
+  for (int i = 0; i < active; ++i) existing.push_back(BoundingBox(tracks[static_cast<size_t>(i)].fit.shape_in_image));
+  std::vector<FitResult> found;
+  if (regions != nullptr) {
+    for (const Box& region : *regions) {
+      if (!(region.width > 0 && region.height > 0)) continue;
+      bool known = false;
+      for (const Box& e : existing) known = known || Iou(e, region) > 0.3;
+      if (known) continue;
+      SearchArea area;
+      area.region = region;
+      area.max_objects = 1;
+      for (FitResult& f : initialiser.Detect(pyramid, area)) found.push_back(std::move(f));
+    }
+  } else {
+    SearchArea whole;
+    whole.max_objects = options.max_objects;
+    whole.part = search_part;
+    found = initialiser.Detect(pyramid, whole);
+    // The next search covers the next part (large frames, see
+    // max_configurations), also when this one only found objects already
+    // tracked; a new track starts the next search from part 0 (Emit).
+    search_part = (search_part + 1) % (1 << 30);
+  }
+  for (FitResult& f : found) {
+    if (active + static_cast<int>(added.size()) >= options.max_objects) break;
+    const Box b = BoundingBox(f.shape_in_image);
+    bool overlaps = false;
+    for (const Box& e : existing) overlaps = overlaps || Iou(e, b) > options.init.max_overlap;
+    if (overlaps) continue;
+    existing.push_back(b);
+    Track t;
+    t.id = next_id++;
+    t.fit = std::move(f);
+    if (options.temporal_filter) StartKalman(t);
+    added.push_back(std::move(t));
+  }
+}
+
+// Phase 3: the frame's objects (tracked, new, then lost) into `out`; the
+// lost tracks are dropped and the new ones join.
+const std::vector<TrackedObject>& Tracker::Impl::Emit(int active) {
+  size_t n_out = 0;
+  auto emit = [&](const Track& t, TrackState state) {
+    if (out.size() <= n_out) out.resize(n_out + 1);
+    TrackedObject& obj = out[n_out++];
+    obj.id = t.id;
+    obj.state = state;
+    obj.fit = t.fit;
+  };
+  for (int i = 0; i < active; ++i) {
+    const Track& t = tracks[static_cast<size_t>(i)];
+    emit(t, t.fresh ? TrackState::kInitialised : TrackState::kTracking);
+  }
+  for (const Track& t : added) emit(t, TrackState::kInitialised);
+  for (size_t i = static_cast<size_t>(active); i < tracks.size(); ++i) emit(tracks[i], TrackState::kLost);
+  tracks.resize(static_cast<size_t>(active));
+  if (!added.empty()) search_part = 0;
+  for (Track& t : added) tracks.push_back(std::move(t));
+  added.clear();
+  out.resize(n_out);
+  return out;
+}
+
+Tracker::Tracker(const Model& model, const TrackerOptions& options) {
+  options.Validate();
+  impl_ = std::make_unique<Impl>(model, options);
+}
+
+Tracker::~Tracker() = default;
+Tracker::Tracker(Tracker&&) noexcept = default;
+Tracker& Tracker::operator=(Tracker&&) noexcept = default;
+
+const TrackerOptions& Tracker::options() const { return impl_->options; }
+const Model& Tracker::model() const { return impl_->model; }
 
 void Tracker::set_options(const TrackerOptions& options) {
   options.Validate();
-  options_ = options;
-  auto fresh = std::make_shared<Impl>(model_, options_);
+  auto fresh = std::make_unique<Impl>(impl_->model, options);
   fresh->tracks = std::move(impl_->tracks);
   fresh->next_id = impl_->next_id;
   fresh->frame = impl_->frame;
@@ -128,112 +292,11 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame) {
 
 const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const std::vector<Box>& priors) {
   Impl& s = *impl_;
-  const TrackerOptions& o = options_;
-  s.pyramid.Build(frame, model_.num_levels(), model_.channels());
+  s.pyramid.Build(frame, s.model.num_levels(), s.model.channels());
   ++s.frame;
-  size_t n_out = 0;
-  auto emit = [&](const Impl::Track& t, TrackState state) {
-    if (s.out.size() <= n_out) s.out.resize(n_out + 1);
-    TrackedObject& obj = s.out[n_out++];
-    obj.id = t.id;
-    obj.state = state;
-    obj.fit = t.fit;
-  };
-
-  // Propagate each track: last fit (or the Kalman prediction) as the start.
-  size_t lost_begin = s.tracks.size();
-  for (size_t i = 0; i < s.tracks.size();) {
-    Impl::Track& t = s.tracks[i];
-    t.fresh = false;
-    if (o.temporal_filter && t.kalman.initialised()) s.FromVector(t.kalman.Predict(), s.start);
-    else s.start = t.fit.state;
-    s.fitter.Fit(s.pyramid, s.start, s.keep_options, s.workspace, &t.fit);
-    if (!t.fit.passed_quality) {
-      // Re-initialise around the last position first (Algorithm 1 with the
-      // last box as the prior).
-      InitOptions local = o.init;
-      local.max_objects = 1;
-      local.region = Grow(BoundingBox(s.start.image_from_model * model_.ShapeInstance(0, s.start.params)), 1.2);
-      std::vector<FitResult> found = s.initialiser.Detect(s.pyramid, local);
-      if (!found.empty()) {
-        t.fit = found[0];
-        t.fresh = true;
-        if (o.temporal_filter) s.StartKalman(t, o);
-      }
-    } else if (o.temporal_filter) {
-      if (t.kalman.initialised()) {
-        s.ToVector(t.fit.state, s.z);
-        t.kalman.Update(s.z);
-      } else {
-        s.StartKalman(t, o);
-      }
-    }
-    if (!t.fit.passed_quality) {
-      // Lost: move to the end, reported once below, then dropped.
-      std::rotate(s.tracks.begin() + static_cast<long>(i), s.tracks.begin() + static_cast<long>(i) + 1, s.tracks.end());
-      --lost_begin;
-      if (i >= lost_begin) break;
-      continue;
-    }
-    ++i;
-  }
-
-  // Look for new objects: when below max_objects and either nothing is
-  // tracked, or the re-detection interval is due, or a prior box is given.
-  const int active = static_cast<int>(lost_begin);
-  const bool due = o.redetect_interval > 0 && s.frame % o.redetect_interval == 0;
-  std::vector<Impl::Track> added;
-  if (active < o.max_objects && (active == 0 || due || !priors.empty())) {
-    std::vector<Box> existing;
-    for (int i = 0; i < active; ++i) existing.push_back(BoundingBox(s.tracks[static_cast<size_t>(i)].fit.shape_in_image));
-    std::vector<FitResult> found;
-    if (!priors.empty()) {
-      for (const Box& prior : priors) {
-        if (!(prior.width > 0 && prior.height > 0)) continue;
-        bool known = false;
-        for (const Box& e : existing) known = known || Iou(e, prior) > 0.3;
-        if (known) continue;
-        InitOptions local = o.init;
-        local.max_objects = 1;
-        local.region = prior;
-        for (FitResult& f : s.initialiser.Detect(s.pyramid, local)) found.push_back(std::move(f));
-      }
-    } else {
-      InitOptions whole = o.init;
-      whole.region.reset();
-      whole.max_objects = o.max_objects;
-      whole.part = s.search_part;
-      found = s.initialiser.Detect(s.pyramid, whole);
-      // The next search covers the next part (large frames, see
-      // max_configurations), also when this one only found objects already
-      // tracked; a new track (below) starts the next search from part 0.
-      s.search_part = (s.search_part + 1) % (1 << 30);
-    }
-    for (FitResult& f : found) {
-      if (active + static_cast<int>(added.size()) >= o.max_objects) break;
-      const Box b = BoundingBox(f.shape_in_image);
-      bool overlaps = false;
-      for (const Box& e : existing) overlaps = overlaps || Iou(e, b) > o.init.max_overlap;
-      if (overlaps) continue;
-      existing.push_back(b);
-      Impl::Track t;
-      t.id = s.next_id++;
-      t.fit = std::move(f);
-      if (o.temporal_filter) s.StartKalman(t, o);
-      added.push_back(std::move(t));
-    }
-  }
-  for (int i = 0; i < active; ++i) {
-    const Impl::Track& t = s.tracks[static_cast<size_t>(i)];
-    emit(t, t.fresh ? TrackState::kInitialised : TrackState::kTracking);
-  }
-  for (const Impl::Track& t : added) emit(t, TrackState::kInitialised);
-  for (size_t i = static_cast<size_t>(active); i < s.tracks.size(); ++i) emit(s.tracks[i], TrackState::kLost);
-  s.tracks.resize(static_cast<size_t>(active));
-  if (!added.empty()) s.search_part = 0;
-  for (Impl::Track& t : added) s.tracks.push_back(std::move(t));
-  s.out.resize(n_out);
-  return s.out;
+  const int active = s.PropagateTracks();
+  s.SearchNewObjects(active, priors);
+  return s.Emit(active);
 }
 
 }  // namespace aam

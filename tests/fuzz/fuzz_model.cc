@@ -28,7 +28,7 @@ uint64_t Fnv1a64(const uint8_t* data, size_t size) {
 // Touches what the fitter indexes without checks, so that ASan sees any
 // table the validator should have refused.
 void Use(const aam::Model& model) {
-  const aam::internal::ModelData& d = model.data();
+  const aam::internal::ModelData& d = aam::internal::DataOf(model);
   for (int level = 0; level < model.num_levels(); ++level) {
     const aam::internal::WarpTable& w = d.levels[level].warp;
     for (size_t t = 0; t < d.triangles.size(); ++t)

@@ -22,7 +22,6 @@ gst_test_util_dep = declare_dependency(link_with : gst_test_util,
   dependencies : [test_util_dep, gstaammeta_dep, gstcheck_dep, gstvideo_dep,
                   gstapp_dep])
 
-fs = import('fs')
 # name : timeout in seconds
 gst_tests = {
   'gst_aammeta_test' : 120,
@@ -33,9 +32,7 @@ gst_tests = {
   'gst_reliability_test' : 300,
 }
 foreach name, timeout : gst_tests
-  if fs.exists(name + '.cc')
-    exe = executable(name, name + '.cc', dependencies : gst_test_util_dep)
-    test(name, exe, env : test_env, timeout : timeout, suite : 'gst',
-         depends : [gstaam_plugin, aam_track_exe], is_parallel : true)
-  endif
+  exe = executable(name, name + '.cc', dependencies : gst_test_util_dep)
+  test(name, exe, env : test_env, timeout : timeout, suite : 'gst',
+       depends : [gstaam_plugin, aam_track_exe], is_parallel : true)
 endforeach

@@ -82,38 +82,51 @@ struct FitOptions {
   void Validate() const;
 };
 
+// The optional project-out stage (FitOptions.refine_iterations).
+struct ProjectOutResult {
+  bool ran = false;      // the stage ran: enabled, level 0 reached, fit in the image
+  int iterations = 0;    // accepted steps (0: no step lowered its error)
+  // Its own E / m, with the texture subspace projected out: not comparable
+  // with FitResult::error.
+  double error = 0;
+};
+
 struct FitResult {
-  // With the project-out stage (FitOptions.refine_iterations) the landmarks
-  // are its shape and `state` the combined-model state nearest to them (the
-  // combined model may hold fewer shape modes); without it they agree exactly.
+  // The final state. After the project-out stage the landmarks are its
+  // shape and `state` the combined-model state nearest to them (the combined
+  // model may hold fewer shape modes); without it they agree exactly.
   FitState state;
   Shape shape_in_image;              // landmarks, level-0 pixels
+
+  // The coarse-to-fine search (Eq. (9)-(10)), before any project-out stage.
   double error = 0;                  // E / m at the finest level fitted
-                                     // (before the project-out stage, whose
-                                     // error is not comparable)
   double error_threshold = 0;        // the quality threshold it was tested against
   // error <= threshold (under a robust norm: E over the inlier samples) and
-  // >= 90 % of the samples inside the image; like `error`, this describes
-  // the state before the project-out stage.
+  // >= 90 % of the samples inside the image.
   bool passed_quality = false;
   Termination termination = Termination::kMaxIterations;
   std::vector<int> iterations_per_level;  // index = level
-  int refine_iterations = 0;         // of the project-out stage (FitOptions)
   int total_iterations() const;
+
+  ProjectOutResult project_out;
 };
 
-// Per-thread scratch memory of a Fitter; reuse it across calls.
+namespace internal {
+struct FitScratch;
+}
+
+// Per-thread scratch memory of a Fitter; reuse it across calls. It adapts
+// to whichever model it is used with (keyed by the model's identity).
 class FitWorkspace {
  public:
   FitWorkspace();
   ~FitWorkspace();
   FitWorkspace(FitWorkspace&&) noexcept;
   FitWorkspace& operator=(FitWorkspace&&) noexcept;
-  struct Impl;
-  Impl& impl() { return *impl_; }
 
  private:
-  std::unique_ptr<Impl> impl_;
+  friend class Fitter;
+  std::unique_ptr<internal::FitScratch> scratch_;
 };
 
 // Thread safety: Fit() is const; concurrent calls need one FitWorkspace each.

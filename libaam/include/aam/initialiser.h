@@ -18,21 +18,29 @@ struct InitOptions {
   double min_scale = 0.8, max_scale = 1.25;
   double max_rotation = 0.0;      // radians either side of upright
   int param_modes = 1;            // first combined modes searched at 0, +-sigma
-  // Prior: a box where the object is (e.g. from a face detector or the last
-  // fit). Positions then cover the box centre +- 1/2 box size and the scale
-  // is taken from the box (+- one scale step) instead of min/max_scale.
-  std::optional<Box> region;
   // Bounded search for large frames: when Psi has more than
-  // max_configurations entries (> 0), one Detect() call examines only part
-  // `part` modulo K of K = ceil(|Psi| / max_configurations) consecutive
-  // parts, so a caller covers Psi over K calls (the Tracker: one part per
-  // frame while nothing is tracked) and each call costs a bounded time.
-  // 0 = all of Psi. Ignored when `region` is set (a prior is searched whole).
+  // max_configurations entries (> 0), one whole-frame Detect() call examines
+  // only part SearchArea.part modulo K of K = ceil(|Psi| / max_configurations)
+  // consecutive parts, so a caller covers Psi over K calls (the Tracker: one
+  // part per frame while nothing is tracked) and each call costs a bounded
+  // time. 0 = all of Psi. A search in a region is never split.
   int max_configurations = 0;
-  int part = 0;
   int max_objects = 1;            // > 1: cluster candidates by overlap
   double max_overlap = 0.3;       // IoU above which two fits are one object
   int threads = 1;
+  void Validate() const;
+};
+
+// Where one Detect() call looks: per call, not a setting.
+struct SearchArea {
+  // A box where the object is (e.g. from a face detector or the last fit).
+  // Positions then cover the box centre +- 1/2 box size and the scale is
+  // taken from the box (+- one scale step) instead of min/max_scale.
+  // Empty: the whole frame.
+  std::optional<Box> region;
+  int part = 0;           // whole frame: the part of Psi (InitOptions.max_configurations)
+  int max_objects = 0;    // > 0 overrides InitOptions.max_objects
+  // Throws aam::Error naming the first invalid field.
   void Validate() const;
 };
 
@@ -43,14 +51,18 @@ class Initialiser {
               const FitOptions& fit_options = {});
   // Returns up to max_objects fits that pass the quality threshold, best
   // first; empty when no object is found. Allocates (it is not per frame).
-  std::vector<FitResult> Detect(const ImagePyramid& pyramid) const;
   std::vector<FitResult> Detect(const ImagePyramid& pyramid,
-                                const InitOptions& options) const;
+                                const SearchArea& area = SearchArea()) const;
+  // Same, with options overriding the initialiser's.
+  std::vector<FitResult> Detect(const ImagePyramid& pyramid, const InitOptions& options,
+                                const SearchArea& area = SearchArea()) const;
   // Number of search configurations Theta for an image of this size (all
   // of Psi, before max_configurations splits it into parts).
-  int NumConfigurations(int width, int height, const InitOptions& o) const;
-  // Number of parts Detect() splits Psi into for an image of this size.
+  int NumConfigurations(int width, int height, const InitOptions& o,
+                        const SearchArea& area = SearchArea()) const;
+  // Number of parts a whole-frame Detect() splits Psi into for this size.
   int NumParts(int width, int height, const InitOptions& o) const;
+  const InitOptions& options() const { return options_; }
 
  private:
   Fitter fitter_;

@@ -15,6 +15,7 @@ namespace aam {
 
 namespace internal {
 struct ModelData;
+struct ModelAccess;  // libaam's own construction and access (model_data.h)
 }
 
 // How the fitter turns a texture residual into a parameter update.
@@ -49,7 +50,8 @@ struct ModelSummary {
 };
 
 // Thread safety: a Model never changes after construction; copies share the
-// data and may be used from any number of threads.
+// data and may be used from any number of threads. Models come from Load()
+// or BuildModel() only.
 class Model {
  public:
   // Loads a model file written by Save(). Throws aam::Error naming the file
@@ -73,12 +75,13 @@ class Model {
   // The model instance (Eq. (7)-(8)) rendered in its reference frame as an
   // 8-bit image; the normalised texture is mapped to mid-grey +- 3 sd.
   cv::Mat RenderInstance(int level, const Eigen::VectorXd& c) const;
-
-  // For libaam's own algorithms.
-  explicit Model(std::shared_ptr<const internal::ModelData> data);
-  const internal::ModelData& data() const { return *data_; }
+  // The shape of Eq. (7) in the pixels of RenderInstance()'s image (the
+  // level's reference frame), e.g. to draw the mesh over it.
+  Shape ReferenceShapeInstance(int level, const Eigen::VectorXd& c) const;
 
  private:
+  friend struct internal::ModelAccess;
+  explicit Model(std::shared_ptr<const internal::ModelData> data);
   std::shared_ptr<const internal::ModelData> data_;
 };
 

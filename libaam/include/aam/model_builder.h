@@ -47,7 +47,7 @@ struct BuildOptions {
   Predictor predictor = Predictor::kJacobian;
   ModelSurface surface = ModelSurface::kAuto;
   double reference_scale = 1.0;      // reference frame size / mean object size
-  int threads = 0;                   // 0 = all cores
+  int threads = 0;                   // 0 = all cores (see EffectiveThreads)
   uint32_t seed = 1;                 // perturbation experiments
   // Throws aam::Error naming the first invalid field.
   void Validate() const;
@@ -61,5 +61,9 @@ using BuildProgress = std::function<void(const std::string& stage, double fracti
 // that cannot be sampled.
 Model BuildModel(const TrainingSet& training, const BuildOptions& options,
                  const BuildProgress& progress = {});
+
+// The worker count a `threads` option stands for: itself when > 0, else the
+// number of hardware threads (at least 1).
+int EffectiveThreads(int requested);
 
 }  // namespace aam

@@ -1,6 +1,7 @@
 // Frame-to-frame tracking (section 4 of the paper, with its future work).
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "aam/fitter.h"
@@ -11,10 +12,24 @@ namespace aam {
 enum class TrackState { kInitialised, kTracking, kLost };
 const char* TrackStateName(TrackState s);
 
+// How a Tracker starts the objects it does not track yet.
+enum class NewObjects {
+  // Algorithm 1 over the whole frame (bounded per frame by
+  // init.max_configurations), or in the prior boxes when Process() gets any.
+  kSearchFrame,
+  // Only in the prior boxes given to Process(): none given, none started.
+  kFromPriors,
+  // From the mean shape at the training size at the frame centre, refined
+  // by a search there (the object is placed there by the user).
+  kAtCentre,
+};
+const char* NewObjectsName(NewObjects n);
+
 struct TrackerOptions {
   TrackerOptions();
   FitOptions fit;                 // fit.max_iterations defaults to 3, as the paper
   InitOptions init;
+  NewObjects new_objects = NewObjects::kSearchFrame;
   int max_objects = 1;
   int redetect_interval = 0;      // frames between full searches for new objects; 0 = only when lost
   // Hysteresis: a track is kept while its error stays within keep_factor
@@ -31,29 +46,38 @@ struct TrackedObject {
   FitResult fit;
 };
 
-// The one stateful type: carries fits from frame to frame.
+// The one stateful type: carries fits from frame to frame. Move-only: its
+// tracks belong to one stream (a moved-from Tracker may only be destroyed
+// or assigned to).
 // Thread safety: none; use one Tracker per stream.
 class Tracker {
  public:
   Tracker(const Model& model, const TrackerOptions& options = {});
+  ~Tracker();
+  Tracker(Tracker&&) noexcept;
+  Tracker& operator=(Tracker&&) noexcept;
+  Tracker(const Tracker&) = delete;
+  Tracker& operator=(const Tracker&) = delete;
+
   // Processes one frame (CV_8UC1 or CV_8UC3, any stride) and returns the
   // objects: tracked ones first, then (if any) those lost in this frame.
-  // The reference stays valid until the next call.
+  // The reference stays valid until the next call. Allocation-free in
+  // steady tracking (once the frame size and the objects are steady).
   const std::vector<TrackedObject>& Process(const cv::Mat& frame);
-  // Same, with boxes from an upstream detector used as the prior.
+  // Same, with boxes from an upstream detector where new objects are
+  // searched for (see NewObjects; boxes without positive size are ignored).
   const std::vector<TrackedObject>& Process(const cv::Mat& frame,
                                             const std::vector<Box>& priors);
   // Forgets all tracks: the next frame initialises from scratch.
   void Reset();
+  // New options; the tracks are kept. Throws aam::Error for invalid ones.
   void set_options(const TrackerOptions& options);
-  const TrackerOptions& options() const { return options_; }
-  const Model& model() const { return model_; }
+  const TrackerOptions& options() const;
+  const Model& model() const;
 
  private:
   struct Impl;
-  Model model_;
-  TrackerOptions options_;
-  std::shared_ptr<Impl> impl_;
+  std::unique_ptr<Impl> impl_;
 };
 
 }  // namespace aam
