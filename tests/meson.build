@@ -29,6 +29,7 @@ unit_tests = {
   'fitter_test' : [300, 'core'],
   'initialiser_test' : [600, 'core'],
   'tracker_test' : [600, 'core'],
+  'kalman_test' : [60, 'core'],
   'reliability_test' : [120, 'core'],
   'imm_test' : [1200, 'realdata'],
   'talking_face_test' : [1200, 'realdata'],
@@ -37,7 +38,7 @@ unit_tests = {
 foreach name, spec : unit_tests
   if fs.exists(name + '.cc')
     srcs = [name + '.cc']
-    if name in ['fitter_test', 'tracker_test']
+    if name in ['fitter_test', 'tracker_test', 'kalman_test']
       srcs += 'alloc_counter.cc'
     endif
     exe = executable(name, srcs, dependencies : test_util_dep)

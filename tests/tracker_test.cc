@@ -1,6 +1,5 @@
 // Tests of frame-to-frame tracking (libaam/include/aam/tracker.h) on the
-// 300-frame synthetic cassette sequence, and of its constant-velocity Kalman
-// filter (libaam/src/kalman.h).
+// 300-frame synthetic cassette sequence (its Kalman filter: kalman_test.cc).
 #include "aam/tracker.h"
 
 #include <algorithm>
@@ -9,7 +8,6 @@
 #include <cmath>
 #include <cstdlib>
 #include <new>
-#include <random>
 
 #include <malloc.h>
 
@@ -17,7 +15,6 @@
 #include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
-#include "kalman.h"
 #include "synthetic.h"
 #include "test_util.h"
 
@@ -461,89 +458,6 @@ TEST(TrackerOptions, InvalidOptionsAreRejected) {
   Tracker t(model);
   EXPECT_THROW(t.set_options(o), Error);
   EXPECT_NO_THROW(TrackerOptions{}.Validate());
-}
-
-// ---------------------------------------------------------------------------
-// The constant-velocity Kalman filter.
-
-// After this many frames of noise-free constant-velocity input the
-// prediction is exact to kKalmanTol (relative to the per-frame velocity).
-constexpr int kKalmanSettleFrames = 20;
-constexpr double kKalmanTol = 1e-6;
-
-TEST(ConstantVelocityKalman, PredictsConstantVelocityInputExactly) {
-  const Eigen::Vector3d x0(10, -5, 0.5), v(2.5, 0.75, -0.01);
-  const Eigen::Vector3d q(0.5, 0.1, 0.005), r(0.1, 0.1, 0.001);
-  internal::ConstantVelocityKalman kf;
-  EXPECT_FALSE(kf.initialised());
-  kf.Reset(x0, q, r);
-  EXPECT_TRUE(kf.initialised());
-  double last_error = 0;
-  for (int k = 1; k <= 60; ++k) {
-    const Eigen::VectorXd predicted = kf.Predict();
-    const Eigen::Vector3d truth = x0 + k * v;
-    const Eigen::Vector3d rel = (predicted - truth).cwiseQuotient(v.cwiseAbs());
-    if (k >= kKalmanSettleFrames) {
-      EXPECT_LT(rel.cwiseAbs().maxCoeff(), kKalmanTol) << "frame " << k;
-    }
-    if (k == kKalmanSettleFrames) last_error = rel.cwiseAbs().maxCoeff();
-    kf.Update(truth);
-  }
-  std::cout << "Kalman: relative prediction error after " << kKalmanSettleFrames << " frames " << last_error
-            << "\n";
-  EXPECT_LT((kf.velocity() - v).cwiseQuotient(v.cwiseAbs()).cwiseAbs().maxCoeff(), kKalmanTol);
-  // The first prediction after a reset has no velocity yet.
-  kf.Reset(x0, q, r);
-  EXPECT_EQ(kf.Predict(), Eigen::VectorXd(x0));
-  // A constant input is a zero velocity: predicted exactly at once.
-  internal::ConstantVelocityKalman still;
-  still.Reset(x0, q, r);
-  for (int k = 0; k < 5; ++k) {
-    EXPECT_LT((still.Predict() - x0).cwiseAbs().maxCoeff(), 1e-12);
-    still.Update(x0);
-  }
-}
-
-TEST(ConstantVelocityKalman, SmoothsNoisyMeasurements) {
-  // With measurement noise the filtered value is closer to the truth than
-  // the measurements themselves.
-  const Eigen::VectorXd x0 = Eigen::VectorXd::Constant(1, 0.0), v = Eigen::VectorXd::Constant(1, 1.0);
-  const Eigen::VectorXd q = Eigen::VectorXd::Constant(1, 0.01), r = Eigen::VectorXd::Constant(1, 1.0);
-  internal::ConstantVelocityKalman kf;
-  kf.Reset(x0, q, r);
-  std::mt19937 rng(4);
-  std::normal_distribution<double> noise(0, 1.0);
-  double sq_meas = 0, sq_filt = 0;
-  int n = 0;
-  for (int k = 1; k <= 400; ++k) {
-    kf.Predict();
-    const double truth = k * v(0), z = truth + noise(rng);
-    kf.Update(Eigen::VectorXd::Constant(1, z));
-    if (k > 50) {
-      sq_meas += (z - truth) * (z - truth);
-      sq_filt += (kf.value()(0) - truth) * (kf.value()(0) - truth);
-      ++n;
-    }
-  }
-  std::cout << "Kalman on noisy input: RMS measurement error " << std::sqrt(sq_meas / n)
-            << ", RMS filtered error " << std::sqrt(sq_filt / n) << "\n";
-  EXPECT_LT(sq_filt, 0.5 * sq_meas);
-}
-
-TEST(ConstantVelocityKalman, PredictAndUpdateDoNotAllocate) {
-  if (!aam::test::AllocationCountingWorks())
-    GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
-  const Eigen::VectorXd x0 = Eigen::VectorXd::Constant(8, 1.0);
-  internal::ConstantVelocityKalman kf;
-  kf.Reset(x0, Eigen::VectorXd::Constant(8, 0.1), Eigen::VectorXd::Constant(8, 0.1));
-  g_allocations = 0;
-  g_counting = true;
-  for (int k = 0; k < 10; ++k) {
-    kf.Predict();
-    kf.Update(x0);
-  }
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
 }
 
 }  // namespace
