@@ -23,6 +23,7 @@ unit_tests = {
   'pca_test' : [60, 'core'],
   'piecewise_affine_warp_test' : [60, 'core'],
   'texture_test' : [60, 'core'],
+  'pyramid_test' : [60, 'core'],
   'model_builder_test' : [300, 'core'],
   'model_io_test' : [120, 'core'],
   'synthetic_test' : [120, 'core'],
@@ -38,7 +39,7 @@ unit_tests = {
 foreach name, spec : unit_tests
   if fs.exists(name + '.cc')
     srcs = [name + '.cc']
-    if name in ['fitter_test', 'tracker_test', 'kalman_test']
+    if name in ['fitter_test', 'tracker_test', 'kalman_test', 'pyramid_test']
       srcs += 'alloc_counter.cc'
     endif
     exe = executable(name, srcs, dependencies : test_util_dep)

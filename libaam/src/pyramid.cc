@@ -17,15 +17,17 @@ inline int Reflect(int i, int n) {
 }
 
 // Gaussian 5-tap [1 4 6 4 1] / 16 in x and y, keeping even samples: output
-// pixel i sits on input pixel 2i (the convention the fitter relies on).
+// pixel i sits on input pixel 2i (the convention the fitter relies on); a
+// 1-pixel dimension stays 1 pixel (its reflection is itself).
 // Unlike cv::pyrDown (OpenCV 4.6 allocates row buffers on every call) this
-// reuses `rows`, so a steady stream allocates nothing.
-void PyrDown(const cv::Mat& src, cv::Mat& dst, cv::Mat& rows) {
+// works in a view of `row_buffer`, which Build sizes once for the largest
+// level, so a steady stream allocates nothing however many levels it has.
+void PyrDown(const cv::Mat& src, cv::Mat& dst, cv::Mat& row_buffer) {
   const int ch = src.channels();
   const int w = src.cols, h = src.rows;
   const int ow = (w + 1) / 2, oh = (h + 1) / 2;
   dst.create(oh, ow, src.type());
-  rows.create(h, ow * ch, CV_32F);
+  cv::Mat rows = row_buffer(cv::Rect(0, 0, ow * ch, h));
   for (int y = 0; y < h; ++y) {
     const float* in = src.ptr<float>(y);
     float* out = rows.ptr<float>(y);
@@ -83,16 +85,9 @@ void ImagePyramid::Build(const cv::Mat& image, int levels, int channels) {
     src = &converted_;
   }
   src->convertTo(levels_[0], CV_MAKETYPE(CV_32F, channels));
-  for (int l = 1; l < levels; ++l) {
-    const cv::Mat& prev = levels_[l - 1];
-    if (prev.cols < 2 || prev.rows < 2) {
-      // Too small to halve: keep a 1-pixel image so sampling stays defined.
-      cv::resize(prev, levels_[l], cv::Size(std::max(1, prev.cols / 2), std::max(1, prev.rows / 2)), 0, 0,
-                 cv::INTER_AREA);
-      continue;
-    }
-    PyrDown(prev, levels_[l], rows_);
-  }
+  // The horizontal pass of level 1 is the largest; every later one fits in it.
+  if (levels > 1) rows_.create(levels_[0].rows, (levels_[0].cols + 1) / 2 * channels, CV_32F);
+  for (int l = 1; l < levels; ++l) PyrDown(levels_[l - 1], levels_[l], rows_);
 }
 
 }  // namespace aam
