@@ -21,6 +21,7 @@ unit_tests = {
   'training_set_test' : [60, 'core'],
   'procrustes_test' : [60, 'core'],
   'pca_test' : [60, 'core'],
+  'triangulation_test' : [60, 'core'],
   'piecewise_affine_warp_test' : [60, 'core'],
   'texture_test' : [60, 'core'],
   'pyramid_test' : [60, 'core'],

@@ -1,6 +1,5 @@
-// Tests of the Delaunay triangulation and model surface
-// (libaam/src/triangulation.h) and of the piecewise-affine warp table
-// (libaam/src/piecewise_affine_warp.h).
+// Tests of the piecewise-affine warp table (libaam/src/piecewise_affine_warp.h);
+// the triangulation it runs on is tested in triangulation_test.cc.
 #include "piecewise_affine_warp.h"
 
 #include <algorithm>
@@ -26,60 +25,6 @@ using Triangles = std::vector<std::array<int, 3>>;
 constexpr double kSampleTol = 1e-3;
 // Barycentric weights are stored as float.
 constexpr double kBaryTol = 1e-5;
-
-std::vector<int> HullIndices(const Shape& points) {
-  std::vector<cv::Point2f> pts;
-  for (Eigen::Index i = 0; i < points.cols(); ++i)
-    pts.emplace_back(static_cast<float>(points(0, i)), static_cast<float>(points(1, i)));
-  std::vector<int> hull;
-  cv::convexHull(pts, hull);
-  return hull;
-}
-
-double SignedArea(const Shape& p, const std::array<int, 3>& t) {
-  const Eigen::Vector2d a = p.col(t[0]), b = p.col(t[1]), c = p.col(t[2]);
-  return 0.5 * ((b - a).x() * (c - a).y() - (b - a).y() * (c - a).x());
-}
-
-// True when q lies strictly inside the circumcircle of triangle t.
-bool InCircumcircle(const Shape& p, const std::array<int, 3>& t, const Eigen::Vector2d& q) {
-  Eigen::Matrix3d m;
-  for (int k = 0; k < 3; ++k) {
-    const Eigen::Vector2d d = p.col(t[k]) - q;
-    m.row(k) << d.x(), d.y(), d.squaredNorm();
-  }
-  // Positive for q inside when the triangle is counter-clockwise in a y-up
-  // frame; our triangles have positive area in y-down coordinates, which is
-  // the same orientation in this determinant's algebra.
-  const double scale = std::pow(m.cwiseAbs().maxCoeff(), 2);
-  return m.determinant() > 1e-9 * scale;
-}
-
-void ExpectDelaunayCriterion(const Shape& points, const Triangles& tris) {
-  for (const auto& t : tris) {
-    EXPECT_GT(SignedArea(points, t), 0) << "triangle " << t[0] << " " << t[1] << " " << t[2];
-    for (Eigen::Index i = 0; i < points.cols(); ++i) {
-      if (i == t[0] || i == t[1] || i == t[2]) continue;
-      EXPECT_FALSE(InCircumcircle(points, t, points.col(i)))
-          << "point " << i << " inside the circumcircle of " << t[0] << " " << t[1] << " " << t[2];
-    }
-  }
-  EXPECT_TRUE(std::is_sorted(tris.begin(), tris.end()));
-}
-
-// The triangles tile the convex hull: their areas sum to the hull's
-// (shoelace over the hull indices).
-void ExpectTilesHull(const Shape& points, const Triangles& tris) {
-  double area = 0;
-  for (const auto& t : tris) area += SignedArea(points, t);
-  const std::vector<int> hull = HullIndices(points);
-  double hull_area = 0;
-  for (size_t k = 0; k < hull.size(); ++k) {
-    const Eigen::Vector2d a = points.col(hull[k]), b = points.col(hull[(k + 1) % hull.size()]);
-    hull_area += 0.5 * (a.x() * b.y() - a.y() * b.x());
-  }
-  EXPECT_NEAR(area, std::abs(hull_area), 1e-9 * std::abs(hull_area));
-}
 
 // Pixels (x, y) of a w x h frame whose centre lies in the closed polygon.
 std::set<std::pair<int, int>> PixelsInside(const std::vector<cv::Point2f>& poly, int w, int h) {
@@ -116,67 +61,6 @@ std::set<std::pair<int, int>> CheckTable(const WarpTable& w, const Triangles& tr
     }
   }
   return seen;
-}
-
-TEST(DelaunayTriangulation, SquarePlusCentreGivesFourTriangles) {
-  const Shape points = (Shape(2, 5) << 2, 22, 22, 2, 12,   // x
-                        2, 2, 22, 22, 12)                  // y
-                           .finished();
-  const Triangles tris = DelaunayTriangulation(points);
-  ASSERT_EQ(tris.size(), 4u);
-  for (const auto& t : tris) {
-    // Every triangle uses the centre and one side of the square.
-    EXPECT_TRUE(t[0] == 4 || t[1] == 4 || t[2] == 4);
-    EXPECT_NEAR(SignedArea(points, t), 100.0, 1e-9);
-  }
-  ExpectDelaunayCriterion(points, tris);
-  ExpectTilesHull(points, tris);
-}
-
-Shape RandomPoints(std::mt19937& rng, int n) {
-  std::uniform_real_distribution<double> coord(-3, 3);
-  Shape points(2, n);
-  for (int i = 0; i < n; ++i) points.col(i) = Eigen::Vector2d(coord(rng), coord(rng));
-  return points;
-}
-
-TEST(DelaunayTriangulation, RandomPointSetsSatisfyTheEmptyCircumcircleProperty) {
-  std::mt19937 rng(17);
-  for (int trial = 0; trial < 10; ++trial) {
-    const Shape points = RandomPoints(rng, 4 + trial * 3);
-    const Triangles tris = DelaunayTriangulation(points);
-    SCOPED_TRACE("trial " + std::to_string(trial));
-    ExpectDelaunayCriterion(points, tris);
-  }
-}
-
-// Regression test: the first DelaunayTriangulation (cv::Subdiv2D with its
-// virtual outer vertices only ~3600 units from points scaled into
-// [100, 1100]) dropped thin triangles along the hull: with seed 17, trials
-// 5, 6, 8 and 9 (n = 19, 22, 28, 31) lost hull edges (trial 5: triangle
-// 13-8-7 missing, 25 triangles instead of 26). Fixed by the Bowyer-Watson
-// rewrite in triangulation.cc.
-TEST(DelaunayTriangulation, RandomPointSetsTileTheConvexHull) {
-  std::mt19937 rng(17);
-  for (int trial = 0; trial < 10; ++trial) {
-    const int n = 4 + trial * 3;
-    const Shape points = RandomPoints(rng, n);
-    const Triangles tris = DelaunayTriangulation(points);
-    SCOPED_TRACE("trial " + std::to_string(trial));
-    // Euler: 2n - 2 - h triangles for h hull points.
-    const std::vector<int> hull = HullIndices(points);
-    EXPECT_EQ(static_cast<int>(tris.size()), 2 * n - 2 - static_cast<int>(hull.size()));
-    ExpectTilesHull(points, tris);
-  }
-}
-
-TEST(DelaunayTriangulation, RejectsCoincidentAndCollinearPoints) {
-  const Shape coincident = (Shape(2, 4) << 0, 10, 10, 10, 0, 0, 10, 10).finished();
-  EXPECT_THROW(DelaunayTriangulation(coincident), Error);
-  const Shape collinear = (Shape(2, 4) << 0, 1, 2, 3, 0, 2, 4, 6).finished();
-  EXPECT_THROW(DelaunayTriangulation(collinear), Error);
-  EXPECT_THROW(DelaunayTriangulation(Shape::Zero(2, 2)), Error);
-  EXPECT_THROW(DelaunayTriangulation(Shape::Constant(2, 5, 1.0)), Error);
 }
 
 TEST(BuildWarpTable, CoversEachPixelOfTheSquareExactlyOnce) {
@@ -338,38 +222,11 @@ std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags) {
   return t;
 }
 
-bool CentroidInside(const Shape& p, const std::array<int, 3>& t, const std::vector<int>& poly_idx) {
-  std::vector<cv::Point2f> poly;
-  for (int i : poly_idx) poly.emplace_back(static_cast<float>(p(0, i)), static_cast<float>(p(1, i)));
-  const Eigen::Vector2d c = (p.col(t[0]) + p.col(t[1]) + p.col(t[2])) / 3.0;
-  return cv::pointPolygonTest(poly, cv::Point2f(static_cast<float>(c.x()), static_cast<float>(c.y())), false) > 0;
-}
-
-TEST(ModelSurfaceTriangles, ConvexHullKeepsEveryTriangle) {
+TEST(BuildWarpTable, OverAnAnnotatedSurfaceSamplesNoPixelInsideTheHole) {
   const Shape mean = SquareWithInnerSquare();
   const Triangles all = DelaunayTriangulation(mean);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, TwoClosedPaths(kPointInner | kPointHole), ModelSurface::kConvexHull),
-            all);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, {}, ModelSurface::kConvexHull), all);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, {}, ModelSurface::kAuto), all);
-}
-
-TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesTheTrianglesOfAHole) {
-  const Shape mean = SquareWithInnerSquare();
-  const Triangles all = DelaunayTriangulation(mean);
-  ASSERT_EQ(all.size(), 10u);  // 2n - 2 - h = 16 - 2 - 4
   const std::vector<int> hole_idx = {4, 5, 6, 7};
-  Triangles expected;
-  for (const auto& t : all)
-    if (!CentroidInside(mean, t, hole_idx)) expected.push_back(t);
-  ASSERT_EQ(expected.size(), 8u) << "the inner square is two triangles";
   const auto with_hole = TwoClosedPaths(kPointInner | kPointHole);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAnnotated), expected);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAuto), expected);
-  // The same inner path without the hole flag is part of the surface.
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, TwoClosedPaths(kPointInner), ModelSurface::kAnnotated), all);
-
-  // The warp over the surface samples no pixel inside the hole.
   const Triangles surface = ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAnnotated);
   const Shape ref = (4.0 * mean).array() + 2.0;
   const WarpTable w = BuildWarpTable(ref, surface, 45, 45);
@@ -383,41 +240,6 @@ TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesTheTrianglesOfAHole) {
                                     false) > 0;
   EXPECT_EQ(in_hole, 0);
   EXPECT_LT(w.num_pixels(), BuildWarpTable(ref, all, 45, 45).num_pixels());
-}
-
-TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesAConcavity) {
-  // A square with a notch: the outline 0-1-2-3-4 dents in at point 3.
-  const Shape mean = (Shape(2, 5) << 0, 10, 10, 5, 0,   // x
-                      0, 0, 10, 4, 10)                  // y
-                         .finished();
-  const Triangles all = DelaunayTriangulation(mean);
-  ASSERT_EQ(all.size(), 4u);
-  std::vector<LandmarkInfo> topo(5);
-  for (int i = 0; i < 5; ++i) topo[static_cast<size_t>(i)] = {0, 0, (i + 4) % 5, (i + 1) % 5};
-  const Triangles kept = ModelSurfaceTriangles(mean, all, topo, ModelSurface::kAnnotated);
-  ASSERT_EQ(kept.size(), 3u);
-  for (const auto& t : kept) {
-    std::array<int, 3> s = t;
-    std::sort(s.begin(), s.end());
-    EXPECT_NE(s, (std::array<int, 3>{2, 3, 4})) << "the notch triangle was kept";
-  }
-  // The hull keeps the notch.
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, topo, ModelSurface::kConvexHull).size(), 4u);
-}
-
-TEST(ModelSurfaceTriangles, AutoFallsBackToTheHullAndAnnotatedNeedsAPath) {
-  const Shape mean = SquareWithInnerSquare();
-  const Triangles all = DelaunayTriangulation(mean);
-  // Only the inner square is a closed path: it does not enclose the outer
-  // corners, so kAuto uses the hull.
-  std::vector<LandmarkInfo> topo = TwoClosedPaths(kPointInner);
-  for (int i = 0; i < 4; ++i) topo[static_cast<size_t>(i)] = {2 + i, kPointOpenPath, i, i};
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, topo, ModelSurface::kAuto), all);
-  // Open paths only: kAnnotated has no outline to use.
-  std::vector<LandmarkInfo> open(8);
-  for (int i = 0; i < 8; ++i) open[static_cast<size_t>(i)] = {i, kPointOpenPath, i, i};
-  EXPECT_THROW(ModelSurfaceTriangles(mean, all, open, ModelSurface::kAnnotated), Error);
-  EXPECT_THROW(ModelSurfaceTriangles(mean, all, {}, ModelSurface::kAnnotated), Error);
 }
 
 }  // namespace
