@@ -24,6 +24,7 @@ unit_tests = {
   'triangulation_test' : [60, 'core'],
   'piecewise_affine_warp_test' : [60, 'core'],
   'texture_test' : [60, 'core'],
+  'level_evaluator_test' : [60, 'core'],
   'pyramid_test' : [60, 'core'],
   'model_builder_test' : [300, 'core'],
   'model_io_test' : [120, 'core'],
