@@ -26,6 +26,8 @@ unit_tests = {
   'texture_test' : [60, 'core'],
   'level_evaluator_test' : [60, 'core'],
   'pyramid_test' : [60, 'core'],
+  'update_predictor_test' : [60, 'core'],
+  'project_out_test' : [60, 'core'],
   'model_builder_test' : [300, 'core'],
   'model_io_test' : [120, 'core'],
   'synthetic_test' : [120, 'core'],
