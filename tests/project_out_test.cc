@@ -1,0 +1,138 @@
+// Tests of the project-out Gauss-Newton refinement (libaam/src/project_out.h)
+// on the hand-made toy model of toy_model.h, whose instances are exact.
+#include "project_out.h"
+
+#include <cmath>
+#include <iostream>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "toy_model.h"
+
+namespace aam::internal {
+namespace {
+
+constexpr int kWidth = 168, kHeight = 128;
+// From a start a few pixels, degrees and percent off, with both shape
+// modes displaced, the refinement lands this close (RMS over the landmarks,
+// level-0 pixels). The float image of the smooth pattern is exact but for
+// bilinear interpolation; the start is ~4 px off.
+constexpr double kTolPx = 0.05;
+// At a coarser level each pixel is 2^level level-0 pixels.
+constexpr double kTolPxPerLevelPixel = 0.05;
+
+const Similarity kTruePose{21.5, 4.0, 84.0, 63.0};
+const Eigen::Vector2d kTrueShape(0.25, -0.3);
+
+double LandmarkError(const ModelData& model, const Similarity& pose, const Eigen::VectorXd& b) {
+  const Eigen::Matrix2d shape = test::ToyShapeMap(b), truth = test::ToyShapeMap(kTrueShape);
+  double sum = 0;
+  for (int i = 0; i < model.num_points; ++i) {
+    const Eigen::Vector2d m = model.shape.mean.segment<2>(2 * i);
+    sum += ((pose * Eigen::Vector2d(shape * m)) - (kTruePose * Eigen::Vector2d(truth * m))).squaredNorm();
+  }
+  return std::sqrt(sum / model.num_points);
+}
+
+// The true pose displaced by (2, -1.5) px, 3 degrees and 4 % in scale, both
+// shape modes by a third of a standard deviation.
+void Offset(const ModelData& model, Similarity& pose, Eigen::VectorXd& b) {
+  pose = kTruePose * Similarity::FromScaleRotation(1.04, 3.0 * 3.14159265358979 / 180);
+  pose.tx += 2.0;
+  pose.ty -= 1.5;
+  b = kTrueShape;
+  b(0) += std::sqrt(model.shape.eigenvalues(0)) / 3;
+  b(1) -= std::sqrt(model.shape.eigenvalues(1)) / 3;
+}
+
+TEST(ProjectOutRefiner, RecoversAKnownSmallPoseAndShapeOffset) {
+  const ModelData model = test::ToyModel(2);
+  for (int level = 0; level < 2; ++level) {
+    SCOPED_TRACE("level " + std::to_string(level));
+    const cv::Mat img =
+        test::ToyImage(kWidth >> level, kHeight >> level, kTruePose, kTrueShape, test::ToyPattern, level);
+    Similarity pose;
+    Eigen::VectorXd b;
+    Offset(model, pose, b);
+    const double start = LandmarkError(model, pose, b);
+    ProjectOutRefiner refiner;
+    refiner.Reset(model, level);
+    ProjectOutOptions o;
+    o.max_iterations = 20;
+    double error = -1;
+    const int iterations = refiner.Refine(img, o, pose, b, &error);
+    const double end = LandmarkError(model, pose, b);
+    std::cout << "project-out, level " << level << ": landmark error " << start << " px -> " << end << " px in "
+              << iterations << " iterations, E/m " << error << "\n";
+    EXPECT_GT(start, 2.0) << "the start must be well off";
+    EXPECT_LT(end, level == 0 ? kTolPx : kTolPxPerLevelPixel * std::ldexp(1.0, level));
+    EXPECT_GE(iterations, 1);
+    EXPECT_LE(iterations, o.max_iterations);
+    EXPECT_GE(error, 0.0);
+    // shape_in_level() is the accepted state's shape in this level's pixels.
+    const Eigen::Matrix2d shape = test::ToyShapeMap(b);
+    double worst = 0;
+    for (int i = 0; i < model.num_points; ++i) {
+      const Eigen::Vector2d p =
+          std::ldexp(1.0, -level) * (pose * Eigen::Vector2d(shape * model.shape.mean.segment<2>(2 * i)));
+      worst = std::max(worst, (refiner.shape_in_level().segment<2>(2 * i) - p).norm());
+    }
+    EXPECT_LT(worst, 1e-9);
+  }
+}
+
+TEST(ProjectOutRefiner, ZeroIterationsLeaveTheStateAndReportItsError) {
+  const ModelData model = test::ToyModel(1);
+  const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, kTrueShape, test::ToyPattern);
+  ProjectOutRefiner refiner;
+  refiner.Reset(model, 0);
+  ProjectOutOptions o;
+  o.max_iterations = 0;
+  Similarity pose;
+  Eigen::VectorXd b;
+  Offset(model, pose, b);
+  const Similarity start_pose = pose;
+  const Eigen::VectorXd start_b = b;
+  double error = -1;
+  EXPECT_EQ(refiner.Refine(img, o, pose, b, &error), 0);
+  EXPECT_EQ(pose.a, start_pose.a);
+  EXPECT_EQ(pose.tx, start_pose.tx);
+  EXPECT_EQ(b, start_b);
+  EXPECT_GT(error, 0.0);
+  // From the truth the error is the interpolation residue only, far smaller.
+  Similarity true_pose = kTruePose;
+  Eigen::VectorXd true_b = kTrueShape;
+  double at_truth = -1;
+  refiner.Refine(img, o, true_pose, true_b, &at_truth);
+  EXPECT_LT(at_truth, 0.01 * error);
+}
+
+TEST(ProjectOutRefiner, ClampsTheShapeToItsLimitAndStopsOutsideTheImage) {
+  const ModelData model = test::ToyModel(1);
+  const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, kTrueShape, test::ToyPattern);
+  ProjectOutRefiner refiner;
+  refiner.Reset(model, 0);
+  ProjectOutOptions o;
+  o.max_iterations = 0;
+  o.shape_limit_sigma = 2.0;
+  Similarity pose = kTruePose;
+  Eigen::VectorXd b = Eigen::Vector2d(10.0, -std::numeric_limits<double>::infinity());
+  refiner.Refine(img, o, pose, b);
+  EXPECT_DOUBLE_EQ(b(0), 2.0 * std::sqrt(model.shape.eigenvalues(0)));
+  EXPECT_EQ(b(1), 0.0) << "a non-finite parameter restarts from the mean";
+  // Entirely outside the image: no residual, no step, infinite error.
+  o.max_iterations = 10;
+  pose = kTruePose;
+  pose.tx += 1000;
+  const Similarity outside = pose;
+  b = kTrueShape;
+  double error = 0;
+  EXPECT_EQ(refiner.Refine(img, o, pose, b, &error), 0);
+  EXPECT_EQ(error, std::numeric_limits<double>::infinity());
+  EXPECT_EQ(pose.tx, outside.tx);
+}
+
+}  // namespace
+}  // namespace aam::internal
