@@ -20,14 +20,20 @@ unit_tests = {
   'training_set_test' : [60, 'core'],
   'procrustes_test' : [60, 'core'],
   'pca_test' : [60, 'core'],
+  'triangulation_test' : [60, 'core'],
   'piecewise_affine_warp_test' : [60, 'core'],
   'texture_test' : [60, 'core'],
+  'level_evaluator_test' : [60, 'core'],
+  'pyramid_test' : [60, 'core'],
+  'update_predictor_test' : [60, 'core'],
+  'project_out_test' : [60, 'core'],
   'model_builder_test' : [300, 'core'],
   'model_io_test' : [120, 'core'],
   'synthetic_test' : [120, 'core'],
   'fitter_test' : [300, 'core'],
   'initialiser_test' : [600, 'core'],
   'tracker_test' : [600, 'core'],
+  'kalman_test' : [60, 'core'],
   'reliability_test' : [120, 'core'],
   'imm_test' : [1200, 'realdata'],
   'talking_face_test' : [1200, 'realdata'],
@@ -35,7 +41,7 @@ unit_tests = {
 }
 foreach name, spec : unit_tests
   srcs = [name + '.cc']
-  if name in ['fitter_test', 'tracker_test']
+  if name in ['fitter_test', 'tracker_test', 'kalman_test', 'pyramid_test']
     srcs += 'alloc_counter.cc'
   endif
   exe = executable(name, srcs, dependencies : test_util_dep)
