@@ -5,6 +5,8 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
+#include "aam_fit_serialise.h"  // PointsBox
+
 namespace aam::gst {
 namespace {
 
@@ -25,15 +27,9 @@ cv::Point ToFixed(const GstAamFitObject& o, guint k, cv::Point2d origin) {
       static_cast<int>(std::lround((o.points[2 * k + 1] - origin.y) * kOne))};
 }
 
-cv::Rect2d PointsBox(const GstAamFitObject& o) {
-  double x0 = o.points[0], x1 = x0, y0 = o.points[1], y1 = y0;
-  for (guint k = 1; k < o.n_points; k++) {
-    x0 = std::min<double>(x0, o.points[2 * k]);
-    x1 = std::max<double>(x1, o.points[2 * k]);
-    y0 = std::min<double>(y0, o.points[2 * k + 1]);
-    y1 = std::max<double>(y1, o.points[2 * k + 1]);
-  }
-  return {x0, y0, x1 - x0, y1 - y0};
+cv::Rect2d PointsRect(const GstAamFitObject& o) {
+  const Box b = PointsBox(o);
+  return {b.x, b.y, b.width, b.height};
 }
 
 }  // namespace
@@ -60,8 +56,8 @@ cv::Scalar ColourFor(const GstVideoFormatInfo* finfo, uint32_t argb) {
   const double a = (argb >> 24) & 0xff, r = (argb >> 16) & 0xff,
                g = (argb >> 8) & 0xff, b = argb & 0xff;
   if (!GST_VIDEO_FORMAT_INFO_IS_RGB(finfo)) {
-    // BT.601 luma, the same weights aamtrack uses to read RGB.
-    return cv::Scalar::all(0.299 * r + 0.587 * g + 0.114 * b);
+    // The same BT.601 weights aamtrack reads RGB with.
+    return cv::Scalar::all(kLumaR * r + kLumaG * g + kLumaB * b);
   }
   // Padding bytes (x) are set to 255 like an opaque alpha.
   cv::Scalar s = cv::Scalar::all(255);
@@ -73,26 +69,39 @@ cv::Scalar ColourFor(const GstVideoFormatInfo* finfo, uint32_t argb) {
   return s;
 }
 
-void DrawFits(const GstAamFitMeta& meta, const DrawStyle& style,
+MeshEdgeCache::~MeshEdgeCache() {
+  if (triangles_ != nullptr) g_bytes_unref(triangles_);
+}
+
+std::span<const drawing::MeshEdge> MeshEdgeCache::For(
+    const GstAamFitMeta& meta) {
+  if (meta.triangles == triangles_) return edges_;
+  // The same triangles in another GBytes (e.g. a meta copied by a
+  // transform that rebuilt it): keep the edges, follow the new bytes.
+  const bool same = meta.triangles != nullptr && triangles_ != nullptr &&
+                    g_bytes_equal(meta.triangles, triangles_);
+  if (triangles_ != nullptr) g_bytes_unref(triangles_);
+  triangles_ =
+      meta.triangles != nullptr ? g_bytes_ref(meta.triangles) : nullptr;
+  if (!same) {
+    guint n_triangles = 0;
+    const guint32* triangles =
+        gst_aam_fit_meta_get_triangles(&meta, &n_triangles);
+    edges_ = triangles != nullptr ? drawing::MeshEdges(triangles, n_triangles)
+                                  : std::vector<drawing::MeshEdge>();
+  }
+  return edges_;
+}
+
+void DrawFits(const GstAamFitMeta& meta,
+              std::span<const drawing::MeshEdge> edges, const DrawStyle& style,
               const cv::Scalar& colour, cv::Point2d origin, cv::Mat& image) {
-  guint n_triangles = 0;
-  const guint32* triangles =
-      gst_aam_fit_meta_get_triangles(&meta, &n_triangles);
   for (guint i = 0; i < meta.n_objects; i++) {
     const GstAamFitObject& o = meta.objects[i];
     if (!Visible(o)) continue;
-    if (style.mesh && triangles != nullptr) {
-      for (guint t = 0; t < n_triangles; t++) {
-        for (int e = 0; e < 3; e++) {
-          const guint32 p = triangles[3 * t + e];
-          const guint32 q = triangles[3 * t + (e + 1) % 3];
-          // Each shared edge is drawn once: from its lower index.
-          if (p >= o.n_points || q >= o.n_points || p > q) continue;
-          cv::line(image, ToFixed(o, p, origin), ToFixed(o, q, origin), colour,
-                   style.line_thickness, cv::LINE_AA, kShift);
-        }
-      }
-    }
+    if (style.mesh)
+      drawing::DrawMeshEdges(image, edges, o.points, o.n_points, origin, colour,
+                             style.line_thickness);
     if (style.points) {
       for (guint k = 0; k < o.n_points; k++) {
         cv::circle(image, ToFixed(o, k, origin),
@@ -100,7 +109,7 @@ void DrawFits(const GstAamFitMeta& meta, const DrawStyle& style,
                    cv::FILLED, cv::LINE_AA, kShift);
       }
     }
-    const cv::Rect2d box = PointsBox(o);
+    const cv::Rect2d box = PointsRect(o);
     if (style.box) {
       const cv::Point tl(
           static_cast<int>(std::lround((box.x - origin.x) * kOne)),
@@ -129,7 +138,7 @@ cv::Rect DrawnArea(const GstAamFitMeta& meta, const DrawStyle& style) {
     if (!Visible(o)) continue;
     const double margin =
         std::max(style.point_radius, style.line_thickness) + 2;
-    cv::Rect2d box = PointsBox(o);
+    cv::Rect2d box = PointsRect(o);
     box.x -= margin;
     box.y -= margin;
     box.width += 2 * margin;
@@ -152,20 +161,11 @@ cv::Rect DrawnArea(const GstAamFitMeta& meta, const DrawStyle& style) {
   return {x0, y0, x1 - x0, y1 - y0};
 }
 
-cv::Mat WrapPlane0(GstVideoFrame* frame) {
-  const GstVideoFormatInfo* finfo = frame->info.finfo;
-  const int pstride = GST_VIDEO_FORMAT_INFO_IS_RGB(finfo)
-                          ? GST_VIDEO_FORMAT_INFO_PSTRIDE(finfo, 0)
-                          : 1;
-  return cv::Mat(GST_VIDEO_FRAME_HEIGHT(frame), GST_VIDEO_FRAME_WIDTH(frame),
-                 CV_8UC(pstride), GST_VIDEO_FRAME_PLANE_DATA(frame, 0),
-                 static_cast<size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(frame, 0)));
-}
-
-void DrawFitsInPlace(const GstAamFitMeta& meta, const DrawStyle& style,
-                     GstVideoFrame* frame) {
+void DrawFitsInPlace(const GstAamFitMeta& meta,
+                     std::span<const drawing::MeshEdge> edges,
+                     const DrawStyle& style, GstVideoFrame* frame) {
   cv::Mat plane = WrapPlane0(frame);
-  DrawFits(meta, style, ColourFor(frame->info.finfo, style.argb), {0, 0},
+  DrawFits(meta, edges, style, ColourFor(frame->info.finfo, style.argb), {0, 0},
            plane);
 }
 

@@ -7,6 +7,11 @@
 
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <span>
+#include <vector>
+
+#include "aam_frame_input.h"  // WrapPlane0
+#include "mesh_drawing.h"
 
 namespace aam::gst {
 
@@ -31,22 +36,39 @@ bool CanDrawInPlace(GstVideoFormat format);
 // (packed RGB: per-byte components; YUV/grey: the colour's luma).
 cv::Scalar ColourFor(const GstVideoFormatInfo* finfo, uint32_t argb);
 
-// Draws the non-lost objects of `meta` into `image` (CV_8UC1/3/4); `origin`
-// is the frame position of image pixel (0, 0). Allocates nothing large.
-void DrawFits(const GstAamFitMeta& meta, const DrawStyle& style,
+// The unique edges of the triangles a meta carries, computed once per
+// triangle set: a stream's metas share one GBytes, so a steady stream finds
+// its edges by pointer and draws without allocating. Holds a reference to
+// the last triangles seen. Not thread-safe (one per streaming thread).
+class MeshEdgeCache {
+ public:
+  MeshEdgeCache() = default;
+  MeshEdgeCache(const MeshEdgeCache&) = delete;
+  MeshEdgeCache& operator=(const MeshEdgeCache&) = delete;
+  ~MeshEdgeCache();
+  // The edges of meta.triangles (none when the meta carries none).
+  std::span<const drawing::MeshEdge> For(const GstAamFitMeta& meta);
+
+ private:
+  GBytes* triangles_ = nullptr;
+  std::vector<drawing::MeshEdge> edges_;
+};
+
+// Draws the non-lost objects of `meta` into `image` (CV_8UC1/3/4), the mesh
+// as `edges` (see MeshEdgeCache); `origin` is the frame position of image
+// pixel (0, 0). Allocates nothing large.
+void DrawFits(const GstAamFitMeta& meta,
+              std::span<const drawing::MeshEdge> edges, const DrawStyle& style,
               const cv::Scalar& colour, cv::Point2d origin, cv::Mat& image);
 
 // Draws into a frame mapped for writing (precondition:
 // CanDrawInPlace(GST_VIDEO_FRAME_FORMAT(frame))).
-void DrawFitsInPlace(const GstAamFitMeta& meta, const DrawStyle& style,
-                     GstVideoFrame* frame);
+void DrawFitsInPlace(const GstAamFitMeta& meta,
+                     std::span<const drawing::MeshEdge> edges,
+                     const DrawStyle& style, GstVideoFrame* frame);
 
 // Bounding box, in frame pixels, of everything DrawFits() would touch, or an
 // empty rect when there is nothing to draw.
 cv::Rect DrawnArea(const GstAamFitMeta& meta, const DrawStyle& style);
-
-// The frame's plane 0 as a cv::Mat header over the mapped memory (no copy),
-// with the real stride: CV_8UC1 for grey/YUV, CV_8UC(pixel stride) for packed.
-cv::Mat WrapPlane0(GstVideoFrame* frame);
 
 }  // namespace aam::gst

@@ -33,7 +33,10 @@
 #include <atomic>
 #include <exception>
 #include <opencv2/core.hpp>
+#include <span>
+#include <string>
 
+#include "aam_frame_input.h"
 #include "gstaamdraw.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_aam_overlay_debug);
@@ -71,6 +74,7 @@ struct _GstAamOverlay {
   // thread, which then re-asks downstream about overlay compositions.
   gint query_downstream;
   bool attach_composition;  // streaming thread only
+  aam::gst::MeshEdgeCache* edges;  // streaming thread only
 };
 
 #define gst_aam_overlay_parent_class parent_class
@@ -111,8 +115,8 @@ static bool downstream_supports_composition(GstAamOverlay* self) {
 
 // The drawing as one BGRA rectangle covering just the fits.
 static GstVideoOverlayRectangle* render_rectangle(
-    const GstAamFitMeta& meta, const aam::gst::DrawStyle& style, int width,
-    int height) {
+    const GstAamFitMeta& meta, std::span<const aam::drawing::MeshEdge> edges,
+    const aam::gst::DrawStyle& style, int width, int height) {
   const cv::Rect area =
       aam::gst::DrawnArea(meta, style) & cv::Rect(0, 0, width, height);
   if (area.empty()) return nullptr;
@@ -125,12 +129,12 @@ static GstVideoOverlayRectangle* render_rectangle(
                                  GST_VIDEO_INFO_FORMAT(&info), area.width,
                                  area.height, GST_VIDEO_INFO_N_PLANES(&info),
                                  info.offset, info.stride);
-  GstVideoFrame frame;
-  if (!gst_video_frame_map(&frame, &info, pixels, GST_MAP_WRITE)) {
+  aam::gst::MappedFrame frame;
+  if (!frame.Map(&info, pixels, GST_MAP_WRITE)) {
     gst_buffer_unref(pixels);
     return nullptr;
   }
-  cv::Mat image = aam::gst::WrapPlane0(&frame);
+  cv::Mat image = aam::gst::WrapPlane0(frame.get());
   image.setTo(cv::Scalar::all(0));
   // Anti-aliased drawing over transparent black yields premultiplied alpha
   // if the colour itself is premultiplied.
@@ -139,8 +143,9 @@ static GstVideoOverlayRectangle* render_rectangle(
   const int a = GST_VIDEO_FORMAT_INFO_POFFSET(info.finfo, GST_VIDEO_COMP_A);
   for (int c = 0; c < 4; c++)
     if (c != a) colour[c] *= alpha;
-  aam::gst::DrawFits(meta, style, colour, cv::Point2d(area.x, area.y), image);
-  gst_video_frame_unmap(&frame);
+  aam::gst::DrawFits(meta, edges, style, colour, cv::Point2d(area.x, area.y),
+                     image);
+  frame.Unmap();
 
   GstVideoOverlayRectangle* rect = gst_video_overlay_rectangle_new_raw(
       pixels, area.x, area.y, area.width, area.height,
@@ -190,58 +195,66 @@ static GstFlowReturn gst_aam_overlay_transform_ip(GstBaseTransform* trans,
                                                   GstBuffer* buffer) {
   GstAamOverlay* self = GST_AAM_OVERLAY(trans);
   GstVideoFilter* filter = GST_VIDEO_FILTER(trans);
+  aam::gst::DrawStyle style;
+  aam::gst::MappedFrame frame;
+  GstAamFitMeta* meta = nullptr;
+  std::string why;
 
-  if (G_UNLIKELY(!filter->negotiated)) {
-    GST_ELEMENT_ERROR(self, CORE, NEGOTIATION, (nullptr),
-                      ("buffer before caps"));
-    return GST_FLOW_NOT_NEGOTIATED;
-  }
-  GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer);
+  if (G_UNLIKELY(!filter->negotiated)) goto not_negotiated;
+  meta = gst_buffer_get_aam_fit_meta(buffer);
   if (meta == nullptr || meta->n_objects == 0) return GST_FLOW_OK;
 
   GST_OBJECT_LOCK(self);
-  const aam::gst::DrawStyle style = self->style;
+  style = self->style;
   GST_OBJECT_UNLOCK(self);
 
   try {
     if (g_atomic_int_compare_and_exchange(&self->query_downstream, TRUE, FALSE))
       self->attach_composition = downstream_supports_composition(self);
+    const std::span<const aam::drawing::MeshEdge> edges =
+        self->edges->For(*meta);
     if (self->attach_composition) {
-      GstVideoOverlayRectangle* rect =
-          render_rectangle(*meta, style, GST_VIDEO_INFO_WIDTH(&filter->in_info),
-                           GST_VIDEO_INFO_HEIGHT(&filter->in_info));
+      GstVideoOverlayRectangle* rect = render_rectangle(
+          *meta, edges, style, GST_VIDEO_INFO_WIDTH(&filter->in_info),
+          GST_VIDEO_INFO_HEIGHT(&filter->in_info));
       if (rect != nullptr) {
         attach_composition(buffer, rect);
         gst_video_overlay_rectangle_unref(rect);
       }
       return GST_FLOW_OK;
     }
-    GstVideoFrame frame;
-    if (!gst_video_frame_map(
-            &frame, &filter->in_info, buffer,
-            static_cast<GstMapFlags>(GST_MAP_READWRITE |
-                                     GST_VIDEO_FRAME_MAP_FLAG_NO_REF))) {
-      GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Could not map the frame."),
-                        ("gst_video_frame_map failed"));
-      return GST_FLOW_ERROR;
-    }
-    try {
-      aam::gst::DrawFitsInPlace(*meta, style, &frame);
-    } catch (...) {
-      gst_video_frame_unmap(&frame);
-      throw;
-    }
-    gst_video_frame_unmap(&frame);
+    if (!frame.Map(&filter->in_info, buffer,
+                   GST_MAP_READWRITE | GST_VIDEO_FRAME_MAP_FLAG_NO_REF))
+      goto map_failed;
+    aam::gst::DrawFitsInPlace(*meta, edges, style, frame.get());
   } catch (const std::exception& e) {
-    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Drawing the AAM fits failed."),
-                      ("%s", e.what()));
-    return GST_FLOW_ERROR;
+    why = e.what();
+    goto failed;
   } catch (...) {
-    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Drawing the AAM fits failed."),
-                      ("unknown exception"));
-    return GST_FLOW_ERROR;
+    why = "unknown exception";
+    goto failed;
   }
   return GST_FLOW_OK;
+
+  /* ERRORS */
+not_negotiated:
+  {
+    GST_ELEMENT_ERROR(self, CORE, NEGOTIATION, (nullptr),
+                      ("buffer before caps"));
+    return GST_FLOW_NOT_NEGOTIATED;
+  }
+map_failed:
+  {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Could not map the frame."),
+                      ("gst_video_frame_map failed"));
+    return GST_FLOW_ERROR;
+  }
+failed:
+  {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Drawing the AAM fits failed."),
+                      ("%s", why.c_str()));
+    return GST_FLOW_ERROR;
+  }
 }
 
 static void gst_aam_overlay_set_property(GObject* object, guint prop_id,
@@ -313,6 +326,12 @@ static void gst_aam_overlay_get_property(GObject* object, guint prop_id,
   GST_OBJECT_UNLOCK(self);
 }
 
+static void gst_aam_overlay_finalize(GObject* object) {
+  GstAamOverlay* self = GST_AAM_OVERLAY(object);
+  delete self->edges;
+  G_OBJECT_CLASS(parent_class)->finalize(object);
+}
+
 static void gst_aam_overlay_init(GstAamOverlay* self) {
   new (&self->style) aam::gst::DrawStyle();
   self->style.points = kDefaultPoints;
@@ -324,6 +343,7 @@ static void gst_aam_overlay_init(GstAamOverlay* self) {
   self->style.line_thickness = kDefaultLineThickness;
   self->query_downstream = TRUE;
   self->attach_composition = false;
+  self->edges = new aam::gst::MeshEdgeCache();
   // Rendering a late frame costs little and dropping it would make the
   // overlay flicker; leave QoS to the sink.
   gst_base_transform_set_qos_enabled(GST_BASE_TRANSFORM(self), FALSE);
@@ -343,6 +363,7 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
 
   gobject_class->set_property = gst_aam_overlay_set_property;
   gobject_class->get_property = gst_aam_overlay_get_property;
+  gobject_class->finalize = gst_aam_overlay_finalize;
 
   g_object_class_install_property(
       gobject_class, PROP_POINTS,

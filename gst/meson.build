@@ -29,13 +29,19 @@ gst_package_args = [
   '-DPACKAGE_VERSION="@0@"'.format(meson.project_version()),
   '-DGST_PACKAGE_ORIGIN="https://example.invalid/aamtrack"',
 ]
+# gstaamtrack.cc is the GObject part; aam_track_glue (settings and stream
+# state), aam_frame_input (format -> tracker image) and aam_fit_serialise
+# (fits -> metas, structures, JSON) are the units it calls.
 gstaam_elements = static_library('gstaamelements',
-  ['gstaamtrack.cc', 'gstaamoverlay.cc', 'gstaamdraw.cc'],
-  dependencies : [libaam_dep, gstaammeta_dep, gst_dep, gstbase_dep, gstvideo_dep],
+  ['gstaamtrack.cc', 'aam_track_glue.cc', 'aam_frame_input.cc',
+   'aam_fit_serialise.cc', 'gstaamoverlay.cc', 'gstaamdraw.cc'],
+  dependencies : [libaam_dep, gstaammeta_dep, gst_dep, gstbase_dep, gstvideo_dep,
+                  mesh_drawing_dep],
   pic : true)
 gstaam_elements_dep = declare_dependency(link_with : gstaam_elements,
   include_directories : include_directories('.'),
-  dependencies : [libaam_dep, gstaammeta_dep, gst_dep, gstbase_dep, gstvideo_dep])
+  dependencies : [libaam_dep, gstaammeta_dep, gst_dep, gstbase_dep, gstvideo_dep,
+                  mesh_drawing_dep])
 
 # Installed into GStreamer's own plugin directory; runs uninstalled with
 # GST_PLUGIN_PATH=<builddir>/gst.

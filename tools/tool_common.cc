@@ -16,6 +16,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "mesh_drawing.h"
+
 namespace aam::tools {
 
 namespace fs = std::filesystem;
@@ -286,14 +288,8 @@ cv::Point Fixed(double x, double y) {
 
 void DrawMesh(cv::Mat& bgr, const Shape& points, const std::vector<std::array<int, 3>>& triangles,
               const cv::Scalar& colour, int thickness) {
-  std::set<std::pair<int, int>> edges;
-  for (const std::array<int, 3>& t : triangles)
-    for (int k = 0; k < 3; ++k) edges.insert(std::minmax(t[k], t[(k + 1) % 3]));
-  for (const auto& [i, j] : edges) {
-    if (i < 0 || j < 0 || i >= points.cols() || j >= points.cols()) continue;
-    cv::line(bgr, Fixed(points(0, i), points(1, i)), Fixed(points(0, j), points(1, j)), colour, thickness,
-             cv::LINE_AA, kShift);
-  }
+  drawing::DrawMeshEdges(bgr, drawing::MeshEdges(triangles), points.data(),
+                         static_cast<size_t>(points.cols()), {0, 0}, colour, thickness);
 }
 
 void DrawPoints(cv::Mat& bgr, const Shape& points, const cv::Scalar& colour, int radius) {

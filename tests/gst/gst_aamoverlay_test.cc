@@ -2,7 +2,11 @@
 // tracker: the meta is made by hand).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <set>
+#include <utility>
 
 #include "gst_test_util.h"
 
@@ -97,6 +101,50 @@ TEST_F(AamOverlay, BlendsLandmarksIntoGray8) {
   EXPECT_NEAR(At(out_, 70, 41), kGreenLuma, 40) << "mesh edge 0-1";
   EXPECT_EQ(At(out_, 5, 130), 0) << "far from the fit";
   EXPECT_EQ(gst_buffer_get_video_overlay_composition_meta(out_), nullptr);
+}
+
+// A square with its centre, each triangle listed so that one or two of its
+// edges run from the higher index to the lower, including every outline
+// edge (0-1, 1-2, 2-3 and 3-0 belong to one triangle each): every unique
+// edge of the mesh must be drawn, whatever order its triangle lists it in.
+// Every edge midpoint is a whole pixel, so it lies on the drawn line.
+TEST_F(AamOverlay, DrawsEveryEdgeOfTheMesh) {
+  constexpr gfloat kMesh[] = {40, 30, 130, 30, 130, 120, 40, 120, 84, 74};
+  constexpr guint kMeshPoints = 5;
+  static const guint32 kTriangles[] = {1, 0, 4, 2, 1, 4, 3, 2, 4, 0, 3, 4};
+  constexpr size_t kUniqueEdges = 8;
+  constexpr int kMinEdgeLuma = kGreenLuma / 2;  // AA line through the pixel
+
+  Start(GST_VIDEO_FORMAT_GRAY8);
+  g_object_set(h_->element, "points", FALSE, "id", FALSE, nullptr);
+  cv::Mat black(kHeight, kWidth, CV_8UC1, cv::Scalar(0));
+  GstBuffer* in = MakeFrame(black, GST_VIDEO_FORMAT_GRAY8);
+  GBytes* triangles = g_bytes_new_static(kTriangles, sizeof(kTriangles));
+  GstAamFitMeta* meta =
+      gst_buffer_add_aam_fit_meta(in, kWidth, kHeight, triangles);
+  g_bytes_unref(triangles);
+  gst_aam_fit_meta_add_object(meta, 1, GST_AAM_FIT_STATE_TRACKING, kMeshPoints,
+                              kMesh, 0, nullptr);
+  ASSERT_EQ(gst_harness_push(h_, in), GST_FLOW_OK);
+  out_ = gst_harness_pull(h_);
+  ASSERT_NE(out_, nullptr);
+
+  std::set<std::pair<guint32, guint32>> edges;
+  for (size_t t = 0; t < std::size(kTriangles); t += 3)
+    for (size_t e = 0; e < 3; e++)
+      edges.insert(std::minmax(kTriangles[t + e],
+                               kTriangles[t + (e + 1) % 3]));
+  ASSERT_EQ(edges.size(), kUniqueEdges);
+  for (const auto& [p, q] : edges) {
+    const int x = static_cast<int>(
+        std::lround((kMesh[2 * p] + kMesh[2 * q]) / 2));
+    const int y = static_cast<int>(
+        std::lround((kMesh[2 * p + 1] + kMesh[2 * q + 1]) / 2));
+    EXPECT_GE(At(out_, x, y), kMinEdgeLuma)
+        << "edge " << p << "-" << q << ": midpoint (" << x << ", " << y
+        << ") not drawn";
+  }
+  EXPECT_EQ(At(out_, 85, 110), 0) << "inside triangle 3-2-4";
 }
 
 TEST_F(AamOverlay, BlendsIntoLumaOnlyForI420) {

@@ -1,0 +1,140 @@
+#include "aam_track_glue.h"
+
+#include <array>
+#include <utility>
+
+#include "aam/error.h"
+#include "aam/model.h"
+#include "aam_fit_serialise.h"
+
+namespace aam::gst {
+namespace {
+
+TrackerOptions MakeOptions(const TrackSettings& t) {
+  TrackerOptions options;
+  options.fit.max_iterations = t.max_iterations;
+  options.fit.quality_factor = t.quality;
+  options.fit.norm = t.robust ? ErrorNorm::kHuber : ErrorNorm::kL2;
+  options.max_objects = t.max_objects;
+  options.init.max_objects = t.max_objects;
+  options.redetect_interval = t.redetect_interval;
+  options.temporal_filter = t.temporal_filter;
+  options.init.max_configurations = t.max_search_configurations;
+  options.Validate();
+  return options;
+}
+
+}  // namespace
+
+void TrackerGlue::Start(const std::string& path, const Settings& s) {
+  Stop();
+  LoadModel(path, s);
+}
+
+void TrackerGlue::Stop() {
+  stream_.reset();
+  input_ = FrameInput();
+  reset_pending_ = true;
+}
+
+void TrackerGlue::SetInfo(const GstVideoInfo& info) {
+  // A model is loaded in start(), before any caps; without one (start
+  // failed) there is nothing to plan for.
+  if (stream_) input_ = FrameInput::Plan(info, model().channels());
+  info_ = info;
+  // New caps, new stream geometry: the old tracks mean nothing here.
+  reset_pending_ = true;
+}
+
+void TrackerGlue::LoadModel(const std::string& path, const Settings& s) {
+  if (path.empty()) throw Error("no model file set");
+  Model model = Model::Load(path);
+  auto next = std::make_unique<Stream>(model, MakeOptions(s.track));
+
+  std::vector<guint32> indices;
+  indices.reserve(3 * model.triangles().size());
+  for (const std::array<int, 3>& t : model.triangles())
+    for (int v : t) indices.push_back(static_cast<guint32>(v));
+  next->triangles.reset(
+      g_bytes_new(indices.data(), indices.size() * sizeof(guint32)));
+
+  // The init=none start: the mean shape at the training object size.
+  const Shape mean =
+      model.ShapeInstance(0, Eigen::VectorXd::Zero(model.num_params(0)));
+  const Shape sized = mean * model.Summary().mean_size;
+  const Box box = BoundingBox(sized);
+  next->start_box = {-box.width / 2, -box.height / 2, box.width, box.height};
+  next->model_generation = s.model_generation;
+  next->applied = s.track;
+
+  FrameInput input;
+  if (info_) input = FrameInput::Plan(*info_, model.channels());
+
+  stream_ = std::move(next);
+  input_ = std::move(input);
+  reset_pending_ = true;
+}
+
+const std::vector<Box>* TrackerGlue::CollectPriors(GstBuffer* buffer,
+                                                   GstAamTrackInit init) {
+  priors_.clear();
+  switch (init) {
+    case GST_AAM_TRACK_INIT_ROI: {
+      const GQuark own = g_quark_from_static_string(kRoiType);
+      gpointer state = nullptr;
+      GstMeta* m;
+      while (
+          (m = gst_buffer_iterate_meta_filtered(
+               buffer, &state, GST_VIDEO_REGION_OF_INTEREST_META_API_TYPE))) {
+        auto roi = reinterpret_cast<GstVideoRegionOfInterestMeta*>(m);
+        if (roi->roi_type != own)
+          priors_.push_back(
+              {static_cast<double>(roi->x), static_cast<double>(roi->y),
+               static_cast<double>(roi->w), static_cast<double>(roi->h)});
+      }
+      // Tracker::Process searches the whole frame when given no prior and
+      // tracking nothing; an empty box is a prior that starts nothing, so
+      // without a detection no new object is started.
+      if (priors_.empty()) priors_.push_back(Box{});
+      return &priors_;
+    }
+    case GST_AAM_TRACK_INIT_NONE: {
+      Box box = stream_->start_box;
+      box.x += GST_VIDEO_INFO_WIDTH(&*info_) / 2.0;
+      box.y += GST_VIDEO_INFO_HEIGHT(&*info_) / 2.0;
+      priors_.push_back(box);
+      return &priors_;
+    }
+    case GST_AAM_TRACK_INIT_AUTO:
+      break;
+  }
+  return nullptr;
+}
+
+GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
+                                  const Settings& s) {
+  Stream& stream = *stream_;
+  if (!(s.track == stream.applied)) {
+    stream.tracker.set_options(MakeOptions(s.track));
+    stream.applied = s.track;
+  }
+  if (reset_pending_.exchange(false)) stream.tracker.Reset();
+
+  MappedFrame scratch;
+  const cv::Mat image = input_.Image(frame, scratch);
+  const std::vector<Box>* priors = CollectPriors(buffer, s.init);
+  const std::vector<TrackedObject>& objects =
+      priors == nullptr ? stream.tracker.Process(image)
+                        : stream.tracker.Process(image, *priors);
+
+  RemoveFitMetas(buffer);
+  return AttachFits(buffer, GST_VIDEO_INFO_WIDTH(&*info_),
+                    GST_VIDEO_INFO_HEIGHT(&*info_), stream.triangles.get(),
+                    objects, points_);
+}
+
+void TrackerGlue::Draw(const GstAamFitMeta& meta, GstVideoFrame* frame) {
+  DrawFitsInPlace(meta, edges_.For(meta), DrawStyle{}, frame);
+}
+
+}  // namespace aam::gst

@@ -1,0 +1,141 @@
+// The C++ side of the aamtrack element: its settings (the properties) and
+// the state of one stream (model, tracker, input plan), kept out of the
+// GObject part so gstaamtrack.cc reads like a plain GstVideoFilter.
+// Internal to the plugin.
+#pragma once
+
+#include <gst/video/video.h>
+#include <gstaammeta.h>
+
+#include <atomic>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "aam/shape.h"
+#include "aam/tracker.h"
+#include "aam_frame_input.h"
+#include "gstaamdraw.h"
+#include "gstaamtrack.h"
+
+namespace aam::gst {
+
+// Property defaults. max-iterations = 3 is what the paper's tracking
+// experiment uses per frame once a track exists.
+inline constexpr int kDefaultMaxIterations = 3;
+inline constexpr GstAamTrackInit kDefaultInit = GST_AAM_TRACK_INIT_AUTO;
+inline constexpr int kDefaultMaxObjects = 1;
+inline constexpr int kDefaultRedetectInterval = 0;
+inline constexpr double kDefaultQuality = 1.0;
+inline constexpr bool kDefaultTemporalFilter = false;
+inline constexpr bool kDefaultRobust = false;
+inline constexpr bool kDefaultDraw = false;
+inline constexpr bool kDefaultPostMessages = true;
+// Whole-frame searches examine at most this many configurations per frame
+// (25-45 ms on one core, by model), the rest in the following frames: a 1080p
+// frame without the object costs a bounded time, not seconds.
+inline constexpr int kDefaultMaxSearchConfigurations = 2000;
+
+// The properties that shape aam::TrackerOptions.
+struct TrackSettings {
+  int max_iterations = kDefaultMaxIterations;
+  int max_objects = kDefaultMaxObjects;
+  int redetect_interval = kDefaultRedetectInterval;
+  double quality = kDefaultQuality;
+  bool temporal_filter = kDefaultTemporalFilter;
+  bool robust = kDefaultRobust;
+  int max_search_configurations = kDefaultMaxSearchConfigurations;
+  bool operator==(const TrackSettings&) const = default;
+};
+
+// Every property. The element copies them under its object lock once per
+// frame, so a property changed while PLAYING applies from a frame boundary
+// on and never mid-frame.
+struct Settings {
+  TrackSettings track;
+  GstAamTrackInit init = kDefaultInit;
+  bool draw = kDefaultDraw;
+  bool post_messages = kDefaultPostMessages;
+  guint64 model_generation = 0;  // bumped by every set of "model"
+};
+
+// One aamtrack element's C++ state. `settings` is guarded by the element's
+// GST_OBJECT_LOCK; everything else belongs to the streaming thread (and to
+// start/stop, when streaming is off), except RequestReset(), which any
+// thread may call. The stream (model, tracker, input plan) is created in
+// Start() and SetInfo(), replaced by LoadModel() and dropped in Stop().
+class TrackerGlue {
+ public:
+  // Guarded by GST_OBJECT_LOCK. The path is apart from `settings` so the
+  // per-frame copy of the settings does not copy (allocate) it.
+  Settings settings;
+  std::string model_path;
+
+  // Loads the model at `path` for a new stream. Throws aam::Error (no
+  // model file, unreadable file); the glue holds no stream then.
+  void Start(const std::string& path, const Settings& s);
+  void Stop();
+
+  // New caps: plans how frames of `info` reach the model and restarts the
+  // tracks. Throws aam::Error when the format cannot be converted.
+  void SetInfo(const GstVideoInfo& info);
+
+  // True when `s` names another model than the loaded one.
+  bool ModelChanged(const Settings& s) const {
+    return !stream_ || stream_->model_generation != s.model_generation;
+  }
+  // Replaces the model by the one at `path` (and the input plan, for its
+  // channels), tracks restarting. Throws aam::Error; the stream is
+  // unchanged then.
+  void LoadModel(const std::string& path, const Settings& s);
+
+  // The next frame starts new tracks (flush, seek, new stream, DISCONT).
+  void RequestReset() { reset_pending_ = true; }
+
+  // Tracks the objects in `frame` (mapped from `buffer` as the negotiated
+  // info), replaces our metas on `buffer` by this frame's and returns its
+  // GstAamFitMeta (owned by the buffer). Throws aam::Error / OpenCV errors.
+  // Preconditions: Start() and SetInfo() succeeded; `buffer` is writable.
+  GstAamFitMeta* Track(GstBuffer* buffer, GstVideoFrame* frame,
+                       const Settings& s);
+
+  // Draws `meta` into `frame` (mapped for writing).
+  void Draw(const GstAamFitMeta& meta, GstVideoFrame* frame);
+
+  // The loaded model, for log messages. Precondition: Start() succeeded.
+  const Model& model() const { return stream_->tracker.model(); }
+
+ private:
+  struct BytesUnref {
+    void operator()(GBytes* b) const { g_bytes_unref(b); }
+  };
+  struct Stream {
+    Stream(const Model& model, const TrackerOptions& options)
+        : tracker(model, options) {}
+    Tracker tracker;
+    TrackSettings applied;  // what `tracker` was configured with
+    guint64 model_generation = 0;
+    // The triangulation, shared by every meta of the stream.
+    std::unique_ptr<GBytes, BytesUnref> triangles;
+    Box start_box;  // mean shape at training size, centred at 0
+  };
+
+  // The priors of this frame for Tracker::Process, or nullptr for a
+  // search of the whole frame (init=auto). One function, so the coming
+  // TrackerOptions new-object policy can replace it in one place.
+  const std::vector<Box>* CollectPriors(GstBuffer* buffer,
+                                        GstAamTrackInit init);
+
+  std::unique_ptr<Stream> stream_;
+  std::optional<GstVideoInfo> info_;  // the negotiated caps
+  FrameInput input_;
+  std::atomic<bool> reset_pending_{true};
+  MeshEdgeCache edges_;
+
+  // Per-frame scratch, kept to avoid reallocations.
+  std::vector<float> points_;
+  std::vector<Box> priors_;
+};
+
+}  // namespace aam::gst
