@@ -15,7 +15,6 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
-#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -26,6 +25,7 @@
 #include <string>
 
 #include "aam/error.h"
+#include "aam_fit_serialise.h"
 #include "gstaamoverlay.h"
 #include "gstaamtrack.h"
 #include "tool_common.h"
@@ -212,13 +212,6 @@ struct App {
   std::chrono::steady_clock::time_point started, last_progress;
 };
 
-void WriteNumber(FILE* f, double v, const char* format) {
-  if (std::isfinite(v))
-    std::fprintf(f, format, v);
-  else
-    std::fputs("null", f);
-}
-
 void WriteJsonString(FILE* f, const std::string& text) {
   std::fputc('"', f);
   for (const unsigned char c : text) {
@@ -278,26 +271,12 @@ void WriteFrame(App& app, GstBuffer* buffer) {
     std::fprintf(f, "%" G_GUINT64_FORMAT, GST_BUFFER_PTS(buffer));
   else
     std::fputs("null", f);
-  std::fputs(", \"objects\": [", f);
-  if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer)) {
-    for (guint i = 0; i < meta->n_objects; i++) {
-      const GstAamFitObject& o = meta->objects[i];
-      std::fprintf(
-          f, "%s{\"id\": %u, \"state\": \"%s\", \"error\": ", i > 0 ? ", " : "",
-          o.id, gst_aam_fit_state_get_name(o.state));
-      WriteNumber(f, o.error, "%.6g");
-      std::fputs(", \"points\": [", f);
-      for (guint k = 0; k < o.n_points; k++) {
-        std::fputs(k > 0 ? ", [" : "[", f);
-        WriteNumber(f, o.points[2 * k], "%.3f");
-        std::fputs(", ", f);
-        WriteNumber(f, o.points[2 * k + 1], "%.3f");
-        std::fputs("]", f);
-      }
-      std::fputs("]}", f);
-    }
-  }
-  std::fputs("]}\n", f);
+  // The objects as in the element's bus message: one serialiser for both.
+  GstStructure* fits = gst_structure_new_empty(aam::gst::kMessageName);
+  if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer))
+    aam::gst::SetObjects(fits, *meta);
+  std::fprintf(f, ", \"objects\": %s}\n", aam::gst::ObjectsJson(fits).c_str());
+  gst_structure_free(fits);
   FinishLine(app);
 }
 
