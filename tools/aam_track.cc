@@ -32,9 +32,11 @@
 
 namespace {
 
+using aam::tools::UsageError;
+
+constexpr char kTool[] = "aam-track";
 constexpr int kExitOk = 0;
-constexpr int kExitFailure = 1;
-constexpr int kExitUsage = 2;
+constexpr int kExitFailure = 1;  // also bad arguments, as in every tool
 constexpr int kExitInterrupted = 130;
 constexpr int kSequenceFps = 25;  // timestamps for image sequences
 constexpr double kProgressPeriodS = 0.5;
@@ -74,7 +76,7 @@ constexpr char kUsage[] =
     "\n"
     "Ctrl-C stops cleanly: the pipeline drains, every processed frame is\n"
     "written and the video is finalised. A second Ctrl-C aborts.\n"
-    "Exit status: 0 success, 1 runtime error, 2 bad arguments, 130 aborted.\n";
+    "Exit status: 0 success, 1 error or bad arguments, 130 aborted.\n";
 
 struct Options {
   std::string model, out, video, input;
@@ -83,60 +85,43 @@ struct Options {
   std::string init = "auto";
 };
 
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-Options ParseArgsOrThrow(int argc, char** argv) {
+// Parses the command line; throws UsageError. --help prints the usage and
+// exits.
+Options ParseArgs(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; i++) {
-    const std::string arg = argv[i];
-    auto value = [&](const char* name) -> std::string {
-      if (i + 1 >= argc) throw UsageError(std::string(name) + " needs a value");
-      return argv[++i];
-    };
-    if (arg == "-h" || arg == "--help") {
+  for (aam::tools::ArgList args(argc, argv); args.Next();) {
+    if (args.Is("-h") || args.Is("--help")) {
       std::fputs(kUsage, stdout);
       std::exit(kExitOk);
-    } else if (arg == "--model") {
-      o.model = value("--model");
-    } else if (arg == "--out") {
-      o.out = value("--out");
-    } else if (arg == "--video") {
-      o.video = value("--video");
-    } else if (arg == "--start-number") {
-      o.start_number = aam::tools::ParseInt(arg, value("--start-number"));
-      if (o.start_number < 0) throw UsageError("--start-number must be >= 0");
-    } else if (arg == "--max-iterations") {
-      o.max_iterations = aam::tools::ParseInt(arg, value("--max-iterations"));
-      if (o.max_iterations < 1)
-        throw UsageError("--max-iterations must be >= 1");
-    } else if (arg == "--init") {
-      o.init = value("--init");
+    } else if (args.Is("--model")) {
+      o.model = args.Value();
+    } else if (args.Is("--out")) {
+      o.out = args.Value();
+    } else if (args.Is("--video")) {
+      o.video = args.Value();
+    } else if (args.Is("--start-number")) {
+      o.start_number =
+          aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000000000);
+    } else if (args.Is("--max-iterations")) {
+      o.max_iterations =
+          aam::tools::ParseInt(args.arg(), args.Value(), 1, 1000000000);
+    } else if (args.Is("--init")) {
+      o.init = args.Value();
       if (o.init != "auto" && o.init != "none")
         throw UsageError("--init must be auto or none, not '" + o.init + "'");
-    } else if (arg.size() > 1 && arg[0] == '-' && arg != "-") {
-      throw UsageError("unknown option " + arg);
+    } else if (args.IsOption()) {
+      throw UsageError("unknown option " + args.arg());
     } else if (o.input.empty()) {
-      o.input = arg;
+      o.input = args.arg();
     } else {
-      throw UsageError("more than one INPUT: '" + o.input + "' and '" + arg +
-                       "'");
+      throw UsageError("more than one INPUT: '" + o.input + "' and '" +
+                       args.arg() + "'");
     }
   }
   if (o.model.empty()) throw UsageError("--model is required");
   if (o.out.empty()) throw UsageError("--out is required");
   if (o.input.empty()) throw UsageError("INPUT is required");
   return o;
-}
-
-Options ParseArgs(int argc, char** argv) {
-  try {
-    return ParseArgsOrThrow(argc, argv);
-  } catch (const aam::Error& e) {  // a malformed number
-    throw UsageError(e.what());
-  }
 }
 
 enum class InputKind { kFile, kUri, kSequence, kCamera };
@@ -691,15 +676,9 @@ int main(int argc, char** argv) {
   try {
     app.options = ParseArgs(argc, argv);
     app.kind = KindOf(app.options.input);
-  } catch (const UsageError& e) {
-    std::fprintf(stderr, "aam-track: %s\n\n%s", e.what(), kUsage);
-    return kExitUsage;
-  }
-  try {
     CheckInputs(app);
-  } catch (const aam::Error& e) {
-    std::fprintf(stderr, "aam-track: error: %s\n", e.what());
-    return kExitFailure;
+  } catch (const aam::Error& e) {  // a UsageError adds a --help hint
+    return aam::tools::ReportError(kTool, e);
   }
 
   gst_init(nullptr, nullptr);

@@ -252,8 +252,8 @@ TEST_F(AamTrackTool, MissingInputsAndBadArgumentsAreClearErrors) {
             0);
   EXPECT_NE(Stderr().find("missing.aam"), std::string::npos) << Stderr();
   EXPECT_EQ(Run("--model " + model + " --out " + out + " --init sideways x"),
-            2);
-  EXPECT_EQ(Run("--out " + out + " x"), 2);
+            1);
+  EXPECT_EQ(Run("--out " + out + " x"), 1);
 }
 
 // The real sequence: a person-specific model from every 10th of the first

@@ -1177,7 +1177,7 @@ TEST_F(AamTrackBadInput, UnsafePatternIsAUsageError) {
   for (const char* pattern : {"/f_%s.png", "/f_%d_%d.png", "/f_%n.png",
                               "/f_%.png"}) {
     const std::string out = dir_ + "/pattern.jsonl";
-    EXPECT_EQ(Run(dir_ + pattern, out), 2) << pattern;
+    EXPECT_EQ(Run(dir_ + pattern, out), 1) << pattern;
     EXPECT_NE(Stderr().find("image pattern"), std::string::npos)
         << pattern << ": " << Stderr();
   }
