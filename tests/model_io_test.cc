@@ -1,4 +1,5 @@
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include <sys/resource.h>
+#include <sys/stat.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -40,7 +42,8 @@ using internal::LevelModel;
 using internal::ModelData;
 using ::testing::HasSubstr;
 
-constexpr size_t kHeaderBytes = 12;   // "AAMMODEL" + uint32 version
+constexpr size_t kHeaderBytes = 20;   // "AAMMODEL" + uint32 version + uint64 payload length
+constexpr size_t kPayloadLengthAt = 12;
 constexpr size_t kChecksumBytes = 8;  // trailing FNV-1a 64
 
 // ---- a small, consistent model built by hand -------------------------
@@ -96,7 +99,11 @@ std::shared_ptr<ModelData> MakeModelData(uint32_t seed, int channels, Predictor 
     for (int i = 0; i < m; ++i) {
       l.warp.pixel_x.push_back(std::uniform_int_distribution<int>(0, l.warp.width - 1)(rng));
       l.warp.pixel_y.push_back(std::uniform_int_distribution<int>(0, l.warp.height - 1)(rng));
-      for (int k = 0; k < 3; ++k) l.warp.barycentric.push_back(static_cast<float>(u(rng)));
+      // Weights of a point inside its triangle: positive, summing to 1.
+      float w[3];
+      for (float& x : w) x = static_cast<float>(u(rng));
+      const float sum = w[0] + w[1] + w[2];
+      for (float x : w) l.warp.barycentric.push_back(x / sum);
     }
     l.warp.triangle_begin = {0, m / 3, m / 3, m};  // an empty middle triangle
     l.texture_mean.resize(texels);
@@ -229,8 +236,11 @@ uint64_t Fnv1a64(const std::string& bytes, size_t size) {
   return h;
 }
 
-// Recomputes the trailing checksum so that a patched file reaches the parser.
+// Rewrites the header's payload length to match the file and recomputes the
+// trailing checksum, so that a patched, cut or extended file reaches the
+// parser.
 void FixChecksum(std::string& bytes) {
+  Patch<uint64_t>(bytes, kPayloadLengthAt, bytes.size() - kHeaderBytes - kChecksumBytes);
   Patch<uint64_t>(bytes, bytes.size() - kChecksumBytes, Fnv1a64(bytes, bytes.size() - kChecksumBytes));
 }
 
@@ -423,12 +433,14 @@ TEST_F(ModelIoTest, MissingAndEmptyFilesAreRejected) {
   EXPECT_THAT(ErrorOf([&] { Model::Load(absent); }), HasSubstr(absent + ": no such model file"));
   EXPECT_THAT(LoadError(""), HasSubstr(path_ + ": not an AAM model file"));
   EXPECT_THAT(LoadError("AAMMODEL"), HasSubstr(path_ + ": truncated"));
-  EXPECT_THAT(ErrorOf([&] { Model::Load(test::TempDir()); }), HasSubstr("not a regular file"));
+
   // A sparse file just over the limit is refused before anything is read.
   const std::string huge = path_ + ".huge";
-  fs::copy_file(path_, huge);
+  WriteBytes(huge, bytes_);
   fs::resize_file(huge, (uintmax_t{2} << 30) + 1);
-  EXPECT_THAT(ErrorOf([&] { Model::Load(huge); }), HasSubstr(huge + ": 2147483649 bytes is larger than any model"));
+  EXPECT_THAT(ErrorOf([&] { Model::Load(huge); }),
+              HasSubstr(huge + ": oversized: the file is 2147483649 bytes, its header declares " +
+                        std::to_string(bytes_.size())));
   fs::remove(huge);
 }
 
@@ -437,7 +449,9 @@ TEST_F(ModelIoTest, TruncationAtEveryOffsetIsRejected) {
     std::string message = LoadError(bytes_.substr(0, cut));
     EXPECT_THAT(message, HasSubstr(path_ + ": ")) << "cut at " << cut;
     if (cut >= kHeaderBytes + kChecksumBytes) {
-      EXPECT_THAT(message, HasSubstr("checksum mismatch")) << "cut at " << cut;
+      EXPECT_THAT(message, HasSubstr(path_ + ": truncated: the file is " + std::to_string(cut) +
+                                     " bytes, its header declares " + std::to_string(bytes_.size())))
+          << "cut at " << cut;
     }
   }
 }
@@ -474,8 +488,17 @@ TEST_F(ModelIoTest, EverySingleBitFlipIsCaught) {
       std::string flipped = bytes_;
       flipped[i] = static_cast<char>(flipped[i] ^ (1 << bit));
       const std::string message = LoadError(flipped);
-      const char* want = i < 8 ? "not an AAM model file (bad magic)" : i < kHeaderBytes ? "unsupported model format version" : "checksum mismatch";
+      // A flipped payload length no longer matches the file's size (or
+      // exceeds the limit): "... the file is N bytes, its header declares M"
+      // or "the header declares a payload of N bytes".
+      const char* want = i < 8 ? "not an AAM model file (bad magic)"
+                         : i < kPayloadLengthAt ? "unsupported model format version"
+                         : i < kHeaderBytes ? ""
+                                            : "checksum mismatch";
       EXPECT_THAT(message, HasSubstr(path_ + ": " + want)) << "byte " << i << " bit " << bit;
+      if (i >= kPayloadLengthAt && i < kHeaderBytes) {
+        EXPECT_THAT(message, HasSubstr("header declares")) << "byte " << i << " bit " << bit;
+      }
     }
   }
 }
@@ -485,9 +508,12 @@ TEST_F(ModelIoTest, WrongMagicAndWrongVersionAreNamed) {
   wrong[7] = 'X';
   EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": not an AAM model file (bad magic)"));
   wrong = bytes_;
-  Patch<uint32_t>(wrong, 8, 2);
+  Patch<uint32_t>(wrong, 8, 3);
   FixChecksum(wrong);
-  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 2 (this build reads version 1)"));
+  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 3 (this build reads version 2"));
+  // Version 1 (no payload length) is named as such, not misread.
+  Patch<uint32_t>(wrong, 8, 1);
+  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 1 (this build reads version 2"));
   EXPECT_THAT(LoadError("<html>not a model at all</html>"), HasSubstr("bad magic"));
 }
 
@@ -595,6 +621,65 @@ TEST_F(ModelIoTest, InconsistentFieldsAreRejectedWithTheirName) {
     EXPECT_THAT(message, HasSubstr(path_ + ": ")) << c.what;
     EXPECT_THAT(message, HasSubstr(c.message)) << c.what;
   }
+}
+
+// ---- the file before the payload ------------------------------------
+
+TEST(ModelIo, ASparseTwoGigabyteFileIsRefusedFromItsHeaderAlone) {
+  // The probe's file: a header, then 2 GB of holes. Reading it took 2.1 GB
+  // and 35 s; the header alone must decide. Bounds are generous: refusing
+  // takes microseconds and a few KB, reading the file seconds and 2 GB.
+  constexpr uintmax_t kSparseBytes = 2147483632;
+  constexpr double kMaxSeconds = 2.0;
+  constexpr long kMaxExtraRssKb = 64 * 1024;
+  const std::string path = (fs::path(test::TempDir()) / "model.aam").string();
+  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(path);
+  const std::string model = ReadBytes(path);
+  const std::string valid_header = model.substr(0, kHeaderBytes);
+  std::string declares_all = valid_header;
+  Patch<uint64_t>(declares_all, kPayloadLengthAt, kSparseBytes - kHeaderBytes - kChecksumBytes);
+  struct Case {
+    const char* what;
+    std::string header;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"version 1 header", std::string("AAMMODEL\001\000\000\000", 12), "unsupported model format version 1"},
+      {"a small model's header", valid_header,
+       "oversized: the file is 2147483632 bytes, its header declares " + std::to_string(model.size())},
+      {"a header declaring it all", declares_all,
+       "the header declares a payload of 2147483604 bytes, more than any model (limit 1 GiB)"},
+  };
+  const std::string big = path + ".big";
+  for (const Case& c : cases) {
+    WriteBytes(big, c.header);
+    fs::resize_file(big, kSparseBytes);
+    rusage before{}, after{};
+    getrusage(RUSAGE_SELF, &before);
+    const auto start = std::chrono::steady_clock::now();
+    const std::string message = ErrorOf([&] { Model::Load(big); });
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    getrusage(RUSAGE_SELF, &after);
+    EXPECT_THAT(message, HasSubstr(big + ": " + c.message)) << c.what;
+    EXPECT_LT(seconds, kMaxSeconds) << c.what;
+    EXPECT_LT(after.ru_maxrss - before.ru_maxrss, kMaxExtraRssKb) << c.what;
+  }
+  fs::remove(big);
+}
+
+TEST(ModelIo, DirectoriesAndFifosAreNamedForWhatTheyAre) {
+  const std::string dir = test::TempDir();
+  const std::string model_path = (fs::path(dir) / "model.aam").string();
+  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(model_path);
+  EXPECT_THAT(ErrorOf([&] { Model::Load(dir); }), HasSubstr(dir + ": is a directory, not a model file"));
+  // Opening a FIFO for reading blocks until a writer appears: if Load
+  // opened it, this test would hang (and fail on meson's timeout).
+  const std::string fifo = model_path + ".fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << fifo;
+  EXPECT_THAT(ErrorOf([&] { Model::Load(fifo); }), HasSubstr(fifo + ": is not a regular file (a FIFO"));
+  fs::remove(fifo);
+  // A path through a regular file is simply absent.
+  EXPECT_THAT(ErrorOf([&] { Model::Load(model_path + "/model.aam"); }), HasSubstr(": no such model file"));
 }
 
 TEST(ModelIo, FuzzSeedLoads) {

@@ -621,13 +621,21 @@ void BuildPipeline(App& app) {
 
 // Files that can be checked before GStreamer runs, with a message that says
 // which one is wrong. Throws aam::Error.
+// A directory or a FIFO is named for what it is, not reported missing
+// (g_file_test does not open the path, so a FIFO cannot block).
+void CheckRegularFile(const std::string& what, const std::string& path) {
+  if (g_file_test(path.c_str(), G_FILE_TEST_IS_REGULAR)) return;
+  if (!g_file_test(path.c_str(), G_FILE_TEST_EXISTS))
+    throw aam::Error(what + " '" + path + "' not found");
+  if (g_file_test(path.c_str(), G_FILE_TEST_IS_DIR))
+    throw aam::Error(what + " '" + path + "' is a directory");
+  throw aam::Error(what + " '" + path + "' is not a regular file");
+}
+
 void CheckInputs(const App& app) {
   const Options& o = app.options;
-  if (!g_file_test(o.model.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("model file '" + o.model + "' not found");
-  if (app.kind == InputKind::kFile &&
-      !g_file_test(o.input.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("input file '" + o.input + "' not found");
+  CheckRegularFile("model file", o.model);
+  if (app.kind == InputKind::kFile) CheckRegularFile("input file", o.input);
   if (app.kind == InputKind::kSequence) {
     const std::string name =
         ImagePath(o.input, static_cast<guint64>(o.start_number));

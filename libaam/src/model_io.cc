@@ -1,22 +1,26 @@
 // The model file: Model::Save and Model::Load.
 //
 // Layout (all integers and floats little-endian, IEEE 754):
-//   "AAMMODEL"  uint32 version (= 1)
+//   "AAMMODEL"  uint32 version (= 2)  uint64 payload length in bytes
 //   payload: every field of internal::ModelData in declaration order
 //   uint64 FNV-1a of every byte before it (header and payload)
+// (Version 1 had no payload length: a reader had to read the whole file
+// before it could tell a model from 2 GB of zeros behind a model's magic.)
 // In the payload a vector is a uint64 count then its elements, a matrix is
 // uint64 rows, uint64 cols, then rows*cols elements in column-major order
 // (Eigen's own), an int is int32 and a bool-like enum is int32.
 //
-// Load trusts nothing: sizes are checked against the bytes left before any
-// allocation, and the parsed model is validated field by field so that the
-// fitter can index its tables without checks of its own.
+// Load trusts nothing: the header is read on its own and the file's size
+// checked against the payload length it declares before anything else is
+// read; sizes are checked against the bytes left before any allocation; and
+// the parsed model is validated field by field against every invariant the
+// per-frame code indexes by (model_data.h), so that the fitter can index
+// its tables without checks of its own.
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <memory>
 #include <type_traits>
 
@@ -37,12 +41,14 @@ using internal::ShapeModel;
 using internal::WarpTable;
 
 constexpr char kMagic[8] = {'A', 'A', 'M', 'M', 'O', 'D', 'E', 'L'};
-constexpr uint32_t kFormatVersion = 1;
-constexpr size_t kHeaderBytes = sizeof(kMagic) + sizeof(uint32_t);
+constexpr uint32_t kFormatVersion = 2;
+constexpr size_t kHeaderBytes = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
 constexpr size_t kChecksumBytes = sizeof(uint64_t);
-// Far larger than any useful model; keeps a corrupt or hostile file from
-// making Load read gigabytes.
-constexpr uint64_t kMaxFileBytes = uint64_t{2} << 30;
+// A colour model of a 300 000-pixel reference frame with 100 texture and
+// 50 combined modes is about 0.5 GiB; twice that is more than any useful
+// model, and keeps a hostile header from making Load read gigabytes.
+constexpr uint64_t kMaxPayloadBytes = uint64_t{1} << 30;
+constexpr const char* kMaxPayloadText = "1 GiB";
 
 constexpr int kMinPoints = 2, kMaxPoints = 100000;
 constexpr int kMaxLevels = 8;
@@ -226,6 +232,7 @@ std::string Serialize(const ModelData& d) {
   Writer w;
   w.bytes().append(kMagic, sizeof(kMagic));
   w.Put(kFormatVersion);
+  w.Put<uint64_t>(0);  // payload length, patched below
   w.Put<int32_t>(d.num_points);
   w.Put<int32_t>(d.channels);
   w.Put<int32_t>(d.num_samples);
@@ -249,6 +256,9 @@ std::string Serialize(const ModelData& d) {
   w.Put<uint64_t>(d.levels.size());
   for (const LevelModel& l : d.levels) WriteLevel(w, l);
   std::string& bytes = w.bytes();
+  const uint64_t payload = bytes.size() - kHeaderBytes;
+  for (size_t i = 0; i < sizeof(uint64_t); ++i)
+    bytes[sizeof(kMagic) + sizeof(uint32_t) + i] = static_cast<char>(payload >> (8 * i));
   w.Put(Fnv1a64(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size()));
   return std::move(bytes);
 }
@@ -494,36 +504,112 @@ void WriteAtomically(const std::string& path, const std::string& bytes) {
   }
 }
 
-std::string ReadWholeFile(const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw Error(path + ": no such model file");
-  if (!std::filesystem::is_regular_file(path, ec)) throw Error(path + ": not a regular file");
-  const uintmax_t size = std::filesystem::file_size(path, ec);
-  if (ec) throw Error(path + ": cannot stat: " + ec.message());
-  if (size > kMaxFileBytes)
-    throw Error(path + ": " + std::to_string(size) + " bytes is larger than any model (limit 2 GiB)");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open model file");
-  std::string bytes(static_cast<size_t>(size), '\0');
-  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)) || in.peek() != EOF)
-    throw Error(path + ": cannot read model file (changed while reading?)");
+// Closes a file descriptor on every path out of Load.
+class FileDescriptor {
+ public:
+  explicit FileDescriptor(int fd) : fd_(fd) {}
+  FileDescriptor(const FileDescriptor&) = delete;
+  FileDescriptor& operator=(const FileDescriptor&) = delete;
+  ~FileDescriptor() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  int get() const { return fd_; }
+
+ private:
+  int fd_;
+};
+
+// Reads exactly `size` bytes at `offset`; false at end of file.
+bool ReadAt(int fd, unsigned char* out, size_t size, off_t offset) {
+  size_t done = 0;
+  while (done < size) {
+    const ssize_t k = ::pread(fd, out + done, size - done, offset + static_cast<off_t>(done));
+    if (k < 0 && errno == EINTR) continue;
+    if (k < 0) throw Error(ErrnoText());
+    if (k == 0) return false;
+    done += static_cast<size_t>(k);
+  }
+  return true;
+}
+
+// Opens `path` as a model file: a directory, FIFO, socket or device is
+// refused by what it is (without opening it: opening a FIFO blocks until a
+// writer appears), and the file descriptor is checked again after opening
+// in case the path was replaced in between.
+int OpenModelFile(const std::string& path, struct stat* st) {
+  auto kind_error = [&](mode_t mode) -> std::string {
+    if (S_ISDIR(mode)) return path + ": is a directory, not a model file";
+    return path + ": is not a regular file (a FIFO, socket or device), not a model file";
+  };
+  if (::stat(path.c_str(), st) != 0) {
+    if (errno == ENOENT || errno == ENOTDIR) throw Error(path + ": no such model file");
+    throw Error(path + ": cannot open model file: " + ErrnoText());
+  }
+  if (!S_ISREG(st->st_mode)) throw Error(kind_error(st->st_mode));
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) throw Error(path + ": cannot open model file: " + ErrnoText());
+  if (::fstat(fd, st) != 0 || !S_ISREG(st->st_mode)) {
+    const std::string message = S_ISREG(st->st_mode) ? path + ": cannot stat: " + ErrnoText() : kind_error(st->st_mode);
+    ::close(fd);
+    throw Error(message);
+  }
+  return fd;
+}
+
+// The header is read and checked on its own, and the file's size against
+// the payload length it declares, before the rest is read: a wrong file is
+// refused after reading 20 bytes, whatever its size.
+std::string ReadModelFile(const std::string& path) {
+  struct stat st {};
+  const FileDescriptor fd(OpenModelFile(path, &st));
+  const uint64_t file_size = static_cast<uint64_t>(st.st_size);
+  std::string bytes(kHeaderBytes, '\0');
+  auto* data = reinterpret_cast<unsigned char*>(bytes.data());
+  size_t have = 0;
+  try {
+    have = ReadAt(fd.get(), data, kHeaderBytes, 0) ? kHeaderBytes : static_cast<size_t>(std::min<uint64_t>(file_size, kHeaderBytes));
+  } catch (const Error& e) {
+    throw Error(path + ": cannot read model file: " + e.what());
+  }
+  if (have < sizeof(kMagic) || std::memcmp(data, kMagic, sizeof(kMagic)) != 0)
+    throw Error(path + ": not an AAM model file (bad magic)");
+  if (have >= sizeof(kMagic) + sizeof(uint32_t)) {
+    Reader version(path, data + sizeof(kMagic), sizeof(uint32_t));
+    const uint32_t v = version.Get<uint32_t>("version");
+    if (v != kFormatVersion)
+      throw Error(path + ": unsupported model format version " + std::to_string(v) + " (this build reads version " +
+                  std::to_string(kFormatVersion) + "; rebuild the model with aam-build)");
+  }
+  if (have < kHeaderBytes || file_size < kHeaderBytes + kChecksumBytes)
+    throw Error(path + ": truncated: " + std::to_string(file_size) + " bytes is too short for a model");
+  Reader header(path, data + sizeof(kMagic) + sizeof(uint32_t), sizeof(uint64_t));
+  const uint64_t payload = header.Get<uint64_t>("payload length");
+  if (payload > kMaxPayloadBytes)
+    throw Error(path + ": the header declares a payload of " + std::to_string(payload) +
+                " bytes, more than any model (limit " + kMaxPayloadText + ")");
+  const uint64_t expected = kHeaderBytes + payload + kChecksumBytes;
+  if (file_size != expected)
+    throw Error(path + ": " + (file_size < expected ? "truncated" : "oversized") + ": the file is " +
+                std::to_string(file_size) + " bytes, its header declares " + std::to_string(expected));
+  bytes.resize(static_cast<size_t>(expected));
+  data = reinterpret_cast<unsigned char*>(bytes.data());
+  unsigned char extra = 0;
+  bool complete = false;
+  try {
+    complete = ReadAt(fd.get(), data + kHeaderBytes, static_cast<size_t>(expected - kHeaderBytes), kHeaderBytes) &&
+               !ReadAt(fd.get(), &extra, 1, static_cast<off_t>(expected));
+  } catch (const Error& e) {
+    throw Error(path + ": cannot read model file: " + e.what());
+  }
+  if (!complete) throw Error(path + ": cannot read model file (changed while reading?)");
   return bytes;
 }
 
 }  // namespace
 
 Model Model::Load(const std::string& path) {
-  const std::string bytes = ReadWholeFile(path);
+  const std::string bytes = ReadModelFile(path);
   const auto* data = reinterpret_cast<const unsigned char*>(bytes.data());
-  if (bytes.size() < sizeof(kMagic) || std::memcmp(data, kMagic, sizeof(kMagic)) != 0)
-    throw Error(path + ": not an AAM model file (bad magic)");
-  if (bytes.size() < kHeaderBytes + kChecksumBytes)
-    throw Error(path + ": truncated: " + std::to_string(bytes.size()) + " bytes is too short for a model");
-  Reader header(path, data + sizeof(kMagic), sizeof(uint32_t));
-  const uint32_t version = header.Get<uint32_t>("version");
-  if (version != kFormatVersion)
-    throw Error(path + ": unsupported model format version " + std::to_string(version) +
-                " (this build reads version " + std::to_string(kFormatVersion) + ")");
   const size_t body = bytes.size() - kChecksumBytes;
   Reader trailer(path, data + body, kChecksumBytes);
   if (trailer.Get<uint64_t>("checksum") != Fnv1a64(data, body))

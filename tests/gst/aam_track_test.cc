@@ -1,6 +1,8 @@
 // aam-track: JSON lines on synthetic and real sequences, annotated video,
 // clean SIGINT, errors. Runs the built binary (env AAM_TRACK).
 #include <fcntl.h>
+#include <sys/stat.h>
+
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -254,6 +256,18 @@ TEST_F(AamTrackTool, MissingInputsAndBadArgumentsAreClearErrors) {
   EXPECT_EQ(Run("--model " + model + " --out " + out + " --init sideways x"),
             2);
   EXPECT_EQ(Run("--out " + out + " x"), 2);
+}
+
+// A directory or a FIFO given as the model is named for what it is (it
+// used to be "not found"); the FIFO is not opened, so nothing blocks.
+TEST_F(AamTrackTool, ADirectoryOrFifoAsTheModelIsNamed) {
+  const std::string out = Quote(dir_ + "/fits.jsonl");
+  EXPECT_NE(Run("--model " + Quote(dir_) + " --out " + out + " x.mp4"), 0);
+  EXPECT_NE(Stderr().find("model file '" + dir_ + "' is a directory"), std::string::npos) << Stderr();
+  const std::string fifo = dir_ + "/model.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << fifo;
+  EXPECT_NE(Run("--model " + Quote(fifo) + " --out " + out + " x.mp4"), 0);
+  EXPECT_NE(Stderr().find("model file '" + fifo + "' is not a regular file"), std::string::npos) << Stderr();
 }
 
 // The real sequence: a person-specific model from every 10th of the first
