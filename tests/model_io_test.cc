@@ -608,7 +608,7 @@ TEST_F(ModelIoTest, InconsistentFieldsAreRejectedWithTheirName) {
       {"predictor transposed", swap_dims("level0.predictor"), "level 0 predictor is 40x9, expected 9x40"},
       {"infinite predictor", [&](std::string& b) { Patch<float>(b, At("level1.predictor[0]"), std::numeric_limits<float>::infinity()); }, "level 1 predictor holds a NaN or infinite value"},
       {"NaN texture mode", [&](std::string& b) { Patch<float>(b, At("level0.texture_modes[0]"), kNanF); }, "level 0 texture_modes holds"},
-      {"NaN combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]"), std::nan("")); }, "level 0 combined_eigenvalues holds"},
+      {"NaN combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]"), std::nan("")); }, "level 0 combined eigenvalue 0 is nan"},
       {"negative threshold", [&](std::string& b) { Patch<double>(b, At("level0.error_threshold"), -1.0); }, "level 0 error_threshold"},
       {"infinite rotation", [&](std::string& b) { Patch<double>(b, At("level1.convergence_rotation"), kInf); }, "level 1 convergence_rotation"},
       {"NaN scale", [&](std::string& b) { Patch<double>(b, At("level1.convergence_scale"), std::nan("")); }, "level 1 convergence_scale"},
@@ -621,6 +621,113 @@ TEST_F(ModelIoTest, InconsistentFieldsAreRejectedWithTheirName) {
     EXPECT_THAT(message, HasSubstr(path_ + ": ")) << c.what;
     EXPECT_THAT(message, HasSubstr(c.message)) << c.what;
   }
+}
+
+// ---- invariants the per-frame code indexes by --------------------------
+
+TEST_F(ModelIoTest, BarycentricWeightsOutsideTheTriangleAreRejected) {
+  // The probe's file: every second weight of each level set to 1e6, which
+  // sent SampleTexture's fast path far outside the image (SIGSEGV).
+  std::string hostile = bytes_;
+  for (int level : {0, 1}) {
+    const size_t at = At("level" + std::to_string(level) + ".barycentric[0]");
+    const size_t count = data_->levels[static_cast<size_t>(level)].warp.barycentric.size();
+    for (size_t i = 1; i < count; i += 2) Patch<float>(hostile, at + 4 * i, 1e6f);
+  }
+  FixChecksum(hostile);
+  EXPECT_THAT(LoadError(hostile), HasSubstr(path_ + ": level 0 warp barycentric weight 1 is 1e+06, outside [0, 1]"));
+
+  struct Case {
+    const char* what;
+    std::string level;
+    std::vector<std::pair<size_t, float>> weights;  // index, value
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      // A weight of 3: valgrind's invalid reads in SampleTexture.
+      {"three", "level1", {{17, 3.f}}, "level 1 warp barycentric weight 17 is 3, outside [0, 1]"},
+      {"negative", "level0", {{4, -0.01f}}, "level 0 warp barycentric weight 4 is -0.01, outside [0, 1]"},
+      {"sum 1.5", "level0", {{6, 0.5f}, {7, 0.5f}, {8, 0.5f}}, "level 0 warp barycentric weights of sample 2 sum to 1.5, not 1"},
+      {"sum 0.9", "level1", {{0, 0.3f}, {1, 0.3f}, {2, 0.3f}}, "level 1 warp barycentric weights of sample 0 sum to 0.9"},
+  };
+  for (const Case& c : cases) {
+    std::string b = bytes_;
+    for (const auto& [i, value] : c.weights) Patch<float>(b, At(c.level + ".barycentric[0]") + 4 * i, value);
+    FixChecksum(b);
+    EXPECT_THAT(LoadError(b), HasSubstr(path_ + ": " + c.message)) << c.what;
+  }
+}
+
+TEST_F(ModelIoTest, WeightsOnTheTriangleEdgesWithinFloatRoundingLoad) {
+  // What BuildWarpTable writes for pixels on a vertex or an edge: exact 0
+  // and 1, and float-rounded weights a few 1e-8 off.
+  std::string edge = bytes_;
+  const size_t at = At("level0.barycentric[0]");
+  const float weights[6] = {1.f, 0.f, 0.f, -3e-8f, 0.5f, 0.5f + 6e-8f};
+  for (size_t i = 0; i < 6; ++i) Patch<float>(edge, at + 4 * i, weights[i]);
+  FixChecksum(edge);
+  WriteBytes(path_, edge);
+  const Model loaded = Model::Load(path_);
+  const std::vector<float>& b = loaded.data().levels[0].warp.barycentric;
+  for (size_t i = 0; i < 6; ++i) EXPECT_EQ(b[i], weights[i]) << i;
+}
+
+TEST_F(ModelIoTest, FieldsThePerFrameCodeDividesOrAllocatesByAreRejected) {
+  struct Case {
+    const char* what;
+    std::function<void(std::string&)> patch;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"negative shape eigenvalue", [&](std::string& b) { Patch<double>(b, At("shape.eigenvalues[0]"), -1.0); },
+       "shape eigenvalue 0 is -1, not a finite value >= 0"},
+      {"negative texture eigenvalue", [&](std::string& b) { Patch<double>(b, At("level1.texture_eigenvalues[0]") + 8, -2.0); },
+       "level 1 texture eigenvalue 1 is -2, not a finite value >= 0"},
+      {"negative combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]") + 16, -0.5); },
+       "level 0 combined eigenvalue 2 is -0.5"},
+      {"zero mean size", [&](std::string& b) { Patch<double>(b, At("mean_size"), 0.0); },
+       "mean_size = 0 is not a finite value >= 1 pixel"},
+      {"flat mean shape",
+       [&](std::string& b) {
+         for (size_t i = 0; i < 5; ++i) {
+           Patch<double>(b, At("shape.mean[0]") + 16 * i, 0.5 * static_cast<double>(i));
+           Patch<double>(b, At("shape.mean[0]") + 16 * i + 8, 0.25);
+         }
+       },
+       "shape mean spans 2 x 0 model units, a degenerate shape"},
+      {"more pixels than the frame",
+       [&](std::string& b) { Patch<int32_t>(b, At("level1.width"), 2); Patch<int32_t>(b, At("level1.height"), 4); },
+       "level 1 warp has 12 pixels, more than its 2x4 reference frame holds"},
+      {"a 4-gigapixel frame",
+       [&](std::string& b) { Patch<int32_t>(b, At("level0.width"), 65536); Patch<int32_t>(b, At("level0.height"), 65536); },
+       "level 0 reference frame 65536x65536 has more than 16777216 pixels"},
+  };
+  for (const Case& c : cases) {
+    std::string hostile = bytes_;
+    c.patch(hostile);
+    FixChecksum(hostile);
+    EXPECT_THAT(LoadError(hostile), HasSubstr(path_ + ": " + c.message)) << c.what;
+  }
+  // Mode counts beyond the dimension they span (a PCA of d-dimensional data
+  // has at most d modes) would size the project-out Jacobian by them; Save
+  // runs the same validation.
+  auto save_error = [&](const std::function<void(ModelData&)>& edit) {
+    auto d = std::make_shared<ModelData>(*data_);
+    edit(*d);
+    return ErrorOf([&] { Model(d).Save(path_ + ".bad"); });
+  };
+  EXPECT_THAT(save_error([](ModelData& d) {
+                d.shape.modes.setZero(10, 11);
+                d.shape.eigenvalues.setOnes(11);
+              }),
+              HasSubstr("shape mode count 11 exceeds 2 x num_points 10"));
+  EXPECT_THAT(save_error([](ModelData& d) {
+                d.levels[1].texture_modes.setZero(12, 13);
+                d.levels[1].texture_eigenvalues.setOnes(13);
+              }),
+              HasSubstr("level 1 texture mode count 13 exceeds the texture length 12"));
+  EXPECT_THAT(save_error([](ModelData& d) { d.levels[0].combined_modes.setZero(7, 8); }),
+              HasSubstr("level 0 combined mode count 8 exceeds the shape and texture mode count 7"));
 }
 
 // ---- the file before the payload ------------------------------------

@@ -14,10 +14,20 @@
 
 namespace aam::internal {
 
+// How far a stored barycentric weight may lie outside [0, 1], and its
+// three weights' sum from 1: BuildWarpTable's weights are doubles within
+// 1e-9 of the triangle rounded to float (error <= 6e-8 each, <= 1.8e-7 in
+// the sum). SampleTexture's fast path relies on this bound (see there).
+inline constexpr double kBarycentricTolerance = 1e-6;
+
 // Piecewise-affine warp over the Delaunay triangulation of the mean shape,
 // as a table: per sample pixel of the reference frame its triangle and its
 // barycentric coordinates. Pixels are sorted by triangle, so the warp of a
 // shape is, per triangle, three vertex lookups and then a walk.
+// Invariants (Model::Load checks them): pixels inside the width x height
+// frame; barycentric weights in [0, 1] and summing to 1 per sample, within
+// kBarycentricTolerance; triangle_begin runs from 0 to num_pixels(),
+// never decreasing, one entry per triangle plus one.
 struct WarpTable {
   int width = 0, height = 0;         // reference image size (pixels)
   Eigen::Matrix2Xd vertices;         // the mean shape in reference pixels

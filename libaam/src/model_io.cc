@@ -22,6 +22,7 @@
 #include <cmath>
 #include <cstring>
 #include <memory>
+#include <sstream>
 #include <type_traits>
 
 #include <fcntl.h>
@@ -53,6 +54,17 @@ constexpr const char* kMaxPayloadText = "1 GiB";
 constexpr int kMinPoints = 2, kMaxPoints = 100000;
 constexpr int kMaxLevels = 8;
 constexpr int kMaxReferenceSide = 1 << 16;
+// 4096 x 4096: the reference frame is about the object's size (at most
+// 8 x its RMS radius, BuildOptions::reference_scale); the bound keeps
+// RenderInstance and per-level buffers from allocating gigabytes.
+constexpr int64_t kMaxReferencePixels = int64_t{1} << 24;
+// The builder refuses objects below 2 px RMS radius (CheckTrainingSet); the
+// initialiser divides by and takes logarithms of scales made from it.
+constexpr double kMinMeanSize = 1.0;
+// The mean shape is Procrustes-normalised (RMS radius about 1); a bounding
+// box thinner than this in x or y is degenerate, and the fitter divides by
+// its sides to place a box.
+constexpr double kMinMeanExtent = 1e-3;
 
 uint64_t Fnv1a64(const unsigned char* data, size_t size) {
   uint64_t h = 14695981039346656037ull;
@@ -361,6 +373,25 @@ class Validator {
   void Positive(const std::string& what, double v) const {
     if (!(std::isfinite(v) && v > 0)) Fail(what + " = " + std::to_string(v) + " is not a finite value > 0");
   }
+  // Eigenvalues are variances: finite and >= 0 (the fitter takes their roots).
+  void Variances(const std::string& what, const Eigen::VectorXd& eig) const {
+    for (Eigen::Index i = 0; i < eig.size(); ++i)
+      if (!(std::isfinite(eig(i)) && eig(i) >= 0))
+        Fail(what + " " + std::to_string(i) + " is " + Text(eig(i)) + ", not a finite value >= 0");
+  }
+  // A mode count bounded by the dimension of the data it spans (a PCA of
+  // d-dimensional data has at most d modes); also bounds the per-frame
+  // buffers sized by it.
+  void AtMost(const std::string& what, int64_t count, const std::string& bound_name, int64_t bound) const {
+    if (count > bound)
+      Fail(what + " " + std::to_string(count) + " exceeds " + bound_name + " " + std::to_string(bound));
+  }
+
+  static std::string Text(double v) {
+    std::ostringstream out;
+    out << v;
+    return out.str();
+  }
 
  private:
   const std::string& path_;
@@ -375,11 +406,18 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   if (w.width < 1 || w.width > kMaxReferenceSide || w.height < 1 || w.height > kMaxReferenceSide)
     v.Fail(name + " reference frame " + std::to_string(w.width) + "x" + std::to_string(w.height) +
            " is outside [1, " + std::to_string(kMaxReferenceSide) + "]");
+  if (int64_t{w.width} * w.height > kMaxReferencePixels)
+    v.Fail(name + " reference frame " + std::to_string(w.width) + "x" + std::to_string(w.height) + " has more than " +
+           std::to_string(kMaxReferencePixels) + " pixels");
   v.Dims(name + " warp vertices", w.vertices.rows(), w.vertices.cols(), 2, n);
   v.Finite(name + " warp vertices", w.vertices);
 
   const int64_t m = static_cast<int64_t>(w.pixel_x.size());
   if (m < 1) v.Fail(name + " warp has no pixels");
+  // Each pixel centre belongs to one triangle at most (BuildWarpTable).
+  if (m > int64_t{w.width} * w.height)
+    v.Fail(name + " warp has " + std::to_string(m) + " pixels, more than its " + std::to_string(w.width) + "x" +
+           std::to_string(w.height) + " reference frame holds");
   v.Size(name + " warp pixel_y", w.pixel_y.size(), m);
   v.Size(name + " warp barycentric", w.barycentric.size(), 3 * m);
   for (int64_t i = 0; i < m; ++i)
@@ -389,6 +427,23 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
              std::to_string(w.height) + " reference frame");
   for (float b : w.barycentric)
     if (!std::isfinite(b)) v.Fail(name + " warp barycentric holds a NaN or infinite value");
+  // SampleTexture's fast path reads the 2x2 neighbourhood of every sample of
+  // a triangle whose corners are inside the image, trusting the sample to
+  // lie in the triangle: a convex combination, weights in [0, 1] summing
+  // to 1. A weight of 3 reads outside the image.
+  constexpr double kTol = internal::kBarycentricTolerance;
+  for (size_t i = 0; i < w.barycentric.size(); ++i) {
+    const double b = w.barycentric[i];
+    if (!(b >= -kTol && b <= 1 + kTol))
+      v.Fail(name + " warp barycentric weight " + std::to_string(i) + " is " + Validator::Text(b) +
+             ", outside [0, 1]");
+  }
+  for (int64_t i = 0; i < m; ++i) {
+    const double sum = static_cast<double>(w.barycentric[3 * i]) + w.barycentric[3 * i + 1] + w.barycentric[3 * i + 2];
+    if (!(std::abs(sum - 1) <= kTol))
+      v.Fail(name + " warp barycentric weights of sample " + std::to_string(i) + " sum to " + Validator::Text(sum) +
+             ", not 1");
+  }
   v.Size(name + " warp triangle_begin", w.triangle_begin.size(), num_triangles + 1);
   if (w.triangle_begin.front() != 0 || w.triangle_begin.back() != m)
     v.Fail(name + " warp triangle_begin must run from 0 to " + std::to_string(m));
@@ -402,15 +457,17 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   v.Finite(name + " texture_mean", l.texture_mean);
   v.Dims(name + " texture_modes", l.texture_modes.rows(), texture_modes, texels, texture_modes);
   v.Finite(name + " texture_modes", l.texture_modes);
+  v.AtMost(name + " texture mode count", texture_modes, "the texture length", texels);
   v.Size(name + " texture_eigenvalues", static_cast<size_t>(l.texture_eigenvalues.size()), texture_modes);
-  v.Finite(name + " texture_eigenvalues", l.texture_eigenvalues);
+  v.Variances(name + " texture eigenvalue", l.texture_eigenvalues);
   v.NonNegative(name + " texture_total_variance", l.texture_total_variance);
 
   const Eigen::Index p = l.combined_modes.cols();
   v.Dims(name + " combined_modes", l.combined_modes.rows(), p, shape_modes + texture_modes, p);
   v.Finite(name + " combined_modes", l.combined_modes);
+  v.AtMost(name + " combined mode count", p, "the shape and texture mode count", shape_modes + texture_modes);
   v.Size(name + " combined_eigenvalues", static_cast<size_t>(l.combined_eigenvalues.size()), p);
-  v.Finite(name + " combined_eigenvalues", l.combined_eigenvalues);
+  v.Variances(name + " combined eigenvalue", l.combined_eigenvalues);
   v.NonNegative(name + " combined_total_variance", l.combined_total_variance);
   v.Dims(name + " shape_from_params", l.shape_from_params.rows(), l.shape_from_params.cols(), 2 * n, p);
   v.Finite(name + " shape_from_params", l.shape_from_params);
@@ -456,11 +513,21 @@ void Validate(const std::string& path, const ModelData& d) {
   v.Finite("shape mean", d.shape.mean);
   v.Dims("shape modes", d.shape.modes.rows(), d.shape.modes.cols(), 2 * int64_t{n}, d.shape.modes.cols());
   v.Finite("shape modes", d.shape.modes);
+  v.AtMost("shape mode count", d.shape.modes.cols(), "2 x num_points", 2 * int64_t{n});
   v.Size("shape eigenvalues", static_cast<size_t>(d.shape.eigenvalues.size()), d.shape.modes.cols());
-  v.Finite("shape eigenvalues", d.shape.eigenvalues);
+  v.Variances("shape eigenvalue", d.shape.eigenvalues);
   v.NonNegative("shape total_variance", d.shape.total_variance);
+  {
+    const Eigen::Map<const Eigen::Matrix2Xd> mean(d.shape.mean.data(), 2, n);
+    const Eigen::Vector2d extent = mean.rowwise().maxCoeff() - mean.rowwise().minCoeff();
+    if (!(extent.x() >= kMinMeanExtent && extent.y() >= kMinMeanExtent))
+      v.Fail("shape mean spans " + Validator::Text(extent.x()) + " x " + Validator::Text(extent.y()) +
+             " model units, a degenerate shape (each side must be >= " + Validator::Text(kMinMeanExtent) + ")");
+  }
   v.Positive("ws", d.ws);
-  v.NonNegative("mean_size", d.mean_size);
+  if (!(std::isfinite(d.mean_size) && d.mean_size >= kMinMeanSize))
+    v.Fail("mean_size = " + Validator::Text(d.mean_size) + " is not a finite value >= " + Validator::Text(kMinMeanSize) +
+           " pixel");
   if (d.levels.empty() || d.levels.size() > static_cast<size_t>(kMaxLevels))
     v.Fail("level count " + std::to_string(d.levels.size()) + " is outside [1, " + std::to_string(kMaxLevels) + "]");
   for (size_t i = 0; i < d.levels.size(); ++i)

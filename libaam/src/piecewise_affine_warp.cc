@@ -69,6 +69,12 @@ WarpTable BuildWarpTable(const Eigen::Matrix2Xd& vertices,
 
 namespace {
 
+// Beyond this image side the fast path's one-pixel slack no longer covers
+// the barycentric tolerance times the triangle's extent plus float rounding
+// (3 x 1e-6 x 2^18 + 2^18 x 2^-22 < 0.9 px); such images take the clamped path.
+constexpr int kFastPathMaxSide = 1 << 18;
+static_assert(3 * kBarycentricTolerance * kFastPathMaxSide + kFastPathMaxSide * 0x1p-22 < 0.9);
+
 template <int kChannels>
 double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& triangles,
                   const double* shape_xy, const cv::Mat& image, float* out) {
@@ -76,6 +82,7 @@ double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& 
   const float max_x = static_cast<float>(w - 1), max_y = static_cast<float>(h - 1);
   const size_t step = image.step1();  // floats per row
   const float* data = image.ptr<float>(0);
+  const bool fast_path_allowed = w <= kFastPathMaxSide && h <= kFastPathMaxSide;
   int inside = 0;
   const float* bary = warp.barycentric.data();
   for (size_t t = 0; t < triangles.size(); ++t) {
@@ -90,9 +97,13 @@ double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& 
     // needs no clamping holds only such points (it is convex), so its
     // samples skip the per-point tests. x = a + beta (b - a) + gamma (c - a).
     // (Each corner tested on its own: a NaN fails every comparison.)
+    // The corners stop a pixel short of the last row and column the 2x2
+    // read can start on: that pixel is the slack for weights up to
+    // kBarycentricTolerance outside [0, 1] (at most 3 tol x the triangle's
+    // extent, < 0.8 px below kFastPathMaxSide) and for float rounding.
     const float lim_x = static_cast<float>(w - 2), lim_y = static_cast<float>(h - 2);
     auto interior = [&](float x, float y) { return x >= 0.f && y >= 0.f && x < lim_x && y < lim_y; };
-    if (interior(ax, ay) && interior(bx, by) && interior(cx, cy)) {
+    if (fast_path_allowed && interior(ax, ay) && interior(bx, by) && interior(cx, cy)) {
       const float ux = bx - ax, vx = cx - ax, uy = by - ay, vy = cy - ay;
       for (int i = begin; i < end; ++i) {
         const float* bc = bary + 3 * i;
