@@ -306,6 +306,41 @@ TEST(BuildModel, RejectsASingleDegenerateSample) {
   }
 }
 
+// Four levels of the QCIF cassette: level 3's reference frame is 12x10 px
+// with 48 texture pixels (aam-info on the 4-level build), a level that never
+// finds the object. Refused, naming the level, its pixels and the minimum;
+// the 3-level model of the same set (192 pixels at level 2) still builds.
+TEST(BuildModel, RefusesALevelWithTooFewTexturePixels) {
+  const TrainingSet ts = CassetteSet();
+  BuildOptions o;
+  o.levels = 4;
+  ExpectBuildError(ts, o, "level 3 of 4 samples 48 texture pixels (reference frame 12x10), fewer than the 100");
+  o.levels = 3;
+  const Model three = BuildModel(ts, o);
+  EXPECT_EQ(three.num_levels(), 3);
+  EXPECT_GE(three.Summary().levels[2].texture_pixels, 100);
+}
+
+// Five copies of one view, and copies moved and scaled (the same shape
+// after Procrustes alignment): no shape variation, refused.
+TEST(BuildModel, RefusesTrainingShapesWithoutVariation) {
+  const TrainingSet good = CassetteSet();
+  TrainingSet same = good;
+  for (TrainingSample& s : same.samples) {
+    s.image = good.samples[0].image;
+    s.points = good.samples[0].points;
+  }
+  ExpectBuildError(same, BuildOptions{}, "the 5 training shapes have no shape variation after Procrustes alignment");
+  TrainingSet similar = same;
+  for (size_t i = 1; i < similar.samples.size(); ++i) {
+    const Eigen::Vector2d centre = good.samples[0].points.rowwise().mean();
+    const double scale = 1 - 0.05 * static_cast<double>(i);
+    similar.samples[i].points = (scale * (good.samples[0].points.colwise() - centre)).colwise() +
+                                (centre + Eigen::Vector2d(2.0 * static_cast<double>(i), -1.0));
+  }
+  ExpectBuildError(similar, BuildOptions{}, "no shape variation");
+}
+
 // The update dp = R dg that the predictor gives for a training sample whose
 // true pose is displaced by the pose increment `inc` (a - 1, b, tx, ty) and
 // whose parameters are displaced by dc.

@@ -42,6 +42,17 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// The fewest texture pixels a level may sample. Each pixel is one equation
+// for the 4 pose and p model parameters the level estimates (p is rarely
+// above 20), after normalisation has used two: five equations per unknown
+// needs about 5 x 20 = 100. Below that a level neither fits nor detects
+// (the cassette at level 3 of 4 has a few pixels and never finds it).
+constexpr int kMinTexturePixels = 100;
+// Shape variance (model units, RMS radius 1) below which the training
+// shapes are one shape: 1e-12 is a landmark spread of 1e-6 of the object's
+// size, a thousandth of a pixel on a 1000-pixel object, i.e. rounding.
+constexpr double kMinShapeVariance = 1e-12;
+
 void CheckTrainingSet(const TrainingSet& t) {
   if (t.samples.size() < 2)
     throw Error("model building needs at least two annotated images, got " + std::to_string(t.samples.size()));
@@ -212,6 +223,12 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   d.mean_size = size_sum / N;
   internal::ProcrustesResult gpa = internal::GeneralisedProcrustes(shapes);
   internal::Pca shape_pca = internal::ComputePca(gpa.aligned, o.shape_variance);
+  // Identical shapes (after alignment) give no shape mode: a model that
+  // cannot deform, whose predictor has nothing to learn from.
+  if (shape_pca.modes.cols() == 0 || !(shape_pca.total_variance > kMinShapeVariance))
+    throw Error("model building: the " + std::to_string(N) +
+                " training shapes have no shape variation after Procrustes alignment (all the same shape "
+                "up to position, scale and rotation); annotate images that show the object's variation");
   d.shape.mean = shape_pca.mean;
   d.shape.modes = shape_pca.modes;
   d.shape.eigenvalues = shape_pca.eigenvalues;
@@ -229,13 +246,25 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
     pyramids[static_cast<size_t>(i)].Build(training.samples[static_cast<size_t>(i)].image, o.levels, d.channels);
   });
 
+  // Every level's reference frame first, so that too many levels for the
+  // object's size fail before any texture is sampled.
   d.levels.resize(static_cast<size_t>(o.levels));
+  for (int level = 0; level < o.levels; ++level) {
+    LevelModel& lm = d.levels[static_cast<size_t>(level)];
+    SetupReferenceFrame(d, lm, d.mean_size * o.reference_scale * std::ldexp(1.0, -level));
+    if (lm.warp.num_pixels() < kMinTexturePixels)
+      throw Error("model building: level " + std::to_string(level) + " of " + std::to_string(o.levels) +
+                  " samples " + std::to_string(lm.warp.num_pixels()) + " texture pixels (reference frame " +
+                  std::to_string(lm.warp.width) + "x" + std::to_string(lm.warp.height) + "), fewer than the " +
+                  std::to_string(kMinTexturePixels) + " a level needs; use fewer levels or a larger " +
+                  "reference scale");
+  }
+
   std::vector<std::vector<Eigen::VectorXd>> level_params(static_cast<size_t>(o.levels));
   std::vector<Similarity> poses(static_cast<size_t>(N));
   for (int level = 0; level < o.levels; ++level) {
     const double lf = static_cast<double>(level) / o.levels;
     LevelModel& lm = d.levels[static_cast<size_t>(level)];
-    SetupReferenceFrame(d, lm, d.mean_size * o.reference_scale * std::ldexp(1.0, -level));
     const int m = lm.warp.num_pixels() * d.channels;
 
     // Eq. (3)-(4): sample every image under its annotated shape, normalise, PCA.

@@ -57,8 +57,10 @@ struct BuildOptions {
 using BuildProgress = std::function<void(const std::string& stage, double fraction)>;
 
 // Builds the model. Throws aam::Error for invalid options, fewer than two
-// samples, degenerate shapes (coincident or collinear landmarks) or images
-// that cannot be sampled.
+// samples, degenerate shapes (coincident or collinear landmarks), a set
+// with no shape variation (all shapes the same after Procrustes alignment),
+// a level whose reference frame holds fewer than 100 texture pixels (too
+// many levels for the object's size), or images that cannot be sampled.
 Model BuildModel(const TrainingSet& training, const BuildOptions& options,
                  const BuildProgress& progress = {});
 
