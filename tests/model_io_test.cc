@@ -698,6 +698,12 @@ TEST_F(ModelIoTest, FieldsThePerFrameCodeDividesOrAllocatesByAreRejected) {
       {"more pixels than the frame",
        [&](std::string& b) { Patch<int32_t>(b, At("level1.width"), 2); Patch<int32_t>(b, At("level1.height"), 4); },
        "level 1 warp has 12 pixels, more than its 2x4 reference frame holds"},
+      // Found by fuzz_model_fields: the initialiser's count of search
+      // scales overflowed to inf (UBSan: inf cast to int).
+      {"convergence scale 1e300", [&](std::string& b) { Patch<double>(b, At("level1.convergence_scale"), 1e300); },
+       "level 1 convergence_scale = 1e+300 is outside [0, 1]"},
+      {"convergence translation 1e6", [&](std::string& b) { Patch<double>(b, At("level0.convergence_translation"), 1e6); },
+       "level 0 convergence_translation = 1e+06 is outside [0, 10]"},
       {"a 4-gigapixel frame",
        [&](std::string& b) { Patch<int32_t>(b, At("level0.width"), 65536); Patch<int32_t>(b, At("level0.height"), 65536); },
        "level 0 reference frame 65536x65536 has more than 16777216 pixels"},

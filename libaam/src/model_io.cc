@@ -373,6 +373,10 @@ class Validator {
   void Positive(const std::string& what, double v) const {
     if (!(std::isfinite(v) && v > 0)) Fail(what + " = " + std::to_string(v) + " is not a finite value > 0");
   }
+  void InRange(const std::string& what, double v, double lo, double hi) const {
+    if (!(v >= lo && v <= hi))
+      Fail(what + " = " + Text(v) + " is outside [" + Text(lo) + ", " + Text(hi) + "]");
+  }
   // Eigenvalues are variances: finite and >= 0 (the fitter takes their roots).
   void Variances(const std::string& what, const Eigen::VectorXd& eig) const {
     for (Eigen::Index i = 0; i < eig.size(); ++i)
@@ -477,9 +481,13 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   v.Finite(name + " predictor", l.predictor);
 
   v.NonNegative(name + " error_threshold", l.error_threshold);
-  v.NonNegative(name + " convergence_translation", l.convergence_translation);
-  v.NonNegative(name + " convergence_scale", l.convergence_scale);
-  v.NonNegative(name + " convergence_rotation", l.convergence_rotation);
+  // The initialiser spaces its search grid by these ranges (scale steps of
+  // 1 + 1.5 x convergence_scale, counted by a logarithm that a range of
+  // 1e300 overflows); the builder measures at most 0.8 radii, 30 % and 30
+  // degrees, so the bounds leave room without reaching overflow.
+  v.InRange(name + " convergence_translation", l.convergence_translation, 0, 10);
+  v.InRange(name + " convergence_scale", l.convergence_scale, 0, 1);
+  v.InRange(name + " convergence_rotation", l.convergence_rotation, 0, 3.14159265358979323846);
 }
 
 void Validate(const std::string& path, const ModelData& d) {
