@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (clang, ASan + UBSan) in build-fuzz and runs
 # each for the given number of seconds (default 60), starting from the seed
-# corpus in tests/fuzz/corpus/. Prints executions and coverage per target;
+# corpus in tests/fuzz/corpus/ (fuzz_model_fields writes its own seed, a
+# small valid model, at run time). Prints executions and coverage per target;
 # exits non-zero when any target crashes, leaks or times out (the input is
 # kept as build-fuzz/<target>-crash-* etc.).
 #   tools/run-fuzzers.sh [seconds]
@@ -14,16 +15,20 @@ if [ ! -f "$build/build.ninja" ]; then
   CC=clang CXX=clang++ meson setup "$build" "$root" -Dfuzzers=true \
     -Dgstreamer=disabled -Dtests=disabled -Dbenchmarks=disabled >/dev/null
 fi
-ninja -C "$build" -j2 tests/fuzz/fuzz_asf tests/fuzz/fuzz_pts tests/fuzz/fuzz_model >/dev/null
+ninja -C "$build" -j2 tests/fuzz/fuzz_asf tests/fuzz/fuzz_pts tests/fuzz/fuzz_model tests/fuzz/fuzz_model_fields >/dev/null
 
-# Annotations are small text files; the seed model is about 8 KB.
-declare -A max_len=([asf]=4096 [pts]=4096 [model]=16384)
+# Annotations are small text files; the seed models are about 8 KB.
+declare -A max_len=([asf]=4096 [pts]=4096 [model]=16384 [model_fields]=32768)
 status=0
-for target in asf pts model; do
+for target in asf pts model model_fields; do
   # Work on a copy so that the committed seed corpus stays small.
   corpus=$(mktemp -d)
   trap 'rm -rf "$corpus"' EXIT
-  cp "$root/tests/fuzz/corpus/$target/"* "$corpus/"
+  if [ "$target" = model_fields ]; then
+    AAM_FUZZ_WRITE_SEED="$corpus" "$build/tests/fuzz/fuzz_$target" >/dev/null
+  else
+    cp "$root/tests/fuzz/corpus/$target/"* "$corpus/"
+  fi
   log="$build/fuzz_$target.log"
   rc=0
   "$build/tests/fuzz/fuzz_$target" "$corpus" -max_total_time="$seconds" \
