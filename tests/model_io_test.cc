@@ -1,4 +1,5 @@
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include <sys/resource.h>
+#include <sys/stat.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -40,7 +42,8 @@ using internal::LevelModel;
 using internal::ModelData;
 using ::testing::HasSubstr;
 
-constexpr size_t kHeaderBytes = 12;   // "AAMMODEL" + uint32 version
+constexpr size_t kHeaderBytes = 20;   // "AAMMODEL" + uint32 version + uint64 payload length
+constexpr size_t kPayloadLengthAt = 12;
 constexpr size_t kChecksumBytes = 8;  // trailing FNV-1a 64
 
 // ---- a small, consistent model built by hand -------------------------
@@ -96,7 +99,11 @@ std::shared_ptr<ModelData> MakeModelData(uint32_t seed, int channels, Predictor 
     for (int i = 0; i < m; ++i) {
       l.warp.pixel_x.push_back(std::uniform_int_distribution<int>(0, l.warp.width - 1)(rng));
       l.warp.pixel_y.push_back(std::uniform_int_distribution<int>(0, l.warp.height - 1)(rng));
-      for (int k = 0; k < 3; ++k) l.warp.barycentric.push_back(static_cast<float>(u(rng)));
+      // Weights of a point inside its triangle: positive, summing to 1.
+      float w[3];
+      for (float& x : w) x = static_cast<float>(u(rng));
+      const float sum = w[0] + w[1] + w[2];
+      for (float x : w) l.warp.barycentric.push_back(x / sum);
     }
     l.warp.triangle_begin = {0, m / 3, m / 3, m};  // an empty middle triangle
     l.texture_mean.resize(texels);
@@ -229,8 +236,11 @@ uint64_t Fnv1a64(const std::string& bytes, size_t size) {
   return h;
 }
 
-// Recomputes the trailing checksum so that a patched file reaches the parser.
+// Rewrites the header's payload length to match the file and recomputes the
+// trailing checksum, so that a patched, cut or extended file reaches the
+// parser.
 void FixChecksum(std::string& bytes) {
+  Patch<uint64_t>(bytes, kPayloadLengthAt, bytes.size() - kHeaderBytes - kChecksumBytes);
   Patch<uint64_t>(bytes, bytes.size() - kChecksumBytes, Fnv1a64(bytes, bytes.size() - kChecksumBytes));
 }
 
@@ -423,12 +433,14 @@ TEST_F(ModelIoTest, MissingAndEmptyFilesAreRejected) {
   EXPECT_THAT(ErrorOf([&] { Model::Load(absent); }), HasSubstr(absent + ": no such model file"));
   EXPECT_THAT(LoadError(""), HasSubstr(path_ + ": not an AAM model file"));
   EXPECT_THAT(LoadError("AAMMODEL"), HasSubstr(path_ + ": truncated"));
-  EXPECT_THAT(ErrorOf([&] { Model::Load(test::TempDir()); }), HasSubstr("not a regular file"));
+
   // A sparse file just over the limit is refused before anything is read.
   const std::string huge = path_ + ".huge";
-  fs::copy_file(path_, huge);
+  WriteBytes(huge, bytes_);
   fs::resize_file(huge, (uintmax_t{2} << 30) + 1);
-  EXPECT_THAT(ErrorOf([&] { Model::Load(huge); }), HasSubstr(huge + ": 2147483649 bytes is larger than any model"));
+  EXPECT_THAT(ErrorOf([&] { Model::Load(huge); }),
+              HasSubstr(huge + ": oversized: the file is 2147483649 bytes, its header declares " +
+                        std::to_string(bytes_.size())));
   fs::remove(huge);
 }
 
@@ -437,7 +449,9 @@ TEST_F(ModelIoTest, TruncationAtEveryOffsetIsRejected) {
     std::string message = LoadError(bytes_.substr(0, cut));
     EXPECT_THAT(message, HasSubstr(path_ + ": ")) << "cut at " << cut;
     if (cut >= kHeaderBytes + kChecksumBytes) {
-      EXPECT_THAT(message, HasSubstr("checksum mismatch")) << "cut at " << cut;
+      EXPECT_THAT(message, HasSubstr(path_ + ": truncated: the file is " + std::to_string(cut) +
+                                     " bytes, its header declares " + std::to_string(bytes_.size())))
+          << "cut at " << cut;
     }
   }
 }
@@ -474,8 +488,17 @@ TEST_F(ModelIoTest, EverySingleBitFlipIsCaught) {
       std::string flipped = bytes_;
       flipped[i] = static_cast<char>(flipped[i] ^ (1 << bit));
       const std::string message = LoadError(flipped);
-      const char* want = i < 8 ? "not an AAM model file (bad magic)" : i < kHeaderBytes ? "unsupported model format version" : "checksum mismatch";
+      // A flipped payload length no longer matches the file's size (or
+      // exceeds the limit): "... the file is N bytes, its header declares M"
+      // or "the header declares a payload of N bytes".
+      const char* want = i < 8 ? "not an AAM model file (bad magic)"
+                         : i < kPayloadLengthAt ? "unsupported model format version"
+                         : i < kHeaderBytes ? ""
+                                            : "checksum mismatch";
       EXPECT_THAT(message, HasSubstr(path_ + ": " + want)) << "byte " << i << " bit " << bit;
+      if (i >= kPayloadLengthAt && i < kHeaderBytes) {
+        EXPECT_THAT(message, HasSubstr("header declares")) << "byte " << i << " bit " << bit;
+      }
     }
   }
 }
@@ -485,9 +508,12 @@ TEST_F(ModelIoTest, WrongMagicAndWrongVersionAreNamed) {
   wrong[7] = 'X';
   EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": not an AAM model file (bad magic)"));
   wrong = bytes_;
-  Patch<uint32_t>(wrong, 8, 2);
+  Patch<uint32_t>(wrong, 8, 3);
   FixChecksum(wrong);
-  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 2 (this build reads version 1)"));
+  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 3 (this build reads version 2"));
+  // Version 1 (no payload length) is named as such, not misread.
+  Patch<uint32_t>(wrong, 8, 1);
+  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 1 (this build reads version 2"));
   EXPECT_THAT(LoadError("<html>not a model at all</html>"), HasSubstr("bad magic"));
 }
 
@@ -582,7 +608,7 @@ TEST_F(ModelIoTest, InconsistentFieldsAreRejectedWithTheirName) {
       {"predictor transposed", swap_dims("level0.predictor"), "level 0 predictor is 40x9, expected 9x40"},
       {"infinite predictor", [&](std::string& b) { Patch<float>(b, At("level1.predictor[0]"), std::numeric_limits<float>::infinity()); }, "level 1 predictor holds a NaN or infinite value"},
       {"NaN texture mode", [&](std::string& b) { Patch<float>(b, At("level0.texture_modes[0]"), kNanF); }, "level 0 texture_modes holds"},
-      {"NaN combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]"), std::nan("")); }, "level 0 combined_eigenvalues holds"},
+      {"NaN combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]"), std::nan("")); }, "level 0 combined eigenvalue 0 is nan"},
       {"negative threshold", [&](std::string& b) { Patch<double>(b, At("level0.error_threshold"), -1.0); }, "level 0 error_threshold"},
       {"infinite rotation", [&](std::string& b) { Patch<double>(b, At("level1.convergence_rotation"), kInf); }, "level 1 convergence_rotation"},
       {"NaN scale", [&](std::string& b) { Patch<double>(b, At("level1.convergence_scale"), std::nan("")); }, "level 1 convergence_scale"},
@@ -595,6 +621,178 @@ TEST_F(ModelIoTest, InconsistentFieldsAreRejectedWithTheirName) {
     EXPECT_THAT(message, HasSubstr(path_ + ": ")) << c.what;
     EXPECT_THAT(message, HasSubstr(c.message)) << c.what;
   }
+}
+
+// ---- invariants the per-frame code indexes by --------------------------
+
+TEST_F(ModelIoTest, BarycentricWeightsOutsideTheTriangleAreRejected) {
+  // The probe's file: every second weight of each level set to 1e6, which
+  // sent SampleTexture's fast path far outside the image (SIGSEGV).
+  std::string hostile = bytes_;
+  for (int level : {0, 1}) {
+    const size_t at = At("level" + std::to_string(level) + ".barycentric[0]");
+    const size_t count = data_->levels[static_cast<size_t>(level)].warp.barycentric.size();
+    for (size_t i = 1; i < count; i += 2) Patch<float>(hostile, at + 4 * i, 1e6f);
+  }
+  FixChecksum(hostile);
+  EXPECT_THAT(LoadError(hostile), HasSubstr(path_ + ": level 0 warp barycentric weight 1 is 1e+06, outside [0, 1]"));
+
+  struct Case {
+    const char* what;
+    std::string level;
+    std::vector<std::pair<size_t, float>> weights;  // index, value
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      // A weight of 3: valgrind's invalid reads in SampleTexture.
+      {"three", "level1", {{17, 3.f}}, "level 1 warp barycentric weight 17 is 3, outside [0, 1]"},
+      {"negative", "level0", {{4, -0.01f}}, "level 0 warp barycentric weight 4 is -0.01, outside [0, 1]"},
+      {"sum 1.5", "level0", {{6, 0.5f}, {7, 0.5f}, {8, 0.5f}}, "level 0 warp barycentric weights of sample 2 sum to 1.5, not 1"},
+      {"sum 0.9", "level1", {{0, 0.3f}, {1, 0.3f}, {2, 0.3f}}, "level 1 warp barycentric weights of sample 0 sum to 0.9"},
+  };
+  for (const Case& c : cases) {
+    std::string b = bytes_;
+    for (const auto& [i, value] : c.weights) Patch<float>(b, At(c.level + ".barycentric[0]") + 4 * i, value);
+    FixChecksum(b);
+    EXPECT_THAT(LoadError(b), HasSubstr(path_ + ": " + c.message)) << c.what;
+  }
+}
+
+TEST_F(ModelIoTest, WeightsOnTheTriangleEdgesWithinFloatRoundingLoad) {
+  // What BuildWarpTable writes for pixels on a vertex or an edge: exact 0
+  // and 1, and float-rounded weights a few 1e-8 off.
+  std::string edge = bytes_;
+  const size_t at = At("level0.barycentric[0]");
+  const float weights[6] = {1.f, 0.f, 0.f, -3e-8f, 0.5f, 0.5f + 6e-8f};
+  for (size_t i = 0; i < 6; ++i) Patch<float>(edge, at + 4 * i, weights[i]);
+  FixChecksum(edge);
+  WriteBytes(path_, edge);
+  const Model loaded = Model::Load(path_);
+  const std::vector<float>& b = loaded.data().levels[0].warp.barycentric;
+  for (size_t i = 0; i < 6; ++i) EXPECT_EQ(b[i], weights[i]) << i;
+}
+
+TEST_F(ModelIoTest, FieldsThePerFrameCodeDividesOrAllocatesByAreRejected) {
+  struct Case {
+    const char* what;
+    std::function<void(std::string&)> patch;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"negative shape eigenvalue", [&](std::string& b) { Patch<double>(b, At("shape.eigenvalues[0]"), -1.0); },
+       "shape eigenvalue 0 is -1, not a finite value >= 0"},
+      {"negative texture eigenvalue", [&](std::string& b) { Patch<double>(b, At("level1.texture_eigenvalues[0]") + 8, -2.0); },
+       "level 1 texture eigenvalue 1 is -2, not a finite value >= 0"},
+      {"negative combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]") + 16, -0.5); },
+       "level 0 combined eigenvalue 2 is -0.5"},
+      {"zero mean size", [&](std::string& b) { Patch<double>(b, At("mean_size"), 0.0); },
+       "mean_size = 0 is not a finite value >= 1 pixel"},
+      {"flat mean shape",
+       [&](std::string& b) {
+         for (size_t i = 0; i < 5; ++i) {
+           Patch<double>(b, At("shape.mean[0]") + 16 * i, 0.5 * static_cast<double>(i));
+           Patch<double>(b, At("shape.mean[0]") + 16 * i + 8, 0.25);
+         }
+       },
+       "shape mean spans 2 x 0 model units, a degenerate shape"},
+      {"more pixels than the frame",
+       [&](std::string& b) { Patch<int32_t>(b, At("level1.width"), 2); Patch<int32_t>(b, At("level1.height"), 4); },
+       "level 1 warp has 12 pixels, more than its 2x4 reference frame holds"},
+      // Found by fuzz_model_fields: the initialiser's count of search
+      // scales overflowed to inf (UBSan: inf cast to int).
+      {"convergence scale 1e300", [&](std::string& b) { Patch<double>(b, At("level1.convergence_scale"), 1e300); },
+       "level 1 convergence_scale = 1e+300 is outside [0, 1]"},
+      {"convergence translation 1e6", [&](std::string& b) { Patch<double>(b, At("level0.convergence_translation"), 1e6); },
+       "level 0 convergence_translation = 1e+06 is outside [0, 10]"},
+      {"a 4-gigapixel frame",
+       [&](std::string& b) { Patch<int32_t>(b, At("level0.width"), 65536); Patch<int32_t>(b, At("level0.height"), 65536); },
+       "level 0 reference frame 65536x65536 has more than 16777216 pixels"},
+  };
+  for (const Case& c : cases) {
+    std::string hostile = bytes_;
+    c.patch(hostile);
+    FixChecksum(hostile);
+    EXPECT_THAT(LoadError(hostile), HasSubstr(path_ + ": " + c.message)) << c.what;
+  }
+  // Mode counts beyond the dimension they span (a PCA of d-dimensional data
+  // has at most d modes) would size the project-out Jacobian by them; Save
+  // runs the same validation.
+  auto save_error = [&](const std::function<void(ModelData&)>& edit) {
+    auto d = std::make_shared<ModelData>(*data_);
+    edit(*d);
+    return ErrorOf([&] { Model(d).Save(path_ + ".bad"); });
+  };
+  EXPECT_THAT(save_error([](ModelData& d) {
+                d.shape.modes.setZero(10, 11);
+                d.shape.eigenvalues.setOnes(11);
+              }),
+              HasSubstr("shape mode count 11 exceeds 2 x num_points 10"));
+  EXPECT_THAT(save_error([](ModelData& d) {
+                d.levels[1].texture_modes.setZero(12, 13);
+                d.levels[1].texture_eigenvalues.setOnes(13);
+              }),
+              HasSubstr("level 1 texture mode count 13 exceeds the texture length 12"));
+  EXPECT_THAT(save_error([](ModelData& d) { d.levels[0].combined_modes.setZero(7, 8); }),
+              HasSubstr("level 0 combined mode count 8 exceeds the shape and texture mode count 7"));
+}
+
+// ---- the file before the payload ------------------------------------
+
+TEST(ModelIo, ASparseTwoGigabyteFileIsRefusedFromItsHeaderAlone) {
+  // The probe's file: a header, then 2 GB of holes. Reading it took 2.1 GB
+  // and 35 s; the header alone must decide. Bounds are generous: refusing
+  // takes microseconds and a few KB, reading the file seconds and 2 GB.
+  constexpr uintmax_t kSparseBytes = 2147483632;
+  constexpr double kMaxSeconds = 2.0;
+  constexpr long kMaxExtraRssKb = 64 * 1024;
+  const std::string path = (fs::path(test::TempDir()) / "model.aam").string();
+  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(path);
+  const std::string model = ReadBytes(path);
+  const std::string valid_header = model.substr(0, kHeaderBytes);
+  std::string declares_all = valid_header;
+  Patch<uint64_t>(declares_all, kPayloadLengthAt, kSparseBytes - kHeaderBytes - kChecksumBytes);
+  struct Case {
+    const char* what;
+    std::string header;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"version 1 header", std::string("AAMMODEL\001\000\000\000", 12), "unsupported model format version 1"},
+      {"a small model's header", valid_header,
+       "oversized: the file is 2147483632 bytes, its header declares " + std::to_string(model.size())},
+      {"a header declaring it all", declares_all,
+       "the header declares a payload of 2147483604 bytes, more than any model (limit 1 GiB)"},
+  };
+  const std::string big = path + ".big";
+  for (const Case& c : cases) {
+    WriteBytes(big, c.header);
+    fs::resize_file(big, kSparseBytes);
+    rusage before{}, after{};
+    getrusage(RUSAGE_SELF, &before);
+    const auto start = std::chrono::steady_clock::now();
+    const std::string message = ErrorOf([&] { Model::Load(big); });
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    getrusage(RUSAGE_SELF, &after);
+    EXPECT_THAT(message, HasSubstr(big + ": " + c.message)) << c.what;
+    EXPECT_LT(seconds, kMaxSeconds) << c.what;
+    EXPECT_LT(after.ru_maxrss - before.ru_maxrss, kMaxExtraRssKb) << c.what;
+  }
+  fs::remove(big);
+}
+
+TEST(ModelIo, DirectoriesAndFifosAreNamedForWhatTheyAre) {
+  const std::string dir = test::TempDir();
+  const std::string model_path = (fs::path(dir) / "model.aam").string();
+  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(model_path);
+  EXPECT_THAT(ErrorOf([&] { Model::Load(dir); }), HasSubstr(dir + ": is a directory, not a model file"));
+  // Opening a FIFO for reading blocks until a writer appears: if Load
+  // opened it, this test would hang (and fail on meson's timeout).
+  const std::string fifo = model_path + ".fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << fifo;
+  EXPECT_THAT(ErrorOf([&] { Model::Load(fifo); }), HasSubstr(fifo + ": is not a regular file (a FIFO"));
+  fs::remove(fifo);
+  // A path through a regular file is simply absent.
+  EXPECT_THAT(ErrorOf([&] { Model::Load(model_path + "/model.aam"); }), HasSubstr(": no such model file"));
 }
 
 TEST(ModelIo, FuzzSeedLoads) {

@@ -1,23 +1,28 @@
 // The model file: Model::Save and Model::Load.
 //
 // Layout (all integers and floats little-endian, IEEE 754):
-//   "AAMMODEL"  uint32 version (= 1)
+//   "AAMMODEL"  uint32 version (= 2)  uint64 payload length in bytes
 //   payload: every field of internal::ModelData in declaration order
 //   uint64 FNV-1a of every byte before it (header and payload)
+// (Version 1 had no payload length: a reader had to read the whole file
+// before it could tell a model from 2 GB of zeros behind a model's magic.)
 // In the payload a vector is a uint64 count then its elements, a matrix is
 // uint64 rows, uint64 cols, then rows*cols elements in column-major order
 // (Eigen's own), an int is int32 and a bool-like enum is int32.
 //
-// Load trusts nothing: sizes are checked against the bytes left before any
-// allocation, and the parsed model is validated field by field so that the
-// fitter can index its tables without checks of its own.
+// Load trusts nothing: the header is read on its own and the file's size
+// checked against the payload length it declares before anything else is
+// read; sizes are checked against the bytes left before any allocation; and
+// the parsed model is validated field by field against every invariant the
+// per-frame code indexes by (model_data.h), so that the fitter can index
+// its tables without checks of its own.
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <memory>
+#include <sstream>
 #include <type_traits>
 
 #include <fcntl.h>
@@ -37,16 +42,29 @@ using internal::ShapeModel;
 using internal::WarpTable;
 
 constexpr char kMagic[8] = {'A', 'A', 'M', 'M', 'O', 'D', 'E', 'L'};
-constexpr uint32_t kFormatVersion = 1;
-constexpr size_t kHeaderBytes = sizeof(kMagic) + sizeof(uint32_t);
+constexpr uint32_t kFormatVersion = 2;
+constexpr size_t kHeaderBytes = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
 constexpr size_t kChecksumBytes = sizeof(uint64_t);
-// Far larger than any useful model; keeps a corrupt or hostile file from
-// making Load read gigabytes.
-constexpr uint64_t kMaxFileBytes = uint64_t{2} << 30;
+// A colour model of a 300 000-pixel reference frame with 100 texture and
+// 50 combined modes is about 0.5 GiB; twice that is more than any useful
+// model, and keeps a hostile header from making Load read gigabytes.
+constexpr uint64_t kMaxPayloadBytes = uint64_t{1} << 30;
+constexpr const char* kMaxPayloadText = "1 GiB";
 
 constexpr int kMinPoints = 2, kMaxPoints = 100000;
 constexpr int kMaxLevels = 8;
 constexpr int kMaxReferenceSide = 1 << 16;
+// 4096 x 4096: the reference frame is about the object's size (at most
+// 8 x its RMS radius, BuildOptions::reference_scale); the bound keeps
+// RenderInstance and per-level buffers from allocating gigabytes.
+constexpr int64_t kMaxReferencePixels = int64_t{1} << 24;
+// The builder refuses objects below 2 px RMS radius (CheckTrainingSet); the
+// initialiser divides by and takes logarithms of scales made from it.
+constexpr double kMinMeanSize = 1.0;
+// The mean shape is Procrustes-normalised (RMS radius about 1); a bounding
+// box thinner than this in x or y is degenerate, and the fitter divides by
+// its sides to place a box.
+constexpr double kMinMeanExtent = 1e-3;
 
 uint64_t Fnv1a64(const unsigned char* data, size_t size) {
   uint64_t h = 14695981039346656037ull;
@@ -226,6 +244,7 @@ std::string Serialize(const ModelData& d) {
   Writer w;
   w.bytes().append(kMagic, sizeof(kMagic));
   w.Put(kFormatVersion);
+  w.Put<uint64_t>(0);  // payload length, patched below
   w.Put<int32_t>(d.num_points);
   w.Put<int32_t>(d.channels);
   w.Put<int32_t>(d.num_samples);
@@ -249,6 +268,9 @@ std::string Serialize(const ModelData& d) {
   w.Put<uint64_t>(d.levels.size());
   for (const LevelModel& l : d.levels) WriteLevel(w, l);
   std::string& bytes = w.bytes();
+  const uint64_t payload = bytes.size() - kHeaderBytes;
+  for (size_t i = 0; i < sizeof(uint64_t); ++i)
+    bytes[sizeof(kMagic) + sizeof(uint32_t) + i] = static_cast<char>(payload >> (8 * i));
   w.Put(Fnv1a64(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size()));
   return std::move(bytes);
 }
@@ -351,6 +373,29 @@ class Validator {
   void Positive(const std::string& what, double v) const {
     if (!(std::isfinite(v) && v > 0)) Fail(what + " = " + std::to_string(v) + " is not a finite value > 0");
   }
+  void InRange(const std::string& what, double v, double lo, double hi) const {
+    if (!(v >= lo && v <= hi))
+      Fail(what + " = " + Text(v) + " is outside [" + Text(lo) + ", " + Text(hi) + "]");
+  }
+  // Eigenvalues are variances: finite and >= 0 (the fitter takes their roots).
+  void Variances(const std::string& what, const Eigen::VectorXd& eig) const {
+    for (Eigen::Index i = 0; i < eig.size(); ++i)
+      if (!(std::isfinite(eig(i)) && eig(i) >= 0))
+        Fail(what + " " + std::to_string(i) + " is " + Text(eig(i)) + ", not a finite value >= 0");
+  }
+  // A mode count bounded by the dimension of the data it spans (a PCA of
+  // d-dimensional data has at most d modes); also bounds the per-frame
+  // buffers sized by it.
+  void AtMost(const std::string& what, int64_t count, const std::string& bound_name, int64_t bound) const {
+    if (count > bound)
+      Fail(what + " " + std::to_string(count) + " exceeds " + bound_name + " " + std::to_string(bound));
+  }
+
+  static std::string Text(double v) {
+    std::ostringstream out;
+    out << v;
+    return out.str();
+  }
 
  private:
   const std::string& path_;
@@ -365,11 +410,18 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   if (w.width < 1 || w.width > kMaxReferenceSide || w.height < 1 || w.height > kMaxReferenceSide)
     v.Fail(name + " reference frame " + std::to_string(w.width) + "x" + std::to_string(w.height) +
            " is outside [1, " + std::to_string(kMaxReferenceSide) + "]");
+  if (int64_t{w.width} * w.height > kMaxReferencePixels)
+    v.Fail(name + " reference frame " + std::to_string(w.width) + "x" + std::to_string(w.height) + " has more than " +
+           std::to_string(kMaxReferencePixels) + " pixels");
   v.Dims(name + " warp vertices", w.vertices.rows(), w.vertices.cols(), 2, n);
   v.Finite(name + " warp vertices", w.vertices);
 
   const int64_t m = static_cast<int64_t>(w.pixel_x.size());
   if (m < 1) v.Fail(name + " warp has no pixels");
+  // Each pixel centre belongs to one triangle at most (BuildWarpTable).
+  if (m > int64_t{w.width} * w.height)
+    v.Fail(name + " warp has " + std::to_string(m) + " pixels, more than its " + std::to_string(w.width) + "x" +
+           std::to_string(w.height) + " reference frame holds");
   v.Size(name + " warp pixel_y", w.pixel_y.size(), m);
   v.Size(name + " warp barycentric", w.barycentric.size(), 3 * m);
   for (int64_t i = 0; i < m; ++i)
@@ -379,6 +431,23 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
              std::to_string(w.height) + " reference frame");
   for (float b : w.barycentric)
     if (!std::isfinite(b)) v.Fail(name + " warp barycentric holds a NaN or infinite value");
+  // SampleTexture's fast path reads the 2x2 neighbourhood of every sample of
+  // a triangle whose corners are inside the image, trusting the sample to
+  // lie in the triangle: a convex combination, weights in [0, 1] summing
+  // to 1. A weight of 3 reads outside the image.
+  constexpr double kTol = internal::kBarycentricTolerance;
+  for (size_t i = 0; i < w.barycentric.size(); ++i) {
+    const double b = w.barycentric[i];
+    if (!(b >= -kTol && b <= 1 + kTol))
+      v.Fail(name + " warp barycentric weight " + std::to_string(i) + " is " + Validator::Text(b) +
+             ", outside [0, 1]");
+  }
+  for (int64_t i = 0; i < m; ++i) {
+    const double sum = static_cast<double>(w.barycentric[3 * i]) + w.barycentric[3 * i + 1] + w.barycentric[3 * i + 2];
+    if (!(std::abs(sum - 1) <= kTol))
+      v.Fail(name + " warp barycentric weights of sample " + std::to_string(i) + " sum to " + Validator::Text(sum) +
+             ", not 1");
+  }
   v.Size(name + " warp triangle_begin", w.triangle_begin.size(), num_triangles + 1);
   if (w.triangle_begin.front() != 0 || w.triangle_begin.back() != m)
     v.Fail(name + " warp triangle_begin must run from 0 to " + std::to_string(m));
@@ -392,15 +461,17 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   v.Finite(name + " texture_mean", l.texture_mean);
   v.Dims(name + " texture_modes", l.texture_modes.rows(), texture_modes, texels, texture_modes);
   v.Finite(name + " texture_modes", l.texture_modes);
+  v.AtMost(name + " texture mode count", texture_modes, "the texture length", texels);
   v.Size(name + " texture_eigenvalues", static_cast<size_t>(l.texture_eigenvalues.size()), texture_modes);
-  v.Finite(name + " texture_eigenvalues", l.texture_eigenvalues);
+  v.Variances(name + " texture eigenvalue", l.texture_eigenvalues);
   v.NonNegative(name + " texture_total_variance", l.texture_total_variance);
 
   const Eigen::Index p = l.combined_modes.cols();
   v.Dims(name + " combined_modes", l.combined_modes.rows(), p, shape_modes + texture_modes, p);
   v.Finite(name + " combined_modes", l.combined_modes);
+  v.AtMost(name + " combined mode count", p, "the shape and texture mode count", shape_modes + texture_modes);
   v.Size(name + " combined_eigenvalues", static_cast<size_t>(l.combined_eigenvalues.size()), p);
-  v.Finite(name + " combined_eigenvalues", l.combined_eigenvalues);
+  v.Variances(name + " combined eigenvalue", l.combined_eigenvalues);
   v.NonNegative(name + " combined_total_variance", l.combined_total_variance);
   v.Dims(name + " shape_from_params", l.shape_from_params.rows(), l.shape_from_params.cols(), 2 * n, p);
   v.Finite(name + " shape_from_params", l.shape_from_params);
@@ -410,9 +481,13 @@ void ValidateLevel(const Validator& v, const ModelData& d, const LevelModel& l, 
   v.Finite(name + " predictor", l.predictor);
 
   v.NonNegative(name + " error_threshold", l.error_threshold);
-  v.NonNegative(name + " convergence_translation", l.convergence_translation);
-  v.NonNegative(name + " convergence_scale", l.convergence_scale);
-  v.NonNegative(name + " convergence_rotation", l.convergence_rotation);
+  // The initialiser spaces its search grid by these ranges (scale steps of
+  // 1 + 1.5 x convergence_scale, counted by a logarithm that a range of
+  // 1e300 overflows); the builder measures at most 0.8 radii, 30 % and 30
+  // degrees, so the bounds leave room without reaching overflow.
+  v.InRange(name + " convergence_translation", l.convergence_translation, 0, 10);
+  v.InRange(name + " convergence_scale", l.convergence_scale, 0, 1);
+  v.InRange(name + " convergence_rotation", l.convergence_rotation, 0, 3.14159265358979323846);
 }
 
 void Validate(const std::string& path, const ModelData& d) {
@@ -446,11 +521,21 @@ void Validate(const std::string& path, const ModelData& d) {
   v.Finite("shape mean", d.shape.mean);
   v.Dims("shape modes", d.shape.modes.rows(), d.shape.modes.cols(), 2 * int64_t{n}, d.shape.modes.cols());
   v.Finite("shape modes", d.shape.modes);
+  v.AtMost("shape mode count", d.shape.modes.cols(), "2 x num_points", 2 * int64_t{n});
   v.Size("shape eigenvalues", static_cast<size_t>(d.shape.eigenvalues.size()), d.shape.modes.cols());
-  v.Finite("shape eigenvalues", d.shape.eigenvalues);
+  v.Variances("shape eigenvalue", d.shape.eigenvalues);
   v.NonNegative("shape total_variance", d.shape.total_variance);
+  {
+    const Eigen::Map<const Eigen::Matrix2Xd> mean(d.shape.mean.data(), 2, n);
+    const Eigen::Vector2d extent = mean.rowwise().maxCoeff() - mean.rowwise().minCoeff();
+    if (!(extent.x() >= kMinMeanExtent && extent.y() >= kMinMeanExtent))
+      v.Fail("shape mean spans " + Validator::Text(extent.x()) + " x " + Validator::Text(extent.y()) +
+             " model units, a degenerate shape (each side must be >= " + Validator::Text(kMinMeanExtent) + ")");
+  }
   v.Positive("ws", d.ws);
-  v.NonNegative("mean_size", d.mean_size);
+  if (!(std::isfinite(d.mean_size) && d.mean_size >= kMinMeanSize))
+    v.Fail("mean_size = " + Validator::Text(d.mean_size) + " is not a finite value >= " + Validator::Text(kMinMeanSize) +
+           " pixel");
   if (d.levels.empty() || d.levels.size() > static_cast<size_t>(kMaxLevels))
     v.Fail("level count " + std::to_string(d.levels.size()) + " is outside [1, " + std::to_string(kMaxLevels) + "]");
   for (size_t i = 0; i < d.levels.size(); ++i)
@@ -494,36 +579,112 @@ void WriteAtomically(const std::string& path, const std::string& bytes) {
   }
 }
 
-std::string ReadWholeFile(const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw Error(path + ": no such model file");
-  if (!std::filesystem::is_regular_file(path, ec)) throw Error(path + ": not a regular file");
-  const uintmax_t size = std::filesystem::file_size(path, ec);
-  if (ec) throw Error(path + ": cannot stat: " + ec.message());
-  if (size > kMaxFileBytes)
-    throw Error(path + ": " + std::to_string(size) + " bytes is larger than any model (limit 2 GiB)");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open model file");
-  std::string bytes(static_cast<size_t>(size), '\0');
-  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)) || in.peek() != EOF)
-    throw Error(path + ": cannot read model file (changed while reading?)");
+// Closes a file descriptor on every path out of Load.
+class FileDescriptor {
+ public:
+  explicit FileDescriptor(int fd) : fd_(fd) {}
+  FileDescriptor(const FileDescriptor&) = delete;
+  FileDescriptor& operator=(const FileDescriptor&) = delete;
+  ~FileDescriptor() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  int get() const { return fd_; }
+
+ private:
+  int fd_;
+};
+
+// Reads exactly `size` bytes at `offset`; false at end of file.
+bool ReadAt(int fd, unsigned char* out, size_t size, off_t offset) {
+  size_t done = 0;
+  while (done < size) {
+    const ssize_t k = ::pread(fd, out + done, size - done, offset + static_cast<off_t>(done));
+    if (k < 0 && errno == EINTR) continue;
+    if (k < 0) throw Error(ErrnoText());
+    if (k == 0) return false;
+    done += static_cast<size_t>(k);
+  }
+  return true;
+}
+
+// Opens `path` as a model file: a directory, FIFO, socket or device is
+// refused by what it is (without opening it: opening a FIFO blocks until a
+// writer appears), and the file descriptor is checked again after opening
+// in case the path was replaced in between.
+int OpenModelFile(const std::string& path, struct stat* st) {
+  auto kind_error = [&](mode_t mode) -> std::string {
+    if (S_ISDIR(mode)) return path + ": is a directory, not a model file";
+    return path + ": is not a regular file (a FIFO, socket or device), not a model file";
+  };
+  if (::stat(path.c_str(), st) != 0) {
+    if (errno == ENOENT || errno == ENOTDIR) throw Error(path + ": no such model file");
+    throw Error(path + ": cannot open model file: " + ErrnoText());
+  }
+  if (!S_ISREG(st->st_mode)) throw Error(kind_error(st->st_mode));
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) throw Error(path + ": cannot open model file: " + ErrnoText());
+  if (::fstat(fd, st) != 0 || !S_ISREG(st->st_mode)) {
+    const std::string message = S_ISREG(st->st_mode) ? path + ": cannot stat: " + ErrnoText() : kind_error(st->st_mode);
+    ::close(fd);
+    throw Error(message);
+  }
+  return fd;
+}
+
+// The header is read and checked on its own, and the file's size against
+// the payload length it declares, before the rest is read: a wrong file is
+// refused after reading 20 bytes, whatever its size.
+std::string ReadModelFile(const std::string& path) {
+  struct stat st {};
+  const FileDescriptor fd(OpenModelFile(path, &st));
+  const uint64_t file_size = static_cast<uint64_t>(st.st_size);
+  std::string bytes(kHeaderBytes, '\0');
+  auto* data = reinterpret_cast<unsigned char*>(bytes.data());
+  size_t have = 0;
+  try {
+    have = ReadAt(fd.get(), data, kHeaderBytes, 0) ? kHeaderBytes : static_cast<size_t>(std::min<uint64_t>(file_size, kHeaderBytes));
+  } catch (const Error& e) {
+    throw Error(path + ": cannot read model file: " + e.what());
+  }
+  if (have < sizeof(kMagic) || std::memcmp(data, kMagic, sizeof(kMagic)) != 0)
+    throw Error(path + ": not an AAM model file (bad magic)");
+  if (have >= sizeof(kMagic) + sizeof(uint32_t)) {
+    Reader version(path, data + sizeof(kMagic), sizeof(uint32_t));
+    const uint32_t v = version.Get<uint32_t>("version");
+    if (v != kFormatVersion)
+      throw Error(path + ": unsupported model format version " + std::to_string(v) + " (this build reads version " +
+                  std::to_string(kFormatVersion) + "; rebuild the model with aam-build)");
+  }
+  if (have < kHeaderBytes || file_size < kHeaderBytes + kChecksumBytes)
+    throw Error(path + ": truncated: " + std::to_string(file_size) + " bytes is too short for a model");
+  Reader header(path, data + sizeof(kMagic) + sizeof(uint32_t), sizeof(uint64_t));
+  const uint64_t payload = header.Get<uint64_t>("payload length");
+  if (payload > kMaxPayloadBytes)
+    throw Error(path + ": the header declares a payload of " + std::to_string(payload) +
+                " bytes, more than any model (limit " + kMaxPayloadText + ")");
+  const uint64_t expected = kHeaderBytes + payload + kChecksumBytes;
+  if (file_size != expected)
+    throw Error(path + ": " + (file_size < expected ? "truncated" : "oversized") + ": the file is " +
+                std::to_string(file_size) + " bytes, its header declares " + std::to_string(expected));
+  bytes.resize(static_cast<size_t>(expected));
+  data = reinterpret_cast<unsigned char*>(bytes.data());
+  unsigned char extra = 0;
+  bool complete = false;
+  try {
+    complete = ReadAt(fd.get(), data + kHeaderBytes, static_cast<size_t>(expected - kHeaderBytes), kHeaderBytes) &&
+               !ReadAt(fd.get(), &extra, 1, static_cast<off_t>(expected));
+  } catch (const Error& e) {
+    throw Error(path + ": cannot read model file: " + e.what());
+  }
+  if (!complete) throw Error(path + ": cannot read model file (changed while reading?)");
   return bytes;
 }
 
 }  // namespace
 
 Model Model::Load(const std::string& path) {
-  const std::string bytes = ReadWholeFile(path);
+  const std::string bytes = ReadModelFile(path);
   const auto* data = reinterpret_cast<const unsigned char*>(bytes.data());
-  if (bytes.size() < sizeof(kMagic) || std::memcmp(data, kMagic, sizeof(kMagic)) != 0)
-    throw Error(path + ": not an AAM model file (bad magic)");
-  if (bytes.size() < kHeaderBytes + kChecksumBytes)
-    throw Error(path + ": truncated: " + std::to_string(bytes.size()) + " bytes is too short for a model");
-  Reader header(path, data + sizeof(kMagic), sizeof(uint32_t));
-  const uint32_t version = header.Get<uint32_t>("version");
-  if (version != kFormatVersion)
-    throw Error(path + ": unsupported model format version " + std::to_string(version) +
-                " (this build reads version " + std::to_string(kFormatVersion) + ")");
   const size_t body = bytes.size() - kChecksumBytes;
   Reader trailer(path, data + body, kChecksumBytes);
   if (trailer.Get<uint64_t>("checksum") != Fnv1a64(data, body))
