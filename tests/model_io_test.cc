@@ -668,7 +668,7 @@ TEST_F(ModelIoTest, WeightsOnTheTriangleEdgesWithinFloatRoundingLoad) {
   FixChecksum(edge);
   WriteBytes(path_, edge);
   const Model loaded = Model::Load(path_);
-  const std::vector<float>& b = loaded.data().levels[0].warp.barycentric;
+  const std::vector<float>& b = internal::DataOf(loaded).levels[0].warp.barycentric;
   for (size_t i = 0; i < 6; ++i) EXPECT_EQ(b[i], weights[i]) << i;
 }
 
@@ -720,7 +720,7 @@ TEST_F(ModelIoTest, FieldsThePerFrameCodeDividesOrAllocatesByAreRejected) {
   auto save_error = [&](const std::function<void(ModelData&)>& edit) {
     auto d = std::make_shared<ModelData>(*data_);
     edit(*d);
-    return ErrorOf([&] { Model(d).Save(path_ + ".bad"); });
+    return ErrorOf([&] { internal::Freeze(*d).Save(path_ + ".bad"); });
   };
   EXPECT_THAT(save_error([](ModelData& d) {
                 d.shape.modes.setZero(10, 11);
@@ -746,7 +746,7 @@ TEST(ModelIo, ASparseTwoGigabyteFileIsRefusedFromItsHeaderAlone) {
   constexpr double kMaxSeconds = 2.0;
   constexpr long kMaxExtraRssKb = 64 * 1024;
   const std::string path = (fs::path(test::TempDir()) / "model.aam").string();
-  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(path);
+  internal::Freeze(*MakeModelData(5, 1, Predictor::kRegression)).Save(path);
   const std::string model = ReadBytes(path);
   const std::string valid_header = model.substr(0, kHeaderBytes);
   std::string declares_all = valid_header;
@@ -783,7 +783,7 @@ TEST(ModelIo, ASparseTwoGigabyteFileIsRefusedFromItsHeaderAlone) {
 TEST(ModelIo, DirectoriesAndFifosAreNamedForWhatTheyAre) {
   const std::string dir = test::TempDir();
   const std::string model_path = (fs::path(dir) / "model.aam").string();
-  Model(MakeModelData(5, 1, Predictor::kRegression)).Save(model_path);
+  internal::Freeze(*MakeModelData(5, 1, Predictor::kRegression)).Save(model_path);
   EXPECT_THAT(ErrorOf([&] { Model::Load(dir); }), HasSubstr(dir + ": is a directory, not a model file"));
   // Opening a FIFO for reading blocks until a writer appears: if Load
   // opened it, this test would hang (and fail on meson's timeout).

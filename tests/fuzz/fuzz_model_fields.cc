@@ -453,7 +453,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   const char* path = "/tmp/fuzz_model_fields_seed.aam";
   const char* dir = std::getenv("AAM_FUZZ_WRITE_SEED");
   const std::string out = dir && *dir ? std::string(dir) + "/seed.aam" : std::string(path);
-  aam::Model(SeedModel()).Save(out);
+  aam::internal::Freeze(*SeedModel()).Save(out);
   std::ifstream in(out, std::ios::binary);
   g_seed.assign(std::istreambuf_iterator<char>(in), {});
   if (dir && *dir) {
