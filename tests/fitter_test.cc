@@ -300,18 +300,29 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
   EXPECT_EQ(r.shape_in_image, first.shape_in_image);
 }
 
+// Frame 40 of the sequence and a start 2 px and 3 % off its truth.
+struct OffsetStart {
+  OffsetStart() : img(synth::RenderCassetteFrame({}, 40)) {
+    pyramid.Build(img.image, model.num_levels(), model.channels());
+    const FitState truth = StartFromShape(model, img.points);
+    start = {AboutCentre(img.points.rowwise().mean(), 1.03, 0.02, 2, -1.5) * truth.image_from_model, truth.params};
+  }
+  const Model& model = test::CassetteModel();
+  synth::SyntheticImage img;
+  ImagePyramid pyramid;
+  FitState start;
+};
+
 // The project-out stage alone (no combined iterations): from a start 2 px
 // and 3 % off, Gauss-Newton on the projected-out residual brings the
 // landmarks back to the truth of a synthetic frame.
 TEST(Fitter, ProjectOutStageConvergesFromASmallOffset) {
   constexpr double kRefinedTolPx = 0.5;
-  const Model& model = test::CassetteModel();
-  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
-  ImagePyramid pyramid;
-  pyramid.Build(img.image, model.num_levels(), model.channels());
-  const FitState truth = StartFromShape(model, img.points);
-  const FitState start{AboutCentre(img.points.rowwise().mean(), 1.03, 0.02, 2, -1.5) * truth.image_from_model,
-                       truth.params};
+  const OffsetStart t;
+  const Model& model = t.model;
+  const synth::SyntheticImage& img = t.img;
+  const ImagePyramid& pyramid = t.pyramid;
+  const FitState& start = t.start;
   FitOptions o;
   o.max_iterations = 0;
   FitWorkspace ws;
@@ -336,13 +347,11 @@ TEST(Fitter, ProjectOutStageConvergesFromASmallOffset) {
 // The project-out stage's own outcome is reported apart from the search's:
 // `ran` and its error only when it ran, the search's error unchanged by it.
 TEST(Fitter, ProjectOutResultIsNestedAndTheSearchErrorIsItsOwn) {
-  const Model& model = test::CassetteModel();
-  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
-  ImagePyramid pyramid;
-  pyramid.Build(img.image, model.num_levels(), model.channels());
-  const FitState truth = StartFromShape(model, img.points);
-  const FitState start{AboutCentre(img.points.rowwise().mean(), 1.03, 0.02, 2, -1.5) * truth.image_from_model,
-                       truth.params};
+  const OffsetStart t;
+  const Model& model = t.model;
+  const synth::SyntheticImage& img = t.img;
+  const ImagePyramid& pyramid = t.pyramid;
+  const FitState& start = t.start;
   FitOptions o;
   FitWorkspace ws;
   FitResult plain, refined;

@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
+#include "test_util.h"
 #include "triangulation.h"
 
 namespace aam::internal {
@@ -209,24 +210,12 @@ TEST(SampleTexture, ClampsToTheBorderOutsideAndReportsTheInsideFraction) {
 }
 
 // Outer square 0..3 (path 0, closed), inner square 4..7 (path 1).
-Shape SquareWithInnerSquare() {
-  return (Shape(2, 8) << 0, 10, 10, 0, 3, 7.2, 6.9, 3.1,   // x
-          0, 0, 10, 10, 3.1, 2.9, 7, 6.8)                  // y
-      .finished();
-}
-
-std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags) {
-  std::vector<LandmarkInfo> t(8);
-  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(i)] = {0, 0, (i + 3) % 4, (i + 1) % 4};
-  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(4 + i)] = {1, inner_flags, 4 + (i + 3) % 4, 4 + (i + 1) % 4};
-  return t;
-}
 
 TEST(BuildWarpTable, OverAnAnnotatedSurfaceSamplesNoPixelInsideTheHole) {
-  const Shape mean = SquareWithInnerSquare();
+  const Shape mean = aam::test::SquareWithInnerSquare();
   const Triangles all = DelaunayTriangulation(mean);
   const std::vector<int> hole_idx = {4, 5, 6, 7};
-  const auto with_hole = TwoClosedPaths(kPointInner | kPointHole);
+  const auto with_hole = aam::test::TwoClosedPaths(kPointInner | kPointHole);
   const Triangles surface = ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAnnotated);
   const Shape ref = (4.0 * mean).array() + 2.0;
   const WarpTable w = BuildWarpTable(ref, surface, 45, 45);

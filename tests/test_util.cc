@@ -49,4 +49,17 @@ std::string TempDir() {
   return dir.string();
 }
 
+Shape SquareWithInnerSquare() {
+  return (Shape(2, 8) << 0, 10, 10, 0, 3, 7.2, 6.9, 3.1,   // x
+          0, 0, 10, 10, 3.1, 2.9, 7, 6.8)                  // y
+      .finished();
+}
+
+std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags) {
+  std::vector<LandmarkInfo> t(8);
+  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(i)] = {0, 0, (i + 3) % 4, (i + 1) % 4};
+  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(4 + i)] = {1, inner_flags, 4 + (i + 3) % 4, 4 + (i + 1) % 4};
+  return t;
+}
+
 }  // namespace aam::test

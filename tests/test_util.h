@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "aam/annotation_io.h"
 #include "aam/error.h"
 #include "aam/model.h"
 
@@ -18,6 +19,12 @@ std::string TempDir();
 // The synthetic cassette model (5 views, default options), built once per
 // process and cached.
 const Model& CassetteModel();
+
+// An 8-point shape: a 10 x 10 square with a smaller, slightly irregular
+// square inside it, and its topology as two closed paths (the inner one
+// with `inner_flags`, e.g. kPointInner | kPointHole).
+Shape SquareWithInnerSquare();
+std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags);
 
 // Returns the aam::Error message thrown by f, or fails the test.
 template <typename F>

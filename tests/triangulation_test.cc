@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
+#include "test_util.h"
 
 namespace aam::internal {
 namespace {
@@ -237,18 +238,6 @@ TEST(DelaunayTriangulation, KeepsTheThinTrianglesAlongANearlyFlatHullChain) {
 }
 
 // Outer square 0..3 (path 0, closed), inner square 4..7 (path 1).
-Shape SquareWithInnerSquare() {
-  return (Shape(2, 8) << 0, 10, 10, 0, 3, 7.2, 6.9, 3.1,   // x
-          0, 0, 10, 10, 3.1, 2.9, 7, 6.8)                  // y
-      .finished();
-}
-
-std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags) {
-  std::vector<LandmarkInfo> t(8);
-  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(i)] = {0, 0, (i + 3) % 4, (i + 1) % 4};
-  for (int i = 0; i < 4; ++i) t[static_cast<size_t>(4 + i)] = {1, inner_flags, 4 + (i + 3) % 4, 4 + (i + 1) % 4};
-  return t;
-}
 
 bool CentroidInside(const Shape& p, const std::array<int, 3>& t, const std::vector<int>& poly_idx) {
   std::vector<cv::Point2f> poly;
@@ -258,16 +247,16 @@ bool CentroidInside(const Shape& p, const std::array<int, 3>& t, const std::vect
 }
 
 TEST(ModelSurfaceTriangles, ConvexHullKeepsEveryTriangle) {
-  const Shape mean = SquareWithInnerSquare();
+  const Shape mean = aam::test::SquareWithInnerSquare();
   const Triangles all = DelaunayTriangulation(mean);
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, TwoClosedPaths(kPointInner | kPointHole), ModelSurface::kConvexHull),
+  EXPECT_EQ(ModelSurfaceTriangles(mean, all, aam::test::TwoClosedPaths(kPointInner | kPointHole), ModelSurface::kConvexHull),
             all);
   EXPECT_EQ(ModelSurfaceTriangles(mean, all, {}, ModelSurface::kConvexHull), all);
   EXPECT_EQ(ModelSurfaceTriangles(mean, all, {}, ModelSurface::kAuto), all);
 }
 
 TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesTheTrianglesOfAHole) {
-  const Shape mean = SquareWithInnerSquare();
+  const Shape mean = aam::test::SquareWithInnerSquare();
   const Triangles all = DelaunayTriangulation(mean);
   ASSERT_EQ(all.size(), 10u);  // 2n - 2 - h = 16 - 2 - 4
   const std::vector<int> hole_idx = {4, 5, 6, 7};
@@ -275,11 +264,11 @@ TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesTheTrianglesOfAHole) {
   for (const auto& t : all)
     if (!CentroidInside(mean, t, hole_idx)) expected.push_back(t);
   ASSERT_EQ(expected.size(), 8u) << "the inner square is two triangles";
-  const auto with_hole = TwoClosedPaths(kPointInner | kPointHole);
+  const auto with_hole = aam::test::TwoClosedPaths(kPointInner | kPointHole);
   EXPECT_EQ(ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAnnotated), expected);
   EXPECT_EQ(ModelSurfaceTriangles(mean, all, with_hole, ModelSurface::kAuto), expected);
   // The same inner path without the hole flag is part of the surface.
-  EXPECT_EQ(ModelSurfaceTriangles(mean, all, TwoClosedPaths(kPointInner), ModelSurface::kAnnotated), all);
+  EXPECT_EQ(ModelSurfaceTriangles(mean, all, aam::test::TwoClosedPaths(kPointInner), ModelSurface::kAnnotated), all);
 }
 
 TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesAConcavity) {
@@ -305,11 +294,11 @@ TEST(ModelSurfaceTriangles, AnnotatedOutlineExcludesAConcavity) {
 }
 
 TEST(ModelSurfaceTriangles, AutoFallsBackToTheHullAndAnnotatedNeedsAPath) {
-  const Shape mean = SquareWithInnerSquare();
+  const Shape mean = aam::test::SquareWithInnerSquare();
   const Triangles all = DelaunayTriangulation(mean);
   // Only the inner square is a closed path: it does not enclose the outer
   // corners, so kAuto uses the hull.
-  std::vector<LandmarkInfo> topo = TwoClosedPaths(kPointInner);
+  std::vector<LandmarkInfo> topo = aam::test::TwoClosedPaths(kPointInner);
   for (int i = 0; i < 4; ++i) topo[static_cast<size_t>(i)] = {2 + i, kPointOpenPath, i, i};
   EXPECT_EQ(ModelSurfaceTriangles(mean, all, topo, ModelSurface::kAuto), all);
   // Open paths only: kAnnotated has no outline to use.

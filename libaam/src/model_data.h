@@ -104,4 +104,8 @@ Model Freeze(const ModelData& data);
 // The data behind a model, for libaam's own algorithms.
 const ModelData& DataOf(const Model& model);
 
+// The model file's checksum (FNV-1a 64) over `size` bytes: the trailer
+// holds it for every byte before it (model_io.cc).
+uint64_t ModelFileChecksum(const unsigned char* data, size_t size);
+
 }  // namespace aam::internal

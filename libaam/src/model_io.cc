@@ -66,14 +66,6 @@ constexpr double kMinMeanSize = 1.0;
 // its sides to place a box.
 constexpr double kMinMeanExtent = 1e-3;
 
-uint64_t Fnv1a64(const unsigned char* data, size_t size) {
-  uint64_t h = 14695981039346656037ull;
-  for (size_t i = 0; i < size; ++i) {
-    h ^= data[i];
-    h *= 1099511628211ull;
-  }
-  return h;
-}
 
 // Unsigned integer of the same width as T, for byte-order handling.
 template <typename T>
@@ -271,7 +263,7 @@ std::string Serialize(const ModelData& d) {
   const uint64_t payload = bytes.size() - kHeaderBytes;
   for (size_t i = 0; i < sizeof(uint64_t); ++i)
     bytes[sizeof(kMagic) + sizeof(uint32_t) + i] = static_cast<char>(payload >> (8 * i));
-  w.Put(Fnv1a64(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size()));
+  w.Put(internal::ModelFileChecksum(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size()));
   return std::move(bytes);
 }
 
@@ -687,7 +679,7 @@ Model Model::Load(const std::string& path) {
   const auto* data = reinterpret_cast<const unsigned char*>(bytes.data());
   const size_t body = bytes.size() - kChecksumBytes;
   Reader trailer(path, data + body, kChecksumBytes);
-  if (trailer.Get<uint64_t>("checksum") != Fnv1a64(data, body))
+  if (trailer.Get<uint64_t>("checksum") != internal::ModelFileChecksum(data, body))
     throw Error(path + ": checksum mismatch: the file is truncated or corrupted");
   Reader payload(path, data + kHeaderBytes, body - kHeaderBytes);
   ModelData model = Parse(payload);
@@ -702,3 +694,16 @@ void Model::Save(const std::string& path) const {
 }
 
 }  // namespace aam
+
+namespace aam::internal {
+
+uint64_t ModelFileChecksum(const unsigned char* data, size_t size) {
+  uint64_t h = 14695981039346656037ull;  // FNV-1a, 64 bit
+  for (size_t i = 0; i < size; ++i) {
+    h ^= data[i];
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+}  // namespace aam::internal

@@ -15,16 +15,6 @@ namespace {
 
 constexpr size_t kChecksumBytes = 8;
 
-// The format's checksum (FNV-1a 64 over every byte before it).
-uint64_t Fnv1a64(const uint8_t* data, size_t size) {
-  uint64_t h = 14695981039346656037ull;
-  for (size_t i = 0; i < size; ++i) {
-    h ^= data[i];
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
 // Touches what the fitter indexes without checks, so that ASan sees any
 // table the validator should have refused.
 void Use(const aam::Model& model) {
@@ -57,7 +47,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   TryLoad(file, data, size);
   if (size > kChecksumBytes) {
     std::vector<uint8_t> fixed(data, data + size);
-    const uint64_t h = Fnv1a64(fixed.data(), size - kChecksumBytes);
+    const uint64_t h = aam::internal::ModelFileChecksum(fixed.data(), size - kChecksumBytes);
     for (size_t i = 0; i < kChecksumBytes; ++i) fixed[size - kChecksumBytes + i] = static_cast<uint8_t>(h >> (8 * i));
     TryLoad(file, fixed.data(), fixed.size());
   }

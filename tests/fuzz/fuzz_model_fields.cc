@@ -51,15 +51,6 @@ constexpr uint32_t kVersion = 2;
 constexpr size_t kHeaderBytes = 20, kChecksumBytes = 8;
 constexpr int kMaxLevels = 8;
 
-uint64_t Fnv1a64(const uint8_t* data, size_t size) {
-  uint64_t h = 14695981039346656037ull;
-  for (size_t i = 0; i < size; ++i) {
-    h ^= data[i];
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
 void PutU64(uint8_t* at, uint64_t v) {
   for (int i = 0; i < 8; ++i) at[i] = static_cast<uint8_t>(v >> (8 * i));
 }
@@ -74,7 +65,7 @@ uint64_t GetU64(const uint8_t* at) {
 void FixHeaderAndChecksum(uint8_t* data, size_t size) {
   if (size < kHeaderBytes + kChecksumBytes) return;
   PutU64(data + 12, size - kHeaderBytes - kChecksumBytes);
-  PutU64(data + size - kChecksumBytes, Fnv1a64(data, size - kChecksumBytes));
+  PutU64(data + size - kChecksumBytes, aam::internal::ModelFileChecksum(data, size - kChecksumBytes));
 }
 
 // ---- the file as fields ----------------------------------------------
