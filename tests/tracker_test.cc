@@ -197,6 +197,8 @@ TEST(Tracker, FromPriorsStartsObjectsOnlyInThePriorBoxes) {
   Tracker tracker(test::CassetteModel(), o);
   for (int i = 0; i < 3; ++i) EXPECT_TRUE(tracker.Process(seq[static_cast<size_t>(i)].image).empty()) << i;
   EXPECT_TRUE(tracker.Process(seq[3].image, {Box{}}).empty()) << "an empty box starts nothing";
+  EXPECT_TRUE(tracker.Process(seq[3].image, {Box{NAN, 0, 10, 10}, Box{0, 0, INFINITY, 10}}).empty())
+      << "non-finite boxes are ignored, not an error";
   const Box t = BoundingBox(seq[4].points);
   const std::vector<TrackedObject>& out =
       tracker.Process(seq[4].image, {Box{t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height}});

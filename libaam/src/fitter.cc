@@ -88,7 +88,7 @@ struct FitScratch {
 
   void Prepare(const ModelData& m) {
     if (model_identity == m.identity && m.identity != 0) return;
-    model_identity = m.identity;
+    model_identity = 0;  // claimed only once every buffer fits (Prepare may throw)
     const size_t L = m.levels.size();
     evaluators.resize(L);
     cur.resize(L);
@@ -119,6 +119,7 @@ struct FitScratch {
     shape_params.setZero(m.shape.modes.cols());
     shape_params_from_params = m.shape.modes.transpose() * s0;
     params_from_shape_params = shape_map(s0, m.shape.modes);
+    model_identity = m.identity;
   }
 };
 

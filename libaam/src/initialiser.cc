@@ -150,6 +150,8 @@ Initialiser::Initialiser(const Model& model, const InitOptions& options, const F
 }
 
 int Initialiser::NumConfigurations(int width, int height, const InitOptions& o, const SearchArea& area) const {
+  o.Validate();
+  area.Validate();
   return static_cast<int>(Populate(fitter_.model(), width, height, o, area.region).size());
 }
 
@@ -164,6 +166,7 @@ int PartsOf(size_t configurations, int max_configurations) {
 }  // namespace
 
 int Initialiser::NumParts(int width, int height, const InitOptions& o) const {
+  o.Validate();
   return PartsOf(Populate(fitter_.model(), width, height, o, std::nullopt).size(), o.max_configurations);
 }
 

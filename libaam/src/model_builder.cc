@@ -332,11 +332,12 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   }
 
   // Convergence ranges and presence thresholds, from fits on the training
-  // set. Each level is calibrated on a frozen draft holding the levels
-  // calibrated so far; the model itself is frozen once, complete.
+  // set, on a frozen draft: each level's calibration fits that level alone
+  // and reads none of the values calibration writes, so one draft serves
+  // every level, and the model itself is frozen once, complete.
+  const Model draft = internal::Freeze(d);
   for (int level = 0; level < o.levels; ++level) {
     report("calibration", 0.8 + 0.2 * level / o.levels);
-    const Model draft = internal::Freeze(d);
     Calibrate(draft, level, pyramids, poses, level_params[0], o.seed, threads, d.levels[static_cast<size_t>(level)]);
   }
   report("done", 1.0);

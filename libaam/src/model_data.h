@@ -99,7 +99,7 @@ struct ModelData {
 // The one way libaam turns finished data into a Model: it takes the data,
 // stamps a fresh identity and from then on the data never changes.
 Model Freeze(ModelData&& data);
-// Freezes a copy (for tests and tools that build data by hand).
+// Freezes a copy (for drafts, tests and fuzzers that build data by hand).
 Model Freeze(const ModelData& data);
 // The data behind a model, for libaam's own algorithms.
 const ModelData& DataOf(const Model& model);

@@ -198,7 +198,9 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   std::vector<FitResult> found;
   if (regions != nullptr) {
     for (const Box& region : *regions) {
-      if (!(region.width > 0 && region.height > 0)) continue;
+      if (!(region.width > 0 && region.height > 0 && std::isfinite(region.x) && std::isfinite(region.y) &&
+            std::isfinite(region.width) && std::isfinite(region.height)))
+        continue;
       bool known = false;
       for (const Box& e : existing) known = known || Iou(e, region) > 0.3;
       if (known) continue;

@@ -116,7 +116,8 @@ struct FitScratch;
 }
 
 // Per-thread scratch memory of a Fitter; reuse it across calls. It adapts
-// to whichever model it is used with (keyed by the model's identity).
+// to whichever model it is used with (keyed by the model's identity). A
+// moved-from workspace may only be destroyed or assigned to.
 class FitWorkspace {
  public:
   FitWorkspace();

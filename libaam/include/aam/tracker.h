@@ -20,7 +20,8 @@ enum class NewObjects {
   // Only in the prior boxes given to Process(): none given, none started.
   kFromPriors,
   // From the mean shape at the training size at the frame centre, refined
-  // by a search there (the object is placed there by the user).
+  // by a search there (the object is placed there by the user); prior
+  // boxes are ignored.
   kAtCentre,
 };
 const char* NewObjectsName(NewObjects n);
@@ -61,11 +62,13 @@ class Tracker {
 
   // Processes one frame (CV_8UC1 or CV_8UC3, any stride) and returns the
   // objects: tracked ones first, then (if any) those lost in this frame.
-  // The reference stays valid until the next call. Allocation-free in
-  // steady tracking (once the frame size and the objects are steady).
+  // The reference stays valid until the next Process(), set_options() or
+  // Reset(). Allocation-free in steady tracking (once the frame size and
+  // the objects are steady).
   const std::vector<TrackedObject>& Process(const cv::Mat& frame);
   // Same, with boxes from an upstream detector where new objects are
-  // searched for (see NewObjects; boxes without positive size are ignored).
+  // searched for (see NewObjects; kAtCentre ignores them, and so are boxes
+  // without positive, finite size).
   const std::vector<TrackedObject>& Process(const cv::Mat& frame,
                                             const std::vector<Box>& priors);
   // Forgets all tracks: the next frame initialises from scratch.
