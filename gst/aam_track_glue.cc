@@ -1,6 +1,10 @@
 #include "aam_track_glue.h"
 
+#include <glib/gstdio.h>
+#include <sys/stat.h>
+
 #include <array>
+#include <cerrno>
 #include <utility>
 
 #include "aam/error.h"
@@ -53,6 +57,14 @@ void TrackerGlue::SetInfo(const GstVideoInfo& info) {
 
 void TrackerGlue::LoadModel(const std::string& path, const Settings& s) {
   if (path.empty()) throw Error("no model file set");
+  // stat before open: a directory would read as garbage and a FIFO would
+  // block this (streaming) thread until someone writes to it.
+  GStatBuf st;
+  if (g_stat(path.c_str(), &st) != 0)
+    throw Error("model file '" + path + "': " + g_strerror(errno));
+  if (S_ISDIR(st.st_mode)) throw Error("model file '" + path + "' is a directory");
+  if (!S_ISREG(st.st_mode))
+    throw Error("model file '" + path + "' is not a regular file");
   Model model = Model::Load(path);
   auto next = std::make_unique<Stream>(model, MakeOptions(s.track));
 

@@ -86,9 +86,20 @@ class TrackerGlue {
     return !stream_ || stream_->model_generation != s.model_generation;
   }
   // Replaces the model by the one at `path` (and the input plan, for its
-  // channels), tracks restarting. Throws aam::Error; the stream is
+  // channels), tracks restarting. Throws aam::Error (no such file, a
+  // directory or other non-regular file, which is never opened, so a FIFO
+  // cannot block the streaming thread; an unreadable model); the stream is
   // unchanged then.
   void LoadModel(const std::string& path, const Settings& s);
+  // After a LoadModel() that failed mid-stream: the loaded model stands for
+  // `s`'s generation, so ModelChanged() stays false (no retry every frame)
+  // until "model" is set again. Returns false when there is no stream to
+  // keep.
+  bool KeepModel(const Settings& s) {
+    if (!stream_) return false;
+    stream_->model_generation = s.model_generation;
+    return true;
+  }
 
   // The next frame starts new tracks (flush, seek, new stream, DISCONT).
   void RequestReset() { reset_pending_ = true; }

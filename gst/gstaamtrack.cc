@@ -133,6 +133,21 @@ GType gst_aam_track_init_get_type(void) {
   return type;
 }
 
+// A model that fails to load mid-stream: the element keeps the one it has.
+static void post_model_warning(GstAamTrack* self, const std::string& path,
+                               const std::string& why) {
+  if (!g_file_test(path.c_str(), G_FILE_TEST_EXISTS))
+    GST_ELEMENT_WARNING(self, RESOURCE, NOT_FOUND,
+                        ("AAM model file \"%s\" not found; still tracking "
+                         "with the previous model.", path.c_str()),
+                        ("%s", why.c_str()));
+  else
+    GST_ELEMENT_WARNING(self, RESOURCE, OPEN_READ,
+                        ("Could not read AAM model file \"%s\"; still "
+                         "tracking with the previous model.", path.c_str()),
+                        ("%s", why.c_str()));
+}
+
 // One message for the three ways a model can fail to load.
 static void post_model_error(GstAamTrack* self, const std::string& path,
                              const char* why) {
@@ -269,12 +284,27 @@ static GstFlowReturn gst_aam_track_transform_ip(GstBaseTransform* trans,
   if (reload) path = glue.model_path;
   GST_OBJECT_UNLOCK(self);
 
-  try {
-    if (reload) {
+  if (reload) {
+    try {
       glue.LoadModel(path, settings);
       GST_INFO_OBJECT(self, "reloaded model %s", path.c_str());
       reload = false;
+    } catch (const std::exception& e) {
+      why = e.what();
+    } catch (...) {
+      why = "unknown exception";
     }
+    // A bad swap must not end a running stream: warn, keep the old model
+    // (and its tracks: nothing changed for them).
+    if (reload && !glue.KeepModel(settings)) goto failed;
+    if (reload) {
+      post_model_warning(self, path, why);
+      reload = false;
+      why.clear();
+    }
+  }
+
+  try {
     if (GST_BUFFER_FLAG_IS_SET(buffer, GST_BUFFER_FLAG_DISCONT)) {
       GST_DEBUG_OBJECT(self, "discont: tracks reset");
       glue.RequestReset();
@@ -465,7 +495,9 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
           "Model file written by aam-build. Loaded when the element starts "
           "(READY->PAUSED): a missing or unreadable file is an element error "
           "naming the file and the state change fails. Set while PLAYING, "
-          "the new model is loaded at the next frame and tracking restarts.",
+          "the new model is loaded at the next frame and tracking restarts; "
+          "a file that cannot be loaded then is a warning naming it, and "
+          "tracking goes on with the model already loaded.",
           nullptr, rw));
   g_object_class_install_property(
       gobject_class, PROP_MAX_ITERATIONS,

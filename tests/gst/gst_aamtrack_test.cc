@@ -573,18 +573,67 @@ TEST_F(AamTrack, ReplacingTheModelWhilePlayingReloadsIt) {
   ExpectState(4, GST_AAM_FIT_STATE_TRACKING);
 }
 
-TEST_F(AamTrack, CorruptModelWhilePlayingIsAFlowError) {
+// The warnings and errors currently on `bus`, each as "message | debug"
+// (one pass: gst_bus_pop_filtered would drop the other kind).
+struct BusReport {
+  std::vector<std::string> warnings, errors;
+};
+BusReport PopWarningsAndErrors(GstBus* bus) {
+  BusReport report;
+  while (GstMessage* m = gst_bus_pop(bus)) {
+    GError* error = nullptr;
+    gchar* debug = nullptr;
+    if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_WARNING)
+      gst_message_parse_warning(m, &error, &debug);
+    else if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_ERROR)
+      gst_message_parse_error(m, &error, &debug);
+    if (error != nullptr)
+      (GST_MESSAGE_TYPE(m) == GST_MESSAGE_WARNING ? report.warnings
+                                                  : report.errors)
+          .push_back(std::string(error->message) + " | " +
+                     (debug != nullptr ? debug : ""));
+    g_clear_error(&error);
+    g_free(debug);
+    gst_message_unref(m);
+  }
+  return report;
+}
+
+// A swap to a model that cannot be loaded (missing, corrupt, a directory)
+// must not end a running stream: flow stays OK, the old model keeps the same
+// track going, and one warning names the file. A later valid swap applies.
+TEST_F(AamTrack, BadModelWhilePlayingIsAWarningAndTrackingGoesOn) {
   Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
   Warm();
-  const std::string path = aam::test::TempDir() + "/corrupt.aam";
-  std::ofstream(path) << "garbage";
-  g_object_set(h_->element, "model", path.c_str(), nullptr);
-  EXPECT_EQ(gst_harness_push(
-                h_, MakeFrame(SequenceFrame(3).image, GST_VIDEO_FORMAT_GRAY8)),
-            GST_FLOW_ERROR);
-  const std::optional<std::string> error = PopError(bus_);
-  ASSERT_TRUE(error.has_value());
-  EXPECT_NE(error->find(path), std::string::npos) << *error;
+  const std::string dir = aam::test::TempDir();
+  const std::string corrupt = dir + "/corrupt.aam";
+  std::ofstream(corrupt) << "garbage";
+  int frame = 3;
+  for (const std::string& path :
+       {dir + "/no_such_model.aam", corrupt, dir}) {
+    SCOPED_TRACE(path);
+    g_object_set(h_->element, "model", path.c_str(), nullptr);
+    for (int i = 0; i < 3; i++) {
+      Pulled p;
+      PushSequenceFrame(frame, &p);  // asserts GST_FLOW_OK
+      ASSERT_NE(p.object(), nullptr) << "frame " << frame;
+      EXPECT_STREQ(gst_aam_fit_state_get_name(p.object()->state), "tracking")
+          << "frame " << frame;
+      EXPECT_EQ(p.object()->n_points, static_cast<guint>(NumPoints()));
+      frame++;
+    }
+    const BusReport report = PopWarningsAndErrors(bus_);
+    EXPECT_TRUE(report.errors.empty()) << report.errors[0];
+    ASSERT_EQ(report.warnings.size(), 1u) << "one warning per bad swap";
+    EXPECT_NE(report.warnings[0].find(path), std::string::npos)
+        << report.warnings[0];
+  }
+  const std::string copy = dir + "/copy.aam";
+  aam::test::CassetteModel().Save(copy);
+  g_object_set(h_->element, "model", copy.c_str(), nullptr);
+  ExpectState(frame++, GST_AAM_FIT_STATE_INITIALISED);  // a new model
+  ExpectState(frame++, GST_AAM_FIT_STATE_TRACKING);
+  EXPECT_TRUE(PopWarningsAndErrors(bus_).warnings.empty());
 }
 
 }  // namespace
