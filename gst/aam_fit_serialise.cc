@@ -71,9 +71,9 @@ void AppendFitJson(std::string& out, const GstStructure* fit) {
   gst_structure_get_uint(fit, "id", &id);
   gst_structure_get_double(fit, "error", &error);
   const gchar* state = gst_structure_get_string(fit, "state");
-  out += "{\"id\": " + std::to_string(id) + ", \"state\": \"";
-  out += state != nullptr ? state : "unknown";
-  out += "\", \"error\": ";
+  out += "{\"id\": " + std::to_string(id) + ", \"state\": ";
+  AppendJsonString(out, state != nullptr ? state : "unknown");
+  out += ", \"error\": ";
   AppendNumber(out, error, "%.6g");
   out += ", \"points\": [";
   const GValue* points = gst_structure_get_value(fit, "points");
@@ -191,6 +191,29 @@ GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
       G_TYPE_UINT64, GST_BUFFER_DURATION(buffer), nullptr);
   SetObjects(s, meta);
   return s;
+}
+
+void AppendJsonString(std::string& out, std::string_view text) {
+  // Bytes from the outside (file names above all) need not be UTF-8; JSON
+  // must be. g_utf8_make_valid puts U+FFFD where a sequence is invalid, so
+  // the line stays valid and the rest of the text readable.
+  gchar* valid = g_utf8_make_valid(text.data(), static_cast<gssize>(text.size()));
+  out += '"';
+  for (const gchar* p = valid; *p != '\0'; p++) {
+    const unsigned char c = static_cast<unsigned char>(*p);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += static_cast<char>(c);
+    } else if (c < 0x20 || c == 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      out += buf;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  out += '"';
+  g_free(valid);
 }
 
 std::string ObjectsJson(const GstStructure* s) {

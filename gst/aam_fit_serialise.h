@@ -9,6 +9,7 @@
 #include <gstaammeta.h>
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "aam/shape.h"
@@ -62,5 +63,11 @@ GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
 // ...]}, ...], error with 6 significant digits, points with 3 decimals,
 // non-finite numbers as null; "[]" without the field.
 std::string ObjectsJson(const GstStructure* s);
+
+// Appends `text` as a JSON string literal: quotes, backslashes and control
+// characters escaped, and every invalid UTF-8 sequence replaced by U+FFFD,
+// so the result is valid UTF-8 JSON whatever bytes `text` holds. An
+// embedded NUL byte counts as invalid (g_utf8_make_valid's rule).
+void AppendJsonString(std::string& out, std::string_view text);
 
 }  // namespace aam::gst

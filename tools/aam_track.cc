@@ -197,19 +197,6 @@ struct App {
   std::chrono::steady_clock::time_point started, last_progress;
 };
 
-void WriteJsonString(FILE* f, const std::string& text) {
-  std::fputc('"', f);
-  for (const unsigned char c : text) {
-    if (c == '"' || c == '\\')
-      std::fprintf(f, "\\%c", c);
-    else if (c < 0x20)
-      std::fprintf(f, "\\u%04x", c);
-    else
-      std::fputc(c, f);
-  }
-  std::fputc('"', f);
-}
-
 GstClockTime SequencePts(const App& app, guint64 index) {
   return gst_util_uint64_scale(
       index - static_cast<guint64>(app.options.start_number), GST_SECOND,
@@ -237,8 +224,9 @@ void WriteSkipped(App& app, guint64 below) {
                  "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": %" G_GUINT64_FORMAT
                  ", \"objects\": [], \"error\": ",
                  index, SequencePts(app, index));
-    WriteJsonString(app.out, why);
-    std::fputs("}\n", app.out);
+    std::string error;
+    aam::gst::AppendJsonString(error, why);  // valid UTF-8 whatever `why` is
+    std::fprintf(app.out, "%s}\n", error.c_str());
     FinishLine(app);
   }
 }

@@ -256,6 +256,40 @@ TEST_F(AamTrackTool, MissingInputsAndBadArgumentsAreClearErrors) {
   EXPECT_EQ(Run("--out " + out + " x"), 1);
 }
 
+// File names are bytes, JSON is UTF-8: a line naming a Latin-1 path stays
+// valid UTF-8 (the bad byte becomes U+FFFD).
+TEST_F(AamTrackTool, NonUtf8PathGivesValidUtf8Lines) {
+  SyntheticPattern();
+  const std::string dir = dir_ + "/lat\xe9n";
+  fs::create_directories(dir);
+  fs::copy_file(dir_ + "/synth/sequence/frame_00000.png", dir + "/f_000.png");
+  std::ofstream(dir + "/f_001.png") << "not a png";
+  fs::copy_file(dir_ + "/synth/sequence/frame_00002.png", dir + "/f_002.png");
+  const std::string out = dir_ + "/fits.jsonl";
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(out) + " " + Quote(dir + "/f_%03d.png")),
+            0)
+      << Stderr();
+  std::ifstream in(out);
+  std::string line;
+  int n = 0, errors = 0;
+  while (std::getline(in, line)) {
+    n++;
+    EXPECT_TRUE(g_utf8_validate(line.data(), static_cast<gssize>(line.size()),
+                                nullptr))
+        << "line " << n << " is not UTF-8: " << line;
+    const Json j = JsonParser(line).Document();
+    if (j.has("error")) {
+      errors++;
+      EXPECT_NE(j.at("error").str().find("lat\xef\xbf\xbdn/f_001.png"),
+                std::string::npos)
+          << j.at("error").str();
+    }
+  }
+  EXPECT_EQ(n, 3);
+  EXPECT_EQ(errors, 1);
+}
+
 // The real sequence: a person-specific model from every 10th of the first
 // 100 frames, then all 200 frames tracked.
 TEST_F(AamTrackTool, TalkingFaceGivesTwoHundredValidLines) {
