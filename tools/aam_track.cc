@@ -40,6 +40,12 @@ constexpr int kExitFailure = 1;  // also bad arguments, as in every tool
 constexpr int kExitInterrupted = 130;
 constexpr int kSequenceFps = 25;  // timestamps for image sequences
 constexpr double kProgressPeriodS = 0.5;
+// Widest printf field an image pattern may ask for: file names need a
+// handful of digits, and "%0999999999d" would make printf build gigabytes.
+constexpr int kMaxPatternWidth = 32;
+// Longest prefix of a user's string an error message shows: an argument
+// can be megabytes long.
+constexpr size_t kMaxShownBytes = 256;
 
 constexpr char kUsage[] =
     "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4]\n"
@@ -57,7 +63,8 @@ constexpr char kUsage[] =
     "INPUT is one of:\n"
     "  a video file             decoded with uridecodebin\n"
     "  a URI (contains \"://\")   e.g. rtsp://..., http://...\n"
-    "  an image pattern         one printf-style %d conversion, e.g.\n"
+    "  an image pattern         one printf-style %d conversion (field\n"
+    "                           width at most 32), e.g.\n"
     "                           frames/img_%05d.jpg (any format OpenCV\n"
     "                           reads); the sequence ends at the first\n"
     "                           missing file. A file that cannot be\n"
@@ -85,6 +92,13 @@ struct Options {
   std::string init = "auto";
 };
 
+// At most kMaxShownBytes of `s`, for a message.
+std::string Shown(const std::string& s) {
+  if (s.size() <= kMaxShownBytes) return s;
+  return s.substr(0, kMaxShownBytes) + "... (" + std::to_string(s.size()) +
+         " bytes)";
+}
+
 // Parses the command line; throws UsageError. --help prints the usage and
 // exits.
 Options ParseArgs(int argc, char** argv) {
@@ -100,22 +114,30 @@ Options ParseArgs(int argc, char** argv) {
     } else if (args.Is("--video")) {
       o.video = args.Value();
     } else if (args.Is("--start-number")) {
-      o.start_number =
-          aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000000000);
+      const std::string text = args.Value();
+      if (text.size() > kMaxShownBytes)
+        throw UsageError(args.arg() + ": '" + Shown(text) +
+                         "' is not an integer");
+      o.start_number = aam::tools::ParseInt(args.arg(), text, 0, 1000000000);
     } else if (args.Is("--max-iterations")) {
-      o.max_iterations =
-          aam::tools::ParseInt(args.arg(), args.Value(), 1, 1000000000);
+      // ParseInt quotes the text: keep a huge one out of the message.
+      const std::string text = args.Value();
+      if (text.size() > kMaxShownBytes)
+        throw UsageError(args.arg() + ": '" + Shown(text) +
+                         "' is not an integer");
+      o.max_iterations = aam::tools::ParseInt(args.arg(), text, 1, 1000000000);
     } else if (args.Is("--init")) {
       o.init = args.Value();
       if (o.init != "auto" && o.init != "none")
-        throw UsageError("--init must be auto or none, not '" + o.init + "'");
+        throw UsageError("--init must be auto or none, not '" + Shown(o.init) +
+                         "'");
     } else if (args.IsOption()) {
-      throw UsageError("unknown option " + args.arg());
+      throw UsageError("unknown option " + Shown(args.arg()));
     } else if (o.input.empty()) {
       o.input = args.arg();
     } else {
-      throw UsageError("more than one INPUT: '" + o.input + "' and '" +
-                       args.arg() + "'");
+      throw UsageError("more than one INPUT: '" + Shown(o.input) + "' and '" +
+                       Shown(args.arg()) + "'");
     }
   }
   if (o.model.empty()) throw UsageError("--model is required");
@@ -128,14 +150,25 @@ enum class InputKind { kFile, kUri, kSequence, kCamera };
 
 // True when `input` is a printf pattern with exactly one integer conversion
 // (%d, %05d, %i, %u; "%%" is a literal '%'): the only kind that is safe to
-// hand to printf with one int.
+// hand to printf with one int. Throws UsageError for a conversion wider than
+// kMaxPatternWidth, before anything formats it.
 bool IsImagePattern(const std::string& input) {
   int conversions = 0;
   for (size_t i = 0; i < input.size(); i++) {
     if (input[i] != '%') continue;
     if (++i < input.size() && input[i] == '%') continue;
     if (i < input.size() && input[i] == '0') i++;
+    const size_t digits = i;
     while (i < input.size() && g_ascii_isdigit(input[i])) i++;
+    // More than 2 digits is over the limit whatever they say (and could
+    // overflow an int).
+    if (i - digits > 2 ||
+        (i > digits && std::stoi(input.substr(digits, i - digits)) >
+                           kMaxPatternWidth))
+      throw UsageError("image pattern '" + Shown(input) + "': field width " +
+                       Shown(input.substr(digits, i - digits)) +
+                       " is too large (at most " +
+                       std::to_string(kMaxPatternWidth) + ")");
     if (i >= input.size() || std::strchr("diu", input[i]) == nullptr)
       return false;
     conversions++;
@@ -150,7 +183,7 @@ InputKind KindOf(const std::string& input) {
   if (IsImagePattern(input)) return InputKind::kSequence;
   if (g_file_test(input.c_str(), G_FILE_TEST_IS_REGULAR))
     return InputKind::kFile;  // a file whose name happens to hold a '%'
-  throw UsageError("INPUT '" + input +
+  throw UsageError("INPUT '" + Shown(input) +
                    "' is neither a file nor an image pattern with one %d "
                    "conversion (e.g. frames/img_%05d.png)");
 }
@@ -501,7 +534,7 @@ void BuildSource(App& app) {
         if (uri == nullptr) {
           const std::string why = error->message;
           g_clear_error(&error);
-          throw aam::Error("bad input '" + input + "': " + why);
+          throw aam::Error("bad input '" + Shown(input) + "': " + why);
         }
       } else {
         uri = g_strdup(input.c_str());
@@ -576,15 +609,15 @@ void BuildPipeline(App& app) {
 void CheckInputs(const App& app) {
   const Options& o = app.options;
   if (!g_file_test(o.model.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("model file '" + o.model + "' not found");
+    throw aam::Error("model file '" + Shown(o.model) + "' not found");
   if (app.kind == InputKind::kFile &&
       !g_file_test(o.input.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("input file '" + o.input + "' not found");
+    throw aam::Error("input file '" + Shown(o.input) + "' not found");
   if (app.kind == InputKind::kSequence) {
     const std::string name =
         ImagePath(o.input, static_cast<guint64>(o.start_number));
     if (!g_file_test(name.c_str(), G_FILE_TEST_IS_REGULAR))
-      throw aam::Error("first image '" + name + "' of '" + o.input +
+      throw aam::Error("first image '" + Shown(name) + "' of '" + Shown(o.input) +
                        "' not found (see --start-number)");
   }
 }
@@ -638,7 +671,7 @@ int Run(App& app) {
     std::fprintf(stderr,
                  "aam-track: error: no file of '%s' could be decoded as an "
                  "image\n",
-                 app.options.input.c_str());
+                 Shown(app.options.input).c_str());
     app.exit_code = kExitFailure;
   }
   ShowProgress(app, true);
@@ -651,7 +684,7 @@ int Run(App& app) {
   g_main_loop_unref(app.loop);
   if (app.write_failed) {
     std::fprintf(stderr, "aam-track: error: writing '%s' failed\n",
-                 app.options.out.c_str());
+                 Shown(app.options.out).c_str());
     return kExitFailure;
   }
   return app.exit_code;
@@ -681,7 +714,7 @@ int main(int argc, char** argv) {
     app.out = std::fopen(app.options.out.c_str(), "w");
     if (app.out == nullptr) {
       std::fprintf(stderr, "aam-track: cannot write '%s': %s\n",
-                   app.options.out.c_str(), std::strerror(errno));
+                   Shown(app.options.out).c_str(), std::strerror(errno));
       return kExitFailure;
     }
   }

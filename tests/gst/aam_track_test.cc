@@ -256,6 +256,39 @@ TEST_F(AamTrackTool, MissingInputsAndBadArgumentsAreClearErrors) {
   EXPECT_EQ(Run("--out " + out + " x"), 1);
 }
 
+// A field width printf would turn into gigabytes is refused before any
+// formatting, quickly, with a short message naming the pattern.
+TEST_F(AamTrackTool, HugePatternWidthIsAUsageErrorWithAShortMessage) {
+  constexpr size_t kMaxMessage = 2000;  // bytes of stderr
+  constexpr double kMaxSeconds = 10;
+  for (const char* name : {"/f_%0100000000d.png", "/f_%0999999999d.png",
+                           "/f_%33d.png"}) {
+    const auto start = std::chrono::steady_clock::now();
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                  Quote(dir_ + "/fits.jsonl") + " " + Quote(dir_ + name)),
+              1)
+        << name;
+    const double seconds = std::chrono::duration<double>(
+                               std::chrono::steady_clock::now() - start)
+                               .count();
+    ASSERT_LT(Stderr().size(), kMaxMessage) << name;
+    EXPECT_LT(seconds, kMaxSeconds) << name;
+    EXPECT_NE(Stderr().find(name), std::string::npos) << Stderr();
+    EXPECT_NE(Stderr().find("width"), std::string::npos) << Stderr();
+  }
+  // A huge argument anywhere else is shown by a bounded prefix too.
+  const std::string huge(100000, 'x');  // under the kernel's 128 KiB per argument
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(dir_ + "/fits.jsonl") + " --init " + huge + " x"),
+            1);
+  EXPECT_LT(Stderr().size(), kMaxMessage);
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(dir_ + "/fits.jsonl") + " --max-iterations " + huge +
+                " x"),
+            1);
+  EXPECT_LT(Stderr().size(), kMaxMessage);
+}
+
 // File names are bytes, JSON is UTF-8: a line naming a Latin-1 path stays
 // valid UTF-8 (the bad byte becomes U+FFFD).
 TEST_F(AamTrackTool, NonUtf8PathGivesValidUtf8Lines) {
