@@ -77,7 +77,8 @@ constexpr char kUsage[] =
     "  --out FITS.jsonl     where the fits go (required; '-' = stdout)\n"
     "  --video OUT.mp4      also write the annotated video (H.264 in MP4)\n"
     "  --start-number N     first index of an image pattern (default 0)\n"
-    "  --max-iterations N   search iterations per level and frame (default 3)\n"
+    "  --max-iterations N   search iterations per level and frame (default 3;\n"
+    "                       the range of aamtrack's max-iterations)\n"
     "  --init auto|none     auto: search the frame (Algorithm 1); none: start\n"
     "                       from the mean shape at the frame centre\n"
     "\n"
@@ -99,8 +100,27 @@ std::string Shown(const std::string& s) {
          " bytes)";
 }
 
+// The value of an integer option that sets the aamtrack property `property`:
+// the range is the property's own (its GParamSpec), so the tool and the
+// element cannot disagree. Throws UsageError. Precondition: aamtrack is
+// registered.
+int ParsePropertyInt(const std::string& option, const std::string& text,
+                     const char* property) {
+  gpointer klass = g_type_class_ref(GST_TYPE_AAM_TRACK);
+  GParamSpec* spec =
+      g_object_class_find_property(G_OBJECT_CLASS(klass), property);
+  g_assert(spec != nullptr && G_IS_PARAM_SPEC_INT(spec));
+  const int lo = G_PARAM_SPEC_INT(spec)->minimum;
+  const int hi = G_PARAM_SPEC_INT(spec)->maximum;
+  g_type_class_unref(klass);
+  // ParseInt quotes the text: keep a huge one out of the message.
+  if (text.size() > kMaxShownBytes)
+    throw UsageError(option + ": '" + Shown(text) + "' is not an integer");
+  return aam::tools::ParseInt(option, text, lo, hi);
+}
+
 // Parses the command line; throws UsageError. --help prints the usage and
-// exits.
+// exits. Precondition: aamtrack is registered (for the ranges).
 Options ParseArgs(int argc, char** argv) {
   Options o;
   for (aam::tools::ArgList args(argc, argv); args.Next();) {
@@ -120,12 +140,8 @@ Options ParseArgs(int argc, char** argv) {
                          "' is not an integer");
       o.start_number = aam::tools::ParseInt(args.arg(), text, 0, 1000000000);
     } else if (args.Is("--max-iterations")) {
-      // ParseInt quotes the text: keep a huge one out of the message.
-      const std::string text = args.Value();
-      if (text.size() > kMaxShownBytes)
-        throw UsageError(args.arg() + ": '" + Shown(text) +
-                         "' is not an integer");
-      o.max_iterations = aam::tools::ParseInt(args.arg(), text, 1, 1000000000);
+      o.max_iterations =
+          ParsePropertyInt(args.arg(), args.Value(), "max-iterations");
     } else if (args.Is("--init")) {
       o.init = args.Value();
       if (o.init != "auto" && o.init != "none")
@@ -693,6 +709,13 @@ int Run(App& app) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // GStreamer first: the option ranges come from aamtrack's properties. The
+  // elements are linked in: the tool runs the code it was built with,
+  // whatever GST_PLUGIN_PATH holds.
+  gst_init(nullptr, nullptr);
+  GST_ELEMENT_REGISTER(aamtrack, nullptr);
+  GST_ELEMENT_REGISTER(aamoverlay, nullptr);
+
   App app;
   try {
     app.options = ParseArgs(argc, argv);
@@ -701,12 +724,6 @@ int main(int argc, char** argv) {
   } catch (const aam::Error& e) {  // a UsageError adds a --help hint
     return aam::tools::ReportError(kTool, e);
   }
-
-  gst_init(nullptr, nullptr);
-  // The elements are linked in: the tool runs the code it was built with,
-  // whatever GST_PLUGIN_PATH holds.
-  GST_ELEMENT_REGISTER(aamtrack, nullptr);
-  GST_ELEMENT_REGISTER(aamoverlay, nullptr);
 
   if (app.options.out == "-") {
     app.out = stdout;

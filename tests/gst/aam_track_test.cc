@@ -289,6 +289,33 @@ TEST_F(AamTrackTool, HugePatternWidthIsAUsageErrorWithAShortMessage) {
   EXPECT_LT(Stderr().size(), kMaxMessage);
 }
 
+// Every numeric option that sets an aamtrack property takes exactly the
+// property's range: outside it is a usage error, not a GLib warning and a
+// default.
+TEST_F(AamTrackTool, NumericOptionsTakeTheElementsRange) {
+  gst_init(nullptr, nullptr);
+  GstElement* track = gst_element_factory_make("aamtrack", nullptr);
+  ASSERT_NE(track, nullptr);
+  GParamSpec* spec =
+      g_object_class_find_property(G_OBJECT_GET_CLASS(track), "max-iterations");
+  ASSERT_NE(spec, nullptr);
+  const int lo = G_PARAM_SPEC_INT(spec)->minimum;
+  const int hi = G_PARAM_SPEC_INT(spec)->maximum;
+  gst_object_unref(track);
+  const std::string pattern = SyntheticPattern();
+  for (const int bad : {lo - 1, hi + 1}) {
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                  Quote(dir_ + "/fits.jsonl") + " --max-iterations " +
+                  std::to_string(bad) + " " + Quote(pattern)),
+              1)
+        << bad;
+    EXPECT_NE(Stderr().find("--max-iterations"), std::string::npos)
+        << Stderr();
+    EXPECT_NE(Stderr().find(std::to_string(hi)), std::string::npos)
+        << Stderr();
+  }
+}
+
 // File names are bytes, JSON is UTF-8: a line naming a Latin-1 path stays
 // valid UTF-8 (the bad byte becomes U+FFFD).
 TEST_F(AamTrackTool, NonUtf8PathGivesValidUtf8Lines) {
