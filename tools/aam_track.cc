@@ -10,6 +10,7 @@
 #include <gst/gst.h>
 #include <gst/video/video.h>
 #include <gstaammeta.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -620,21 +621,34 @@ void BuildPipeline(App& app) {
   gst_object_unref(pad);
 }
 
+// Why `path` is not a regular file ("not found", "is a directory", ...), or
+// "" when it is one. stat only: a FIFO is never opened (that would block
+// until someone writes to it).
+std::string NotRegular(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0)
+    return errno == ENOENT ? "not found" : std::strerror(errno);
+  if (S_ISDIR(st.st_mode)) return "is a directory";
+  if (!S_ISREG(st.st_mode)) return "is not a regular file";
+  return "";
+}
+
 // Files that can be checked before GStreamer runs, with a message that says
 // which one is wrong. Throws aam::Error.
 void CheckInputs(const App& app) {
   const Options& o = app.options;
-  if (!g_file_test(o.model.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("model file '" + Shown(o.model) + "' not found");
-  if (app.kind == InputKind::kFile &&
-      !g_file_test(o.input.c_str(), G_FILE_TEST_IS_REGULAR))
-    throw aam::Error("input file '" + Shown(o.input) + "' not found");
+  if (const std::string why = NotRegular(o.model); !why.empty())
+    throw aam::Error("model file '" + Shown(o.model) + "' " + why);
+  if (app.kind == InputKind::kFile) {
+    if (const std::string why = NotRegular(o.input); !why.empty())
+      throw aam::Error("input file '" + Shown(o.input) + "' " + why);
+  }
   if (app.kind == InputKind::kSequence) {
     const std::string name =
         ImagePath(o.input, static_cast<guint64>(o.start_number));
-    if (!g_file_test(name.c_str(), G_FILE_TEST_IS_REGULAR))
-      throw aam::Error("first image '" + Shown(name) + "' of '" + Shown(o.input) +
-                       "' not found (see --start-number)");
+    if (const std::string why = NotRegular(name); !why.empty())
+      throw aam::Error("first image '" + Shown(name) + "' of '" +
+                       Shown(o.input) + "' " + why + " (see --start-number)");
   }
 }
 

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -348,6 +349,43 @@ TEST_F(AamTrackTool, NonUtf8PathGivesValidUtf8Lines) {
   }
   EXPECT_EQ(n, 3);
   EXPECT_EQ(errors, 1);
+}
+
+// A directory or FIFO is named as such, never "not found", and a FIFO is
+// never opened (that would block until someone writes to it).
+TEST_F(AamTrackTool, DirectoryOrFifoInputsAreNamedAsSuch) {
+  const std::string pattern = SyntheticPattern();
+  const std::string model = Quote(CassetteModelPath());
+  const std::string out = Quote(dir_ + "/fits.jsonl");
+  const std::string fifo = dir_ + "/fifo";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+  fs::create_directories(dir_ + "/seq/f_00000.png");
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases = {
+      {"--model " + Quote(dir_) + " --out " + out + " " + Quote(pattern),
+       "is a directory"},
+      {"--model " + Quote(fifo) + " --out " + out + " " + Quote(pattern),
+       "is not a regular file"},
+      {"--model " + model + " --out " + out + " " + Quote(dir_ + "/synth"),
+       "is a directory"},
+      {"--model " + model + " --out " + out + " " + Quote(fifo),
+       "is not a regular file"},
+      {"--model " + model + " --out " + out + " " +
+           Quote(dir_ + "/seq/f_%05d.png"),
+       "is a directory"},
+  };
+  for (const Case& c : cases) {
+    // timeout: a FIFO opened by mistake would block forever.
+    EXPECT_EQ(RunCommand("timeout 30 " + Quote(Tool()) + " " + c.args +
+                         " 2> " + Quote(dir_ + "/stderr.txt")),
+              1)
+        << c.args;
+    EXPECT_NE(Stderr().find(c.expect), std::string::npos)
+        << c.args << ": " << Stderr();
+    EXPECT_EQ(Stderr().find("not found"), std::string::npos) << Stderr();
+  }
 }
 
 // The real sequence: a person-specific model from every 10th of the first
