@@ -2,13 +2,14 @@
 // and writes one JSON line per frame. The pipeline is built in code around
 // the aamtrack element (registered statically: no plugin path needed).
 //
-//   aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4]
+//   aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|OUT.mkv]
 //             [--start-number N] [--max-iterations N] [--init auto|none]
 //             INPUT
 #include <glib-unix.h>
 #include <gst/app/gstappsrc.h>
 #include <gst/gst.h>
 #include <gst/video/video.h>
+#include <fcntl.h>
 #include <gstaammeta.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -18,12 +19,15 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <csignal>
 #include <exception>
 #include <map>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "aam/error.h"
 #include "aam_fit_serialise.h"
@@ -38,7 +42,7 @@ using aam::tools::UsageError;
 constexpr char kTool[] = "aam-track";
 constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;  // also bad arguments, as in every tool
-constexpr int kExitInterrupted = 130;
+constexpr int kExitSignalBase = 128;  // ended by signal N: 128 + N, as sh
 constexpr int kSequenceFps = 25;  // timestamps for image sequences
 constexpr double kProgressPeriodS = 0.5;
 // Widest printf field an image pattern may ask for: file names need a
@@ -47,9 +51,12 @@ constexpr int kMaxPatternWidth = 32;
 // Longest prefix of a user's string an error message shows: an argument
 // can be megabytes long.
 constexpr size_t kMaxShownBytes = 256;
+// MP4 fragment / Matroska cluster length: a SIGKILL loses about this much
+// of the video (plus the encoder's delay).
+constexpr guint kVideoFragmentMs = 1000;
 
 constexpr char kUsage[] =
-    "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4]\n"
+    "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|.mkv]\n"
     "                 [--start-number N] [--max-iterations N]\n"
     "                 [--init auto|none] INPUT\n"
     "\n"
@@ -57,8 +64,10 @@ constexpr char kUsage[] =
     "per frame, also for frames without objects:\n"
     "  {\"frame\": n, \"pts_ns\": t, \"objects\": [{\"id\": k, \"state\": s,\n"
     "   \"error\": e, \"points\": [[x, y], ...]}]}\n"
-    "Each line is flushed as it is written, so an interrupted run leaves a\n"
-    "valid file. `frame` counts from 0, or from --start-number for an image\n"
+    "Each line goes to the file whole, in one write(2), as soon as it is\n"
+    "made, so a run ended in any way (even kill -9) leaves a valid file of\n"
+    "complete lines.\n"
+    "`frame` counts from 0, or from --start-number for an image\n"
     "sequence (so it matches the file names); `pts_ns` is null when unknown.\n"
     "\n"
     "INPUT is one of:\n"
@@ -76,16 +85,21 @@ constexpr char kUsage[] =
     "Options:\n"
     "  --model MODEL        model file written by aam-build (required)\n"
     "  --out FITS.jsonl     where the fits go (required; '-' = stdout)\n"
-    "  --video OUT.mp4      also write the annotated video (H.264 in MP4)\n"
+    "  --video OUT          also write the annotated video, H.264 in\n"
+    "                       Matroska for OUT.mkv, else in fragmented MP4\n"
+    "                       (one fragment a second); both play when cut\n"
     "  --start-number N     first index of an image pattern (default 0)\n"
     "  --max-iterations N   search iterations per level and frame (default 3;\n"
     "                       the range of aamtrack's max-iterations)\n"
     "  --init auto|none     auto: search the frame (Algorithm 1); none: start\n"
     "                       from the mean shape at the frame centre\n"
     "\n"
-    "Ctrl-C stops cleanly: the pipeline drains, every processed frame is\n"
-    "written and the video is finalised. A second Ctrl-C aborts.\n"
-    "Exit status: 0 success, 1 error or bad arguments, 130 aborted.\n";
+    "Ctrl-C (SIGINT), SIGTERM and SIGHUP stop cleanly: the pipeline\n"
+    "drains, every processed frame is written and the video is finalised.\n"
+    "A second signal aborts at once (the lines and the video written so far\n"
+    "stay valid).\n"
+    "Exit status: 0 success, 1 error or bad arguments, 128 + N when ended\n"
+    "by signal N (130 SIGINT, 143 SIGTERM, 129 SIGHUP).\n";
 
 struct Options {
   std::string model, out, video, input;
@@ -237,9 +251,11 @@ struct App {
   GstElement* convert = nullptr;  // first element after the source
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
-  FILE* out = nullptr;
+  int out_fd = -1;     // the fits
+  std::string line;    // the line being built, then written whole
   int exit_code = kExitOk;
-  int interrupts = 0;
+  int signal = 0;      // the first of SIGINT/TERM/HUP received, or 0
+  bool aborted = false;  // a second signal: the loop quit without draining
   bool write_failed = false;
   // Frames written; read by the main thread only after EOS or for progress.
   std::atomic<guint64> frames{0};
@@ -253,9 +269,22 @@ GstClockTime SequencePts(const App& app, guint64 index) {
       kSequenceFps);
 }
 
+// Writes app.line, a whole line, with one write(2) (a loop only for a
+// short write, as to a pipe): no stdio buffer can flush half a line, so the
+// file holds complete lines whenever the process dies, SIGKILL included.
 void FinishLine(App& app) {
-  if (std::fflush(app.out) != 0 || std::ferror(app.out))
-    app.write_failed = true;
+  const char* data = app.line.data();
+  size_t left = app.line.size();
+  while (left > 0 && !app.write_failed) {
+    const ssize_t n = write(app.out_fd, data, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      app.write_failed = true;
+      break;
+    }
+    data += n;
+    left -= static_cast<size_t>(n);
+  }
   app.frames++;
 }
 
@@ -270,35 +299,34 @@ void WriteSkipped(App& app, guint64 below) {
     skipped.erase(skipped.begin(), end);
   }
   for (const auto& [index, why] : due) {
-    std::fprintf(app.out,
-                 "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": %" G_GUINT64_FORMAT
-                 ", \"objects\": [], \"error\": ",
-                 index, SequencePts(app, index));
-    std::string error;
-    aam::gst::AppendJsonString(error, why);  // valid UTF-8 whatever `why` is
-    std::fprintf(app.out, "%s}\n", error.c_str());
+    app.line = "{\"frame\": " + std::to_string(index) + ", \"pts_ns\": " +
+               std::to_string(SequencePts(app, index)) +
+               ", \"objects\": [], \"error\": ";
+    aam::gst::AppendJsonString(app.line, why);
+    app.line += "}\n";
     FinishLine(app);
   }
 }
 
 // One JSON line for one buffer (its GstAamFitMeta, or none = no objects).
 void WriteFrame(App& app, GstBuffer* buffer) {
-  FILE* f = app.out;
   guint64 index = app.frames.load();
   if (app.kind == InputKind::kSequence) {
     index = GST_BUFFER_OFFSET(buffer);
     WriteSkipped(app, index);
   }
-  std::fprintf(f, "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": ", index);
-  if (GST_BUFFER_PTS_IS_VALID(buffer))
-    std::fprintf(f, "%" G_GUINT64_FORMAT, GST_BUFFER_PTS(buffer));
-  else
-    std::fputs("null", f);
+  std::string& line = app.line;
+  line = "{\"frame\": " + std::to_string(index) + ", \"pts_ns\": ";
+  line += GST_BUFFER_PTS_IS_VALID(buffer)
+              ? std::to_string(GST_BUFFER_PTS(buffer))
+              : std::string("null");
   // The objects as in the element's bus message: one serialiser for both.
   GstStructure* fits = gst_structure_new_empty(aam::gst::kMessageName);
   if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer))
     aam::gst::SetObjects(fits, *meta);
-  std::fprintf(f, ", \"objects\": %s}\n", aam::gst::ObjectsJson(fits).c_str());
+  line += ", \"objects\": ";
+  line += aam::gst::ObjectsJson(fits);
+  line += "}\n";
   gst_structure_free(fits);
   FinishLine(app);
 }
@@ -333,17 +361,26 @@ gboolean OnProgressTick(gpointer user_data) {
   return G_SOURCE_CONTINUE;
 }
 
-gboolean OnSigint(gpointer user_data) {
-  App& app = *static_cast<App*>(user_data);
-  if (++app.interrupts == 1) {
+// SIGINT, SIGTERM and SIGHUP (a closed terminal, a service manager's stop)
+// all end the run the same way.
+struct SignalWatch {
+  App* app;
+  int signum;
+};
+
+gboolean OnSignal(gpointer user_data) {
+  const SignalWatch& watch = *static_cast<SignalWatch*>(user_data);
+  App& app = *watch.app;
+  if (app.signal == 0) {
+    app.signal = watch.signum;
     std::fprintf(stderr,
-                 "\naam-track: interrupted, finishing (Ctrl-C again to "
-                 "abort)\n");
+                 "\naam-track: %s, finishing (signal again to abort)\n",
+                 strsignal(watch.signum));
     // EOS from the sources drains every queued frame through the probe and
-    // lets mp4mux write its index.
+    // lets the muxer finalise the video.
     gst_element_send_event(app.pipeline, gst_event_new_eos());
   } else {
-    app.exit_code = kExitInterrupted;
+    app.aborted = true;
     g_main_loop_quit(app.loop);
   }
   return G_SOURCE_CONTINUE;
@@ -580,6 +617,32 @@ void BuildSource(App& app) {
   }
 }
 
+// The muxer of --video. Both kinds survive a cut (SIGKILL, full disk):
+// Matroska demuxes up to any cut; the MP4 is written fragmented (moov
+// first, then a moof + mdat per kVideoFragmentMs), so a cut file plays up
+// to its last whole fragment, and EOS turns it into a plain MP4 with a full
+// index (first-moov-then-finalise; the dash mode's last fragment loses
+// frames to qtdemux). A plain MP4 would have its index written only at EOS
+// ("no playable streams" without it).
+GstElement* MakeMuxer(const std::string& path) {
+  gchar* lower = g_ascii_strdown(path.c_str(), -1);
+  const bool matroska = g_str_has_suffix(lower, ".mkv");
+  g_free(lower);
+  if (matroska) {
+    // A cluster per fragment length, keyframe or not: a cut loses at most
+    // the open one (by default a cluster waits for a keyframe, 10 s apart).
+    GstElement* mux = Make("matroskamux");
+    g_object_set(mux, "max-cluster-duration",
+                 static_cast<gint64>(kVideoFragmentMs * GST_MSECOND), nullptr);
+    return mux;
+  }
+  GstElement* mux = Make("mp4mux");
+  g_object_set(mux, "fragment-duration", kVideoFragmentMs, nullptr);
+  gst_util_set_object_arg(G_OBJECT(mux), "fragment-mode",
+                          "first-moov-then-finalise");
+  return mux;
+}
+
 void BuildPipeline(App& app) {
   app.pipeline = gst_pipeline_new("aam-track");
   GstBin* bin = GST_BIN(app.pipeline);
@@ -604,15 +667,20 @@ void BuildPipeline(App& app) {
     GstElement* overlay = Make("aamoverlay");
     GstElement* convert = Make("videoconvert");
     GstElement* encoder = Make("x264enc");
-    GstElement* mux = Make("mp4mux");
+    GstElement* mux = MakeMuxer(app.options.video);
     GstElement* sink = Make("filesink");
     gst_util_set_object_arg(G_OBJECT(encoder), "speed-preset", "veryfast");
     g_object_set(sink, "location", app.options.video.c_str(), "sync", FALSE,
                  nullptr);
+    // Each buffer reaches the disk as the muxer pushes it: a fragment in
+    // filesink's buffer would be lost to a SIGKILL.
+    gst_util_set_object_arg(G_OBJECT(sink), "buffer-mode", "unbuffered");
     gst_bin_add_many(bin, overlay, convert, encoder, mux, sink, nullptr);
     if (!gst_element_link_many(track, overlay, convert, encoder, mux, sink,
                                nullptr))
-      throw aam::Error("cannot link the video output (x264enc ! mp4mux)");
+      throw aam::Error("cannot link the video output (x264enc ! " +
+                       std::string(GST_OBJECT_NAME(gst_element_get_factory(mux))) +
+                       ")");
   }
   BuildSource(app);
 
@@ -682,7 +750,10 @@ int Run(App& app) {
   GstBus* bus = gst_element_get_bus(app.pipeline);
   gst_bus_add_watch(bus, OnBusMessage, &app);
   gst_object_unref(bus);
-  const guint sigint = g_unix_signal_add(SIGINT, OnSigint, &app);
+  SignalWatch watches[] = {{&app, SIGINT}, {&app, SIGTERM}, {&app, SIGHUP}};
+  std::vector<guint> signal_sources;
+  for (SignalWatch& w : watches)
+    signal_sources.push_back(g_unix_signal_add(w.signum, OnSignal, &w));
   const guint tick = app.tty ? g_timeout_add(250, OnProgressTick, &app) : 0;
 
   app.started = app.last_progress = std::chrono::steady_clock::now();
@@ -695,9 +766,10 @@ int Run(App& app) {
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
   // Undecodable files after the last frame (not after an abort or an
   // error: frames between may not have been written).
-  if (app.exit_code == kExitOk) WriteSkipped(app, G_MAXUINT64);
+  if (app.exit_code == kExitOk && !app.aborted && app.out_fd >= 0)
+    WriteSkipped(app, G_MAXUINT64);
   if (app.kind == InputKind::kSequence && app.sequence.decoded == 0 &&
-      app.exit_code == kExitOk) {
+      app.exit_code == kExitOk && app.signal == 0) {
     std::fprintf(stderr,
                  "aam-track: error: no file of '%s' could be decoded as an "
                  "image\n",
@@ -706,7 +778,7 @@ int Run(App& app) {
   }
   ShowProgress(app, true);
   if (tick != 0) g_source_remove(tick);
-  g_source_remove(sigint);
+  for (const guint id : signal_sources) g_source_remove(id);
   bus = gst_element_get_bus(app.pipeline);
   gst_bus_remove_watch(bus);
   gst_object_unref(bus);
@@ -717,6 +789,9 @@ int Run(App& app) {
                  Shown(app.options.out).c_str());
     return kExitFailure;
   }
+  // An error stays an error; a run a signal ended says so, as sh would.
+  if (app.exit_code == kExitOk && app.signal != 0)
+    return kExitSignalBase + app.signal;
   return app.exit_code;
 }
 
@@ -738,12 +813,12 @@ int main(int argc, char** argv) {
   } catch (const aam::Error& e) {  // a UsageError adds a --help hint
     return aam::tools::ReportError(kTool, e);
   }
-
   if (app.options.out == "-") {
-    app.out = stdout;
+    app.out_fd = STDOUT_FILENO;
   } else {
-    app.out = std::fopen(app.options.out.c_str(), "w");
-    if (app.out == nullptr) {
+    app.out_fd = open(app.options.out.c_str(),
+                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (app.out_fd < 0) {
       std::fprintf(stderr, "aam-track: cannot write '%s': %s\n",
                    Shown(app.options.out).c_str(), std::strerror(errno));
       return kExitFailure;
@@ -758,6 +833,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "aam-track: error: %s\n", e.what());
     code = kExitFailure;
   }
-  if (app.out != stdout && std::fclose(app.out) != 0) code = kExitFailure;
+  if (app.out_fd >= 0 && app.out_fd != STDOUT_FILENO && close(app.out_fd) != 0)
+    code = kExitFailure;
   return code;
 }

@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <cctype>
 #include <chrono>
 #include <cstdio>
@@ -15,6 +16,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <iterator>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
@@ -94,6 +97,70 @@ int CountLines(const std::string& path) {
   return n;
 }
 
+// A model of the cassette with `num_points` landmarks: the 12 of the
+// synthetic views plus points that are fixed convex combinations of three of
+// them (the same weights in every view), so the dense shapes vary exactly
+// as the cassette does. Its JSON lines are several stdio buffers long.
+Model DenseCassetteModel(int num_points) {
+  const std::vector<synth::SyntheticImage> views =
+      synth::RenderCassetteTrainingSet({});
+  const int base = static_cast<int>(views[0].points.cols());
+  cv::RNG rng(7);
+  std::vector<std::array<int, 3>> corners;
+  std::vector<std::array<double, 3>> weights;
+  for (int k = base; k < num_points; k++) {
+    // Three distinct landmarks, so no new point lands on an old one.
+    const int a = rng.uniform(0, base);
+    const int b = (a + rng.uniform(1, base)) % base;
+    int c = rng.uniform(0, base);
+    while (c == a || c == b) c = (c + 1) % base;
+    corners.push_back({a, b, c});
+    std::array<double, 3> w = {rng.uniform(0.05, 1.0), rng.uniform(0.05, 1.0),
+                               rng.uniform(0.05, 1.0)};
+    const double sum = w[0] + w[1] + w[2];
+    for (double& v : w) v /= sum;
+    weights.push_back(w);
+  }
+  TrainingSet training;
+  for (size_t v = 0; v < views.size(); v++) {
+    Shape dense(2, num_points);
+    dense.leftCols(base) = views[v].points;
+    for (int k = base; k < num_points; k++) {
+      const auto& c = corners[k - base];
+      const auto& w = weights[k - base];
+      dense.col(k) = w[0] * views[v].points.col(c[0]) +
+                     w[1] * views[v].points.col(c[1]) +
+                     w[2] * views[v].points.col(c[2]);
+    }
+    training.samples.push_back(
+        {"dense_" + std::to_string(v), views[v].image, dense});
+  }
+  return BuildModel(training, BuildOptions{});
+}
+
+// The lines of a JSONL file that a signal may have cut: every line ends
+// with '\n' (no partial last line) and parses.
+std::vector<Json> ReadWholeLines(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)),
+                         std::istreambuf_iterator<char>());
+  EXPECT_TRUE(text.empty() || text.back() == '\n')
+      << path << ": the last line is partial ("
+      << text.size() - text.rfind('\n') - 1 << " bytes after the last newline)";
+  std::vector<Json> lines;
+  std::istringstream stream(text);
+  std::string line;
+  while (std::getline(stream, line)) {
+    try {
+      lines.push_back(JsonParser(line).Document());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << path << ":" << lines.size() + 1 << ": " << e.what();
+      break;
+    }
+  }
+  return lines;
+}
+
 class AamTrackTool : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -113,6 +180,43 @@ class AamTrackTool : public ::testing::Test {
                       Quote(dir_ + "/stderr.txt"));
   }
   std::string Stderr() { return ReadText(dir_ + "/stderr.txt"); }
+  // kLongSequence symlinks to the synthetic frames; its pattern.
+  std::string LongPattern() {
+    SyntheticPattern();
+    fs::create_directories(dir_ + "/long");
+    for (int i = 0; i < kLongSequence; i++) {
+      char from[64], to[64];
+      std::snprintf(from, sizeof(from), "../synth/sequence/frame_%05d.png",
+                    i % kSyntheticFrames);
+      std::snprintf(to, sizeof(to), "/long/f_%05d.png", i);
+      fs::create_symlink(from, dir_ + to);
+    }
+    return dir_ + "/long/f_%05d.png";
+  }
+  // Starts aam-track with `args` (stderr to stderr.txt); returns its pid.
+  pid_t Spawn(const std::vector<std::string>& args) {
+    const std::string err = dir_ + "/stderr.txt";
+    const std::string tool = Tool();
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      dup2(fd, 2);
+      std::vector<char*> argv = {const_cast<char*>(tool.c_str())};
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(tool.c_str(), argv.data());
+      _exit(127);
+    }
+    return pid;
+  }
+  // Waits until `path` has `lines` lines (or a minute passed).
+  static void WaitForLines(const std::string& path, int lines) {
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (CountLines(path) < lines &&
+           std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
 
   std::string dir_;
 };
@@ -178,53 +282,69 @@ TEST_F(AamTrackTool, FramesWithoutObjectsStillGetALine) {
   for (const Json& l : lines) EXPECT_TRUE(l.at("objects").arr().empty());
 }
 
-TEST_F(AamTrackTool, SigintEndsCleanlyWithEveryFrameWritten) {
-  const std::string pattern = SyntheticPattern();
-  fs::create_directories(dir_ + "/long");
-  for (int i = 0; i < kLongSequence; i++) {
-    char from[64], to[64];
-    std::snprintf(from, sizeof(from), "../synth/sequence/frame_%05d.png",
-                  i % kSyntheticFrames);
-    std::snprintf(to, sizeof(to), "/long/f_%05d.png", i);
-    fs::create_symlink(from, dir_ + to);
-  }
+// SIGINT, SIGTERM and SIGHUP all end a run the same way: the pipeline
+// drains, every line is whole, the video is finalised and holds exactly the
+// frames written, and the exit status is the conventional 128 + signal.
+TEST_F(AamTrackTool, IntTermAndHupEndCleanlyWithStatus128PlusSignal) {
+  const std::string input = LongPattern();
   const std::string out = dir_ + "/fits.jsonl", video = dir_ + "/out.mp4";
   const std::string model = CassetteModelPath();
-  const std::string input = dir_ + "/long/f_%05d.png";
-  const std::string err = dir_ + "/stderr.txt";
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 2);
-    const std::string tool = Tool();
-    execl(tool.c_str(), tool.c_str(), "--model", model.c_str(), "--out",
-          out.c_str(), "--video", video.c_str(), input.c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  // Interrupt once some frames are out, long before the end.
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (CountLines(out) < 20 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  kill(pid, SIGINT);
-  int status = 0;
-  ASSERT_EQ(waitpid(pid, &status, 0), pid);
-  ASSERT_TRUE(WIFEXITED(status)) << "killed by a signal";
-  EXPECT_EQ(WEXITSTATUS(status), 0) << ReadText(err);
+  for (const int signum : {SIGINT, SIGTERM, SIGHUP}) {
+    SCOPED_TRACE(strsignal(signum));
+    fs::remove(out);  // WaitForLines must see this run's lines
+    const pid_t pid = Spawn(
+        {"--model", model, "--out", out, "--video", video, input});
+    ASSERT_GT(pid, 0);
+    WaitForLines(out, 20);  // some frames out, long before the end
+    kill(pid, signum);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status))
+        << "killed by signal " << WTERMSIG(status) << "\n" << Stderr();
+    EXPECT_EQ(WEXITSTATUS(status), 128 + signum) << Stderr();
 
-  const std::vector<Json> lines = ReadFits(out, synth::kCassettePoints);
-  ASSERT_GE(lines.size(), 20u);
-  ASSERT_LT(static_cast<int>(lines.size()), kLongSequence) << "not interrupted";
-  for (size_t i = 0; i < lines.size(); i++)
-    ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
-  // The video was finalised and holds exactly the frames written.
-  ASSERT_EQ(Run("--model " + Quote(model) + " --out " +
-                Quote(dir_ + "/again.jsonl") + " " + Quote(video)),
-            0)
-      << Stderr();
-  EXPECT_EQ(CountLines(dir_ + "/again.jsonl"), static_cast<int>(lines.size()));
+    const std::vector<Json> lines = ReadWholeLines(out);
+    ASSERT_GE(lines.size(), 20u);
+    ASSERT_LT(static_cast<int>(lines.size()), kLongSequence)
+        << "not interrupted";
+    for (size_t i = 0; i < lines.size(); i++)
+      ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
+    // The video was finalised and holds exactly the frames written.
+    EXPECT_EQ(DecodedFrames(video), static_cast<int>(lines.size()));
+  }
+}
+
+// SIGKILL cannot be handled: what is on disk must already be usable. Every
+// line is one write(2), so none is cut; the video is fragmented, so the part
+// written plays. The model has many points so a line spans several stdio
+// buffers.
+TEST_F(AamTrackTool, SigkillLeavesWholeLinesAndAPlayableVideo) {
+  constexpr int kDensePoints = 600;
+  const std::string model = dir_ + "/dense.aam";
+  DenseCassetteModel(kDensePoints).Save(model);
+  const std::string input = LongPattern();
+  for (const char* name : {"out.mp4", "out.mkv"}) {
+    SCOPED_TRACE(name);
+    const std::string out = dir_ + "/fits.jsonl", video = dir_ + "/" + name;
+    fs::remove(out);  // WaitForLines must see this run's lines
+    const pid_t pid =
+        Spawn({"--model", model, "--out", out, "--video", video, input});
+    ASSERT_GT(pid, 0);
+    WaitForLines(out, 150);  // a few video fragments past the encoder delay
+    kill(pid, SIGKILL);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status)) << Stderr();
+
+    const std::vector<Json> lines = ReadWholeLines(out);
+    ASSERT_GE(lines.size(), 150u);
+    ASSERT_LT(static_cast<int>(lines.size()), kLongSequence);
+    for (size_t i = 0; i < lines.size(); i++)
+      ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
+    for (const Json& o : lines.back().at("objects").arr())
+      EXPECT_EQ(static_cast<int>(o.at("points").arr().size()), kDensePoints);
+    EXPECT_GT(DecodedFrames(video), 0) << video << " does not play";
+  }
 }
 
 TEST_F(AamTrackTool, CorruptModelIsAClearError) {

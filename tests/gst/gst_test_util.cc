@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -228,6 +229,46 @@ int RunCommand(const std::string& command) {
   const int status = std::system(command.c_str());
   if (status == -1 || !WIFEXITED(status)) return -1;
   return WEXITSTATUS(status);
+}
+
+int DecodedFrames(const std::string& path) {
+  GstElement* pipeline = gst_pipeline_new("decoded-frames");
+  GstElement* src = gst_element_factory_make("filesrc", nullptr);
+  GstElement* decode = gst_element_factory_make("decodebin", nullptr);
+  GstElement* sink = gst_element_factory_make("fakesink", nullptr);
+  if (src == nullptr || decode == nullptr || sink == nullptr) {
+    ADD_FAILURE() << "filesrc, decodebin or fakesink is missing";
+    return 0;
+  }
+  g_object_set(src, "location", path.c_str(), nullptr);
+  g_object_set(sink, "signal-handoffs", TRUE, "sync", FALSE, nullptr);
+  gst_bin_add_many(GST_BIN(pipeline), src, decode, sink, nullptr);
+  gst_element_link(src, decode);
+  g_signal_connect(decode, "pad-added",
+                   G_CALLBACK(+[](GstElement*, GstPad* pad, gpointer data) {
+                     GstPad* peer = gst_element_get_static_pad(
+                         GST_ELEMENT(data), "sink");
+                     if (!gst_pad_is_linked(peer)) gst_pad_link(pad, peer);
+                     gst_object_unref(peer);
+                   }),
+                   sink);
+  std::atomic<int> frames{0};
+  g_signal_connect(
+      sink, "handoff",
+      G_CALLBACK(+[](GstElement*, GstBuffer*, GstPad*, gpointer data) {
+        (*static_cast<std::atomic<int>*>(data))++;
+      }),
+      &frames);
+  gst_element_set_state(pipeline, GST_STATE_PLAYING);
+  GstBus* bus = gst_element_get_bus(pipeline);
+  GstMessage* m = gst_bus_timed_pop_filtered(
+      bus, 60 * GST_SECOND,
+      static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
+  if (m != nullptr) gst_message_unref(m);
+  gst_object_unref(bus);
+  gst_element_set_state(pipeline, GST_STATE_NULL);
+  gst_object_unref(pipeline);
+  return frames;
 }
 
 }  // namespace aam::gsttest

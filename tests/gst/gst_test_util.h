@@ -63,4 +63,9 @@ double MeanDistance(const Shape& a, const Shape& b);
 // Runs `command` through /bin/sh; returns its exit status (-1 on a signal).
 int RunCommand(const std::string& command);
 
+// Video frames `filesrc ! decodebin ! fakesink` gets out of `path` before
+// EOS or the first error (a truncated file counts what precedes the cut);
+// 0 when nothing plays ("no playable streams").
+int DecodedFrames(const std::string& path);
+
 }  // namespace aam::gsttest
