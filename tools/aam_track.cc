@@ -21,6 +21,7 @@
 #include <cstring>
 #include <csignal>
 #include <exception>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
@@ -37,6 +38,7 @@
 
 namespace {
 
+namespace fs = std::filesystem;
 using aam::tools::UsageError;
 
 constexpr char kTool[] = "aam-track";
@@ -66,7 +68,10 @@ constexpr char kUsage[] =
     "   \"error\": e, \"points\": [[x, y], ...]}]}\n"
     "Each line goes to the file whole, in one write(2), as soon as it is\n"
     "made, so a run ended in any way (even kill -9) leaves a valid file of\n"
-    "complete lines.\n"
+    "complete lines. FITS.jsonl and OUT are created (an existing file\n"
+    "replaced) only once the model is loaded and INPUT found, so a run that\n"
+    "fails to start leaves them as they were; no output may be the model,\n"
+    "INPUT (or a file of its pattern) or the other output.\n"
     "`frame` counts from 0, or from --start-number for an image\n"
     "sequence (so it matches the file names); `pts_ns` is null when unknown.\n"
     "\n"
@@ -248,10 +253,12 @@ struct App {
   Sequence sequence;
   InputKind kind = InputKind::kFile;
   GstElement* pipeline = nullptr;
+  GstElement* track = nullptr;
   GstElement* convert = nullptr;  // first element after the source
+  GstElement* video_sink = nullptr;  // filesink of --video, or nullptr
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
-  int out_fd = -1;     // the fits
+  int out_fd = -1;     // the fits; opened by Start() once the model loaded
   std::string line;    // the line being built, then written whole
   int exit_code = kExitOk;
   int signal = 0;      // the first of SIGINT/TERM/HUP received, or 0
@@ -650,6 +657,7 @@ void BuildPipeline(App& app) {
   // and rescues the exotic ones (10-bit, packed YUV) decoders may produce.
   app.convert = Make("videoconvert");
   GstElement* track = Make("aamtrack");
+  app.track = track;
   gst_util_set_object_arg(G_OBJECT(track), "init", app.options.init.c_str());
   g_object_set(track, "model", app.options.model.c_str(), "max-iterations",
                app.options.max_iterations, "post-messages", FALSE, nullptr);
@@ -669,6 +677,7 @@ void BuildPipeline(App& app) {
     GstElement* encoder = Make("x264enc");
     GstElement* mux = MakeMuxer(app.options.video);
     GstElement* sink = Make("filesink");
+    app.video_sink = sink;
     gst_util_set_object_arg(G_OBJECT(encoder), "speed-preset", "veryfast");
     g_object_set(sink, "location", app.options.video.c_str(), "sync", FALSE,
                  nullptr);
@@ -720,12 +729,83 @@ void CheckInputs(const App& app) {
   }
 }
 
-// Sets PLAYING; on a failed state change prints the element's error (e.g. a
-// corrupt model) and returns false.
-bool Start(App& app) {
-  if (gst_element_set_state(app.pipeline, GST_STATE_PLAYING) !=
-      GST_STATE_CHANGE_FAILURE)
-    return true;
+// True when `a` and `b` name one file: the same device and inode when both
+// exist (hard links, symlinks, "./" all count), the same normalised absolute
+// path when neither does.
+bool SameFile(const std::string& a, const std::string& b) {
+  struct stat sa, sb;
+  const bool has_a = stat(a.c_str(), &sa) == 0;
+  const bool has_b = stat(b.c_str(), &sb) == 0;
+  if (has_a && has_b) return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+  if (has_a || has_b) return false;
+  std::error_code ea, eb;
+  const fs::path pa = fs::weakly_canonical(a, ea);
+  const fs::path pb = fs::weakly_canonical(b, eb);
+  return !ea && !eb && pa == pb;
+}
+
+// True when `path` is a name image `pattern` produces: the same directory
+// and a file name of the pattern's literal text around a run of digits.
+bool InSequence(const std::string& pattern, const std::string& path) {
+  const fs::path p(pattern), q(path);
+  const std::string name = p.filename().string();
+  const size_t conversion = name.find('%');
+  if (conversion == std::string::npos) return false;  // % in a directory name
+  if (!SameFile(p.parent_path().empty() ? "." : p.parent_path().string(),
+                q.parent_path().empty() ? "." : q.parent_path().string()))
+    return false;
+  // The literal text before and after the one conversion ("%%" is '%').
+  std::string prefix, suffix;
+  bool after = false;
+  for (size_t i = 0; i < name.size(); i++) {
+    if (name[i] == '%' && i + 1 < name.size() && name[i + 1] == '%') {
+      (after ? suffix : prefix) += '%';
+      i++;
+    } else if (name[i] == '%' && !after) {
+      while (i < name.size() && std::strchr("diu", name[i]) == nullptr) i++;
+      after = true;
+    } else {
+      (after ? suffix : prefix) += name[i];
+    }
+  }
+  const std::string file = q.filename().string();
+  if (file.size() <= prefix.size() + suffix.size() ||
+      file.compare(0, prefix.size(), prefix) != 0 ||
+      file.compare(file.size() - suffix.size(), suffix.size(), suffix) != 0)
+    return false;
+  for (size_t i = prefix.size(); i < file.size() - suffix.size(); i++)
+    if (!g_ascii_isdigit(file[i]) && !(i == prefix.size() && file[i] == '-'))
+      return false;
+  return true;
+}
+
+// No output may overwrite the model, the input or the other output (each
+// would be truncated before it is read). Throws UsageError naming both.
+void CheckOutputs(const App& app) {
+  const Options& o = app.options;
+  std::vector<std::pair<std::string, std::string>> outputs;
+  if (o.out != "-") outputs.push_back({"--out", o.out});
+  if (!o.video.empty()) outputs.push_back({"--video", o.video});
+  for (const auto& [option, path] : outputs) {
+    const std::string what = option + " '" + Shown(path) + "'";
+    if (SameFile(path, o.model))
+      throw UsageError(what + " is the same file as --model '" +
+                       Shown(o.model) + "'");
+    if (app.kind == InputKind::kFile && SameFile(path, o.input))
+      throw UsageError(what + " is the same file as INPUT '" + Shown(o.input) +
+                       "'");
+    if (app.kind == InputKind::kSequence && InSequence(o.input, path))
+      throw UsageError(what + " is the same file as an image of INPUT '" +
+                       Shown(o.input) + "'");
+  }
+  if (outputs.size() == 2 && SameFile(o.out, o.video))
+    throw UsageError("--out '" + Shown(o.out) + "' and --video '" +
+                     Shown(o.video) + "' are the same file");
+}
+
+// After a failed state change: prints the element's error (e.g. a corrupt
+// model) and returns false.
+bool StartFailed(App& app) {
   GstBus* bus = gst_element_get_bus(app.pipeline);
   GstMessage* message = gst_bus_pop_filtered(bus, GST_MESSAGE_ERROR);
   if (message != nullptr) {
@@ -742,6 +822,44 @@ bool Start(App& app) {
   }
   gst_object_unref(bus);
   return false;
+}
+
+// Starts in the order that keeps a failed start harmless: the pipeline to
+// READY with the video's filesink held in NULL (it creates its file on
+// NULL->READY), aamtrack alone to PAUSED (its start() loads the model),
+// then the fits file and the video are created, then PLAYING. A corrupt
+// model leaves existing outputs as they were. The real paths are written directly (no temporary file and
+// rename) because an interrupted run, SIGKILL included, must leave valid
+// files under the names asked for: whole lines, a fragmented video.
+bool Start(App& app) {
+  if (app.video_sink != nullptr)
+    gst_element_set_locked_state(app.video_sink, TRUE);
+  if (gst_element_set_state(app.pipeline, GST_STATE_READY) ==
+          GST_STATE_CHANGE_FAILURE ||
+      gst_element_set_state(app.track, GST_STATE_PAUSED) ==
+          GST_STATE_CHANGE_FAILURE)
+    return StartFailed(app);
+  if (app.options.out == "-") {
+    app.out_fd = STDOUT_FILENO;
+  } else {
+    app.out_fd = open(app.options.out.c_str(),
+                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (app.out_fd < 0) {
+      std::fprintf(stderr, "aam-track: error: cannot write '%s': %s\n",
+                   Shown(app.options.out).c_str(), std::strerror(errno));
+      return false;
+    }
+  }
+  if (app.video_sink != nullptr) {
+    gst_element_set_locked_state(app.video_sink, FALSE);
+    if (gst_element_set_state(app.video_sink, GST_STATE_READY) ==
+        GST_STATE_CHANGE_FAILURE)
+      return StartFailed(app);
+  }
+  if (gst_element_set_state(app.pipeline, GST_STATE_PLAYING) ==
+      GST_STATE_CHANGE_FAILURE)
+    return StartFailed(app);
+  return true;
 }
 
 int Run(App& app) {
@@ -810,19 +928,9 @@ int main(int argc, char** argv) {
     app.options = ParseArgs(argc, argv);
     app.kind = KindOf(app.options.input);
     CheckInputs(app);
+    CheckOutputs(app);
   } catch (const aam::Error& e) {  // a UsageError adds a --help hint
     return aam::tools::ReportError(kTool, e);
-  }
-  if (app.options.out == "-") {
-    app.out_fd = STDOUT_FILENO;
-  } else {
-    app.out_fd = open(app.options.out.c_str(),
-                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-    if (app.out_fd < 0) {
-      std::fprintf(stderr, "aam-track: cannot write '%s': %s\n",
-                   Shown(app.options.out).c_str(), std::strerror(errno));
-      return kExitFailure;
-    }
   }
   app.tty = isatty(fileno(stderr)) != 0;
 

@@ -377,6 +377,71 @@ TEST_F(AamTrackTool, MissingInputsAndBadArgumentsAreClearErrors) {
   EXPECT_EQ(Run("--out " + out + " x"), 1);
 }
 
+// An output that is the model, an input or the other output is refused
+// before anything is opened, naming both paths; the model survives.
+TEST_F(AamTrackTool, OutputThatIsAnInputIsRefused) {
+  const std::string pattern = SyntheticPattern();
+  const std::string model = dir_ + "/m.aam";
+  fs::copy_file(CassetteModelPath(), model);
+  const auto size = fs::file_size(model);
+  fs::create_symlink("m.aam", dir_ + "/link.aam");
+  const std::string first = dir_ + "/synth/sequence/frame_00000.png";
+  const auto first_size = fs::file_size(first);
+  const std::string fits = dir_ + "/fits.jsonl";
+  struct Case {
+    std::string args, named;
+  };
+  const std::vector<Case> cases = {
+      {"--out " + Quote(model), model},
+      {"--out " + Quote(dir_ + "/./m.aam"), "m.aam"},
+      {"--out " + Quote(dir_ + "/link.aam"), "link.aam"},  // same inode
+      {"--out " + Quote(fits) + " --video " + Quote(model), model},
+      {"--out " + Quote(fits) + " --video " + Quote(fits), fits},
+      {"--out " + Quote(first), first},  // a file of the sequence
+      {"--out " + Quote(fits) + " --video " +
+           Quote(dir_ + "/synth/sequence/frame_00007.png"),
+       "frame_00007.png"},
+  };
+  for (const Case& c : cases) {
+    EXPECT_EQ(Run("--model " + Quote(model) + " " + c.args + " " +
+                  Quote(pattern)),
+              1)
+        << c.args;
+    EXPECT_NE(Stderr().find(c.named), std::string::npos) << Stderr();
+    EXPECT_NE(Stderr().find("same file"),
+              std::string::npos)
+        << Stderr();
+    EXPECT_EQ(fs::file_size(model), size) << c.args;
+    EXPECT_EQ(fs::file_size(first), first_size) << c.args;
+  }
+}
+
+// Outputs are created only once the model is loaded and the input opened:
+// a run that fails to start leaves existing files as they were.
+TEST_F(AamTrackTool, FailedStartLeavesExistingOutputsAlone) {
+  const std::string pattern = SyntheticPattern();
+  const std::string corrupt = dir_ + "/corrupt.aam";
+  std::ofstream(corrupt) << "not a model";
+  const std::string fits = dir_ + "/fits.jsonl", video = dir_ + "/out.mp4";
+  const std::string kept = "{\"frame\": 0, \"pts_ns\": 0, \"objects\": []}\n";
+  std::ofstream(fits) << kept;
+  std::ofstream(video) << "an older video";
+  EXPECT_EQ(Run("--model " + Quote(corrupt) + " --out " + Quote(fits) +
+                " --video " + Quote(video) + " " + Quote(pattern)),
+            1);
+  EXPECT_NE(Stderr().find(corrupt), std::string::npos) << Stderr();
+  EXPECT_EQ(ReadText(fits), kept);
+  EXPECT_EQ(ReadText(video), "an older video");
+  // A run that starts replaces them.
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(fits) + " --video " + Quote(video) + " " +
+                Quote(pattern)),
+            0)
+      << Stderr();
+  EXPECT_EQ(CountLines(fits), kSyntheticFrames);
+  EXPECT_EQ(DecodedFrames(video), kSyntheticFrames);
+}
+
 // A field width printf would turn into gigabytes is refused before any
 // formatting, quickly, with a short message naming the pattern.
 TEST_F(AamTrackTool, HugePatternWidthIsAUsageErrorWithAShortMessage) {
