@@ -2,14 +2,16 @@
 // and writes one JSON line per frame. The pipeline is built in code around
 // the aamtrack element (registered statically: no plugin path needed).
 //
-//   aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4]
+//   aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|OUT.mkv]
 //             [--start-number N] [--max-iterations N] [--init auto|none]
 //             INPUT
 #include <glib-unix.h>
 #include <gst/app/gstappsrc.h>
 #include <gst/gst.h>
 #include <gst/video/video.h>
+#include <fcntl.h>
 #include <gstaammeta.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -17,12 +19,16 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <csignal>
 #include <exception>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "aam/error.h"
 #include "aam_fit_serialise.h"
@@ -32,17 +38,27 @@
 
 namespace {
 
+namespace fs = std::filesystem;
 using aam::tools::UsageError;
 
 constexpr char kTool[] = "aam-track";
 constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;  // also bad arguments, as in every tool
-constexpr int kExitInterrupted = 130;
+constexpr int kExitSignalBase = 128;  // ended by signal N: 128 + N, as sh
 constexpr int kSequenceFps = 25;  // timestamps for image sequences
 constexpr double kProgressPeriodS = 0.5;
+// Widest printf field an image pattern may ask for: file names need a
+// handful of digits, and "%0999999999d" would make printf build gigabytes.
+constexpr int kMaxPatternWidth = 32;
+// Longest prefix of a user's string an error message shows: an argument
+// can be megabytes long.
+constexpr size_t kMaxShownBytes = 256;
+// MP4 fragment / Matroska cluster length: a SIGKILL loses about this much
+// of the video (plus the encoder's delay).
+constexpr guint kVideoFragmentMs = 1000;
 
 constexpr char kUsage[] =
-    "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4]\n"
+    "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|.mkv]\n"
     "                 [--start-number N] [--max-iterations N]\n"
     "                 [--init auto|none] INPUT\n"
     "\n"
@@ -50,14 +66,20 @@ constexpr char kUsage[] =
     "per frame, also for frames without objects:\n"
     "  {\"frame\": n, \"pts_ns\": t, \"objects\": [{\"id\": k, \"state\": s,\n"
     "   \"error\": e, \"points\": [[x, y], ...]}]}\n"
-    "Each line is flushed as it is written, so an interrupted run leaves a\n"
-    "valid file. `frame` counts from 0, or from --start-number for an image\n"
+    "Each line goes to the file whole, in one write(2), as soon as it is\n"
+    "made, so a run ended in any way (even kill -9) leaves a valid file of\n"
+    "complete lines. FITS.jsonl and OUT are created (an existing file\n"
+    "replaced) only once the model is loaded and INPUT found, so a run that\n"
+    "fails to start leaves them as they were; no output may be the model,\n"
+    "INPUT (or a file of its pattern) or the other output.\n"
+    "`frame` counts from 0, or from --start-number for an image\n"
     "sequence (so it matches the file names); `pts_ns` is null when unknown.\n"
     "\n"
     "INPUT is one of:\n"
     "  a video file             decoded with uridecodebin\n"
     "  a URI (contains \"://\")   e.g. rtsp://..., http://...\n"
-    "  an image pattern         one printf-style %d conversion, e.g.\n"
+    "  an image pattern         one printf-style %d conversion (field\n"
+    "                           width at most 32), e.g.\n"
     "                           frames/img_%05d.jpg (any format OpenCV\n"
     "                           reads); the sequence ends at the first\n"
     "                           missing file. A file that cannot be\n"
@@ -68,15 +90,21 @@ constexpr char kUsage[] =
     "Options:\n"
     "  --model MODEL        model file written by aam-build (required)\n"
     "  --out FITS.jsonl     where the fits go (required; '-' = stdout)\n"
-    "  --video OUT.mp4      also write the annotated video (H.264 in MP4)\n"
+    "  --video OUT          also write the annotated video, H.264 in\n"
+    "                       Matroska for OUT.mkv, else in fragmented MP4\n"
+    "                       (one fragment a second); both play when cut\n"
     "  --start-number N     first index of an image pattern (default 0)\n"
-    "  --max-iterations N   search iterations per level and frame (default 3)\n"
+    "  --max-iterations N   search iterations per level and frame (default 3;\n"
+    "                       the range of aamtrack's max-iterations)\n"
     "  --init auto|none     auto: search the frame (Algorithm 1); none: start\n"
     "                       from the mean shape at the frame centre\n"
     "\n"
-    "Ctrl-C stops cleanly: the pipeline drains, every processed frame is\n"
-    "written and the video is finalised. A second Ctrl-C aborts.\n"
-    "Exit status: 0 success, 1 error or bad arguments, 130 aborted.\n";
+    "Ctrl-C (SIGINT), SIGTERM and SIGHUP stop cleanly: the pipeline\n"
+    "drains, every processed frame is written and the video is finalised.\n"
+    "A second signal aborts at once (the lines and the video written so far\n"
+    "stay valid).\n"
+    "Exit status: 0 success, 1 error or bad arguments, 128 + N when ended\n"
+    "by signal N (130 SIGINT, 143 SIGTERM, 129 SIGHUP).\n";
 
 struct Options {
   std::string model, out, video, input;
@@ -85,8 +113,34 @@ struct Options {
   std::string init = "auto";
 };
 
+// At most kMaxShownBytes of `s`, for a message.
+std::string Shown(const std::string& s) {
+  if (s.size() <= kMaxShownBytes) return s;
+  return s.substr(0, kMaxShownBytes) + "... (" + std::to_string(s.size()) +
+         " bytes)";
+}
+
+// The value of an integer option that sets the aamtrack property `property`:
+// the range is the property's own (its GParamSpec), so the tool and the
+// element cannot disagree. Throws UsageError. Precondition: aamtrack is
+// registered.
+int ParsePropertyInt(const std::string& option, const std::string& text,
+                     const char* property) {
+  gpointer klass = g_type_class_ref(GST_TYPE_AAM_TRACK);
+  GParamSpec* spec =
+      g_object_class_find_property(G_OBJECT_CLASS(klass), property);
+  g_assert(spec != nullptr && G_IS_PARAM_SPEC_INT(spec));
+  const int lo = G_PARAM_SPEC_INT(spec)->minimum;
+  const int hi = G_PARAM_SPEC_INT(spec)->maximum;
+  g_type_class_unref(klass);
+  // ParseInt quotes the text: keep a huge one out of the message.
+  if (text.size() > kMaxShownBytes)
+    throw UsageError(option + ": '" + Shown(text) + "' is not an integer");
+  return aam::tools::ParseInt(option, text, lo, hi);
+}
+
 // Parses the command line; throws UsageError. --help prints the usage and
-// exits.
+// exits. Precondition: aamtrack is registered (for the ranges).
 Options ParseArgs(int argc, char** argv) {
   Options o;
   for (aam::tools::ArgList args(argc, argv); args.Next();) {
@@ -100,22 +154,26 @@ Options ParseArgs(int argc, char** argv) {
     } else if (args.Is("--video")) {
       o.video = args.Value();
     } else if (args.Is("--start-number")) {
-      o.start_number =
-          aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000000000);
+      const std::string text = args.Value();
+      if (text.size() > kMaxShownBytes)
+        throw UsageError(args.arg() + ": '" + Shown(text) +
+                         "' is not an integer");
+      o.start_number = aam::tools::ParseInt(args.arg(), text, 0, 1000000000);
     } else if (args.Is("--max-iterations")) {
       o.max_iterations =
-          aam::tools::ParseInt(args.arg(), args.Value(), 1, 1000000000);
+          ParsePropertyInt(args.arg(), args.Value(), "max-iterations");
     } else if (args.Is("--init")) {
       o.init = args.Value();
       if (o.init != "auto" && o.init != "none")
-        throw UsageError("--init must be auto or none, not '" + o.init + "'");
+        throw UsageError("--init must be auto or none, not '" + Shown(o.init) +
+                         "'");
     } else if (args.IsOption()) {
-      throw UsageError("unknown option " + args.arg());
+      throw UsageError("unknown option " + Shown(args.arg()));
     } else if (o.input.empty()) {
       o.input = args.arg();
     } else {
-      throw UsageError("more than one INPUT: '" + o.input + "' and '" +
-                       args.arg() + "'");
+      throw UsageError("more than one INPUT: '" + Shown(o.input) + "' and '" +
+                       Shown(args.arg()) + "'");
     }
   }
   if (o.model.empty()) throw UsageError("--model is required");
@@ -128,14 +186,25 @@ enum class InputKind { kFile, kUri, kSequence, kCamera };
 
 // True when `input` is a printf pattern with exactly one integer conversion
 // (%d, %05d, %i, %u; "%%" is a literal '%'): the only kind that is safe to
-// hand to printf with one int.
+// hand to printf with one int. Throws UsageError for a conversion wider than
+// kMaxPatternWidth, before anything formats it.
 bool IsImagePattern(const std::string& input) {
   int conversions = 0;
   for (size_t i = 0; i < input.size(); i++) {
     if (input[i] != '%') continue;
     if (++i < input.size() && input[i] == '%') continue;
     if (i < input.size() && input[i] == '0') i++;
+    const size_t digits = i;
     while (i < input.size() && g_ascii_isdigit(input[i])) i++;
+    // More than 2 digits is over the limit whatever they say (and could
+    // overflow an int).
+    if (i - digits > 2 ||
+        (i > digits && std::stoi(input.substr(digits, i - digits)) >
+                           kMaxPatternWidth))
+      throw UsageError("image pattern '" + Shown(input) + "': field width " +
+                       Shown(input.substr(digits, i - digits)) +
+                       " is too large (at most " +
+                       std::to_string(kMaxPatternWidth) + ")");
     if (i >= input.size() || std::strchr("diu", input[i]) == nullptr)
       return false;
     conversions++;
@@ -150,7 +219,7 @@ InputKind KindOf(const std::string& input) {
   if (IsImagePattern(input)) return InputKind::kSequence;
   if (g_file_test(input.c_str(), G_FILE_TEST_IS_REGULAR))
     return InputKind::kFile;  // a file whose name happens to hold a '%'
-  throw UsageError("INPUT '" + input +
+  throw UsageError("INPUT '" + Shown(input) +
                    "' is neither a file nor an image pattern with one %d "
                    "conversion (e.g. frames/img_%05d.png)");
 }
@@ -184,12 +253,16 @@ struct App {
   Sequence sequence;
   InputKind kind = InputKind::kFile;
   GstElement* pipeline = nullptr;
+  GstElement* track = nullptr;
   GstElement* convert = nullptr;  // first element after the source
+  GstElement* video_sink = nullptr;  // filesink of --video, or nullptr
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
-  FILE* out = nullptr;
+  int out_fd = -1;     // the fits; opened by Start() once the model loaded
+  std::string line;    // the line being built, then written whole
   int exit_code = kExitOk;
-  int interrupts = 0;
+  int signal = 0;      // the first of SIGINT/TERM/HUP received, or 0
+  bool aborted = false;  // a second signal: the loop quit without draining
   bool write_failed = false;
   // Frames written; read by the main thread only after EOS or for progress.
   std::atomic<guint64> frames{0};
@@ -197,28 +270,28 @@ struct App {
   std::chrono::steady_clock::time_point started, last_progress;
 };
 
-void WriteJsonString(FILE* f, const std::string& text) {
-  std::fputc('"', f);
-  for (const unsigned char c : text) {
-    if (c == '"' || c == '\\')
-      std::fprintf(f, "\\%c", c);
-    else if (c < 0x20)
-      std::fprintf(f, "\\u%04x", c);
-    else
-      std::fputc(c, f);
-  }
-  std::fputc('"', f);
-}
-
 GstClockTime SequencePts(const App& app, guint64 index) {
   return gst_util_uint64_scale(
       index - static_cast<guint64>(app.options.start_number), GST_SECOND,
       kSequenceFps);
 }
 
+// Writes app.line, a whole line, with one write(2) (a loop only for a
+// short write, as to a pipe): no stdio buffer can flush half a line, so the
+// file holds complete lines whenever the process dies, SIGKILL included.
 void FinishLine(App& app) {
-  if (std::fflush(app.out) != 0 || std::ferror(app.out))
-    app.write_failed = true;
+  const char* data = app.line.data();
+  size_t left = app.line.size();
+  while (left > 0 && !app.write_failed) {
+    const ssize_t n = write(app.out_fd, data, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      app.write_failed = true;
+      break;
+    }
+    data += n;
+    left -= static_cast<size_t>(n);
+  }
   app.frames++;
 }
 
@@ -233,34 +306,34 @@ void WriteSkipped(App& app, guint64 below) {
     skipped.erase(skipped.begin(), end);
   }
   for (const auto& [index, why] : due) {
-    std::fprintf(app.out,
-                 "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": %" G_GUINT64_FORMAT
-                 ", \"objects\": [], \"error\": ",
-                 index, SequencePts(app, index));
-    WriteJsonString(app.out, why);
-    std::fputs("}\n", app.out);
+    app.line = "{\"frame\": " + std::to_string(index) + ", \"pts_ns\": " +
+               std::to_string(SequencePts(app, index)) +
+               ", \"objects\": [], \"error\": ";
+    aam::gst::AppendJsonString(app.line, why);
+    app.line += "}\n";
     FinishLine(app);
   }
 }
 
 // One JSON line for one buffer (its GstAamFitMeta, or none = no objects).
 void WriteFrame(App& app, GstBuffer* buffer) {
-  FILE* f = app.out;
   guint64 index = app.frames.load();
   if (app.kind == InputKind::kSequence) {
     index = GST_BUFFER_OFFSET(buffer);
     WriteSkipped(app, index);
   }
-  std::fprintf(f, "{\"frame\": %" G_GUINT64_FORMAT ", \"pts_ns\": ", index);
-  if (GST_BUFFER_PTS_IS_VALID(buffer))
-    std::fprintf(f, "%" G_GUINT64_FORMAT, GST_BUFFER_PTS(buffer));
-  else
-    std::fputs("null", f);
+  std::string& line = app.line;
+  line = "{\"frame\": " + std::to_string(index) + ", \"pts_ns\": ";
+  line += GST_BUFFER_PTS_IS_VALID(buffer)
+              ? std::to_string(GST_BUFFER_PTS(buffer))
+              : std::string("null");
   // The objects as in the element's bus message: one serialiser for both.
   GstStructure* fits = gst_structure_new_empty(aam::gst::kMessageName);
   if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer))
     aam::gst::SetObjects(fits, *meta);
-  std::fprintf(f, ", \"objects\": %s}\n", aam::gst::ObjectsJson(fits).c_str());
+  line += ", \"objects\": ";
+  line += aam::gst::ObjectsJson(fits);
+  line += "}\n";
   gst_structure_free(fits);
   FinishLine(app);
 }
@@ -295,17 +368,26 @@ gboolean OnProgressTick(gpointer user_data) {
   return G_SOURCE_CONTINUE;
 }
 
-gboolean OnSigint(gpointer user_data) {
-  App& app = *static_cast<App*>(user_data);
-  if (++app.interrupts == 1) {
+// SIGINT, SIGTERM and SIGHUP (a closed terminal, a service manager's stop)
+// all end the run the same way.
+struct SignalWatch {
+  App* app;
+  int signum;
+};
+
+gboolean OnSignal(gpointer user_data) {
+  const SignalWatch& watch = *static_cast<SignalWatch*>(user_data);
+  App& app = *watch.app;
+  if (app.signal == 0) {
+    app.signal = watch.signum;
     std::fprintf(stderr,
-                 "\naam-track: interrupted, finishing (Ctrl-C again to "
-                 "abort)\n");
+                 "\naam-track: %s, finishing (signal again to abort)\n",
+                 strsignal(watch.signum));
     // EOS from the sources drains every queued frame through the probe and
-    // lets mp4mux write its index.
+    // lets the muxer finalise the video.
     gst_element_send_event(app.pipeline, gst_event_new_eos());
   } else {
-    app.exit_code = kExitInterrupted;
+    app.aborted = true;
     g_main_loop_quit(app.loop);
   }
   return G_SOURCE_CONTINUE;
@@ -513,7 +595,7 @@ void BuildSource(App& app) {
         if (uri == nullptr) {
           const std::string why = error->message;
           g_clear_error(&error);
-          throw aam::Error("bad input '" + input + "': " + why);
+          throw aam::Error("bad input '" + Shown(input) + "': " + why);
         }
       } else {
         uri = g_strdup(input.c_str());
@@ -542,6 +624,32 @@ void BuildSource(App& app) {
   }
 }
 
+// The muxer of --video. Both kinds survive a cut (SIGKILL, full disk):
+// Matroska demuxes up to any cut; the MP4 is written fragmented (moov
+// first, then a moof + mdat per kVideoFragmentMs), so a cut file plays up
+// to its last whole fragment, and EOS turns it into a plain MP4 with a full
+// index (first-moov-then-finalise; the dash mode's last fragment loses
+// frames to qtdemux). A plain MP4 would have its index written only at EOS
+// ("no playable streams" without it).
+GstElement* MakeMuxer(const std::string& path) {
+  gchar* lower = g_ascii_strdown(path.c_str(), -1);
+  const bool matroska = g_str_has_suffix(lower, ".mkv");
+  g_free(lower);
+  if (matroska) {
+    // A cluster per fragment length, keyframe or not: a cut loses at most
+    // the open one (by default a cluster waits for a keyframe, 10 s apart).
+    GstElement* mux = Make("matroskamux");
+    g_object_set(mux, "max-cluster-duration",
+                 static_cast<gint64>(kVideoFragmentMs * GST_MSECOND), nullptr);
+    return mux;
+  }
+  GstElement* mux = Make("mp4mux");
+  g_object_set(mux, "fragment-duration", kVideoFragmentMs, nullptr);
+  gst_util_set_object_arg(G_OBJECT(mux), "fragment-mode",
+                          "first-moov-then-finalise");
+  return mux;
+}
+
 void BuildPipeline(App& app) {
   app.pipeline = gst_pipeline_new("aam-track");
   GstBin* bin = GST_BIN(app.pipeline);
@@ -549,6 +657,7 @@ void BuildPipeline(App& app) {
   // and rescues the exotic ones (10-bit, packed YUV) decoders may produce.
   app.convert = Make("videoconvert");
   GstElement* track = Make("aamtrack");
+  app.track = track;
   gst_util_set_object_arg(G_OBJECT(track), "init", app.options.init.c_str());
   g_object_set(track, "model", app.options.model.c_str(), "max-iterations",
                app.options.max_iterations, "post-messages", FALSE, nullptr);
@@ -566,15 +675,21 @@ void BuildPipeline(App& app) {
     GstElement* overlay = Make("aamoverlay");
     GstElement* convert = Make("videoconvert");
     GstElement* encoder = Make("x264enc");
-    GstElement* mux = Make("mp4mux");
+    GstElement* mux = MakeMuxer(app.options.video);
     GstElement* sink = Make("filesink");
+    app.video_sink = sink;
     gst_util_set_object_arg(G_OBJECT(encoder), "speed-preset", "veryfast");
     g_object_set(sink, "location", app.options.video.c_str(), "sync", FALSE,
                  nullptr);
+    // Each buffer reaches the disk as the muxer pushes it: a fragment in
+    // filesink's buffer would be lost to a SIGKILL.
+    gst_util_set_object_arg(G_OBJECT(sink), "buffer-mode", "unbuffered");
     gst_bin_add_many(bin, overlay, convert, encoder, mux, sink, nullptr);
     if (!gst_element_link_many(track, overlay, convert, encoder, mux, sink,
                                nullptr))
-      throw aam::Error("cannot link the video output (x264enc ! mp4mux)");
+      throw aam::Error("cannot link the video output (x264enc ! " +
+                       std::string(GST_OBJECT_NAME(gst_element_get_factory(mux))) +
+                       ")");
   }
   BuildSource(app);
 
@@ -583,38 +698,114 @@ void BuildPipeline(App& app) {
   gst_object_unref(pad);
 }
 
-// Files that can be checked before GStreamer runs, with a message that says
-// which one is wrong. Throws aam::Error.
-// A directory or a FIFO is named for what it is, not reported missing
-// (g_file_test does not open the path, so a FIFO cannot block).
-void CheckRegularFile(const std::string& what, const std::string& path) {
-  if (g_file_test(path.c_str(), G_FILE_TEST_IS_REGULAR)) return;
-  if (!g_file_test(path.c_str(), G_FILE_TEST_EXISTS))
-    throw aam::Error(what + " '" + path + "' not found");
-  if (g_file_test(path.c_str(), G_FILE_TEST_IS_DIR))
-    throw aam::Error(what + " '" + path + "' is a directory");
-  throw aam::Error(what + " '" + path + "' is not a regular file");
+// Why `path` is not a regular file ("not found", "is a directory", ...), or
+// "" when it is one. stat only: a FIFO is never opened (that would block
+// until someone writes to it).
+std::string NotRegular(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0)
+    return errno == ENOENT ? "not found" : std::strerror(errno);
+  if (S_ISDIR(st.st_mode)) return "is a directory";
+  if (!S_ISREG(st.st_mode)) return "is not a regular file";
+  return "";
 }
 
+// Files that can be checked before GStreamer runs, with a message that says
+// which one is wrong. Throws aam::Error.
 void CheckInputs(const App& app) {
   const Options& o = app.options;
-  CheckRegularFile("model file", o.model);
-  if (app.kind == InputKind::kFile) CheckRegularFile("input file", o.input);
+  if (const std::string why = NotRegular(o.model); !why.empty())
+    throw aam::Error("model file '" + Shown(o.model) + "' " + why);
+  if (app.kind == InputKind::kFile) {
+    if (const std::string why = NotRegular(o.input); !why.empty())
+      throw aam::Error("input file '" + Shown(o.input) + "' " + why);
+  }
   if (app.kind == InputKind::kSequence) {
     const std::string name =
         ImagePath(o.input, static_cast<guint64>(o.start_number));
-    if (!g_file_test(name.c_str(), G_FILE_TEST_IS_REGULAR))
-      throw aam::Error("first image '" + name + "' of '" + o.input +
-                       "' not found (see --start-number)");
+    if (const std::string why = NotRegular(name); !why.empty())
+      throw aam::Error("first image '" + Shown(name) + "' of '" +
+                       Shown(o.input) + "' " + why + " (see --start-number)");
   }
 }
 
-// Sets PLAYING; on a failed state change prints the element's error (e.g. a
-// corrupt model) and returns false.
-bool Start(App& app) {
-  if (gst_element_set_state(app.pipeline, GST_STATE_PLAYING) !=
-      GST_STATE_CHANGE_FAILURE)
-    return true;
+// True when `a` and `b` name one file: the same device and inode when both
+// exist (hard links, symlinks, "./" all count), the same normalised absolute
+// path when neither does.
+bool SameFile(const std::string& a, const std::string& b) {
+  struct stat sa, sb;
+  const bool has_a = stat(a.c_str(), &sa) == 0;
+  const bool has_b = stat(b.c_str(), &sb) == 0;
+  if (has_a && has_b) return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+  if (has_a || has_b) return false;
+  std::error_code ea, eb;
+  const fs::path pa = fs::weakly_canonical(a, ea);
+  const fs::path pb = fs::weakly_canonical(b, eb);
+  return !ea && !eb && pa == pb;
+}
+
+// True when `path` is a name image `pattern` produces: the same directory
+// and a file name of the pattern's literal text around a run of digits.
+bool InSequence(const std::string& pattern, const std::string& path) {
+  const fs::path p(pattern), q(path);
+  const std::string name = p.filename().string();
+  const size_t conversion = name.find('%');
+  if (conversion == std::string::npos) return false;  // % in a directory name
+  if (!SameFile(p.parent_path().empty() ? "." : p.parent_path().string(),
+                q.parent_path().empty() ? "." : q.parent_path().string()))
+    return false;
+  // The literal text before and after the one conversion ("%%" is '%').
+  std::string prefix, suffix;
+  bool after = false;
+  for (size_t i = 0; i < name.size(); i++) {
+    if (name[i] == '%' && i + 1 < name.size() && name[i + 1] == '%') {
+      (after ? suffix : prefix) += '%';
+      i++;
+    } else if (name[i] == '%' && !after) {
+      while (i < name.size() && std::strchr("diu", name[i]) == nullptr) i++;
+      after = true;
+    } else {
+      (after ? suffix : prefix) += name[i];
+    }
+  }
+  const std::string file = q.filename().string();
+  if (file.size() <= prefix.size() + suffix.size() ||
+      file.compare(0, prefix.size(), prefix) != 0 ||
+      file.compare(file.size() - suffix.size(), suffix.size(), suffix) != 0)
+    return false;
+  for (size_t i = prefix.size(); i < file.size() - suffix.size(); i++)
+    if (!g_ascii_isdigit(file[i]) && !(i == prefix.size() && file[i] == '-'))
+      return false;
+  return true;
+}
+
+// No output may overwrite the model, the input or the other output (each
+// would be truncated before it is read). Throws UsageError naming both.
+void CheckOutputs(const App& app) {
+  const Options& o = app.options;
+  std::vector<std::pair<std::string, std::string>> outputs;
+  if (o.out != "-") outputs.push_back({"--out", o.out});
+  if (!o.video.empty()) outputs.push_back({"--video", o.video});
+  for (const auto& [option, path] : outputs) {
+    const std::string what = option + " '" + Shown(path) + "'";
+    if (SameFile(path, o.model))
+      throw UsageError(what + " is the same file as --model '" +
+                       Shown(o.model) + "'");
+    if (app.kind == InputKind::kFile && SameFile(path, o.input))
+      throw UsageError(what + " is the same file as INPUT '" + Shown(o.input) +
+                       "'");
+    if (app.kind == InputKind::kSequence && InSequence(o.input, path))
+      throw UsageError(what + " is the same file as an image of INPUT '" +
+                       Shown(o.input) + "'");
+  }
+  if (outputs.size() == 2 && SameFile(o.out, o.video))
+    throw UsageError("--out '" + Shown(o.out) + "' and --video '" +
+                     Shown(o.video) + "' are the same file");
+}
+
+// After a failed state change: prints the element's error (e.g. a corrupt
+// model) and returns false.
+bool StartFailed(App& app) {
   GstBus* bus = gst_element_get_bus(app.pipeline);
   GstMessage* message = gst_bus_pop_filtered(bus, GST_MESSAGE_ERROR);
   if (message != nullptr) {
@@ -633,13 +824,54 @@ bool Start(App& app) {
   return false;
 }
 
+// Starts in the order that keeps a failed start harmless: the pipeline to
+// READY with the video's filesink held in NULL (it creates its file on
+// NULL->READY), aamtrack alone to PAUSED (its start() loads the model),
+// then the fits file and the video are created, then PLAYING. A corrupt
+// model leaves existing outputs as they were. The real paths are written directly (no temporary file and
+// rename) because an interrupted run, SIGKILL included, must leave valid
+// files under the names asked for: whole lines, a fragmented video.
+bool Start(App& app) {
+  if (app.video_sink != nullptr)
+    gst_element_set_locked_state(app.video_sink, TRUE);
+  if (gst_element_set_state(app.pipeline, GST_STATE_READY) ==
+          GST_STATE_CHANGE_FAILURE ||
+      gst_element_set_state(app.track, GST_STATE_PAUSED) ==
+          GST_STATE_CHANGE_FAILURE)
+    return StartFailed(app);
+  if (app.options.out == "-") {
+    app.out_fd = STDOUT_FILENO;
+  } else {
+    app.out_fd = open(app.options.out.c_str(),
+                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (app.out_fd < 0) {
+      std::fprintf(stderr, "aam-track: error: cannot write '%s': %s\n",
+                   Shown(app.options.out).c_str(), std::strerror(errno));
+      return false;
+    }
+  }
+  if (app.video_sink != nullptr) {
+    gst_element_set_locked_state(app.video_sink, FALSE);
+    if (gst_element_set_state(app.video_sink, GST_STATE_READY) ==
+        GST_STATE_CHANGE_FAILURE)
+      return StartFailed(app);
+  }
+  if (gst_element_set_state(app.pipeline, GST_STATE_PLAYING) ==
+      GST_STATE_CHANGE_FAILURE)
+    return StartFailed(app);
+  return true;
+}
+
 int Run(App& app) {
   BuildPipeline(app);
   app.loop = g_main_loop_new(nullptr, FALSE);
   GstBus* bus = gst_element_get_bus(app.pipeline);
   gst_bus_add_watch(bus, OnBusMessage, &app);
   gst_object_unref(bus);
-  const guint sigint = g_unix_signal_add(SIGINT, OnSigint, &app);
+  SignalWatch watches[] = {{&app, SIGINT}, {&app, SIGTERM}, {&app, SIGHUP}};
+  std::vector<guint> signal_sources;
+  for (SignalWatch& w : watches)
+    signal_sources.push_back(g_unix_signal_add(w.signum, OnSignal, &w));
   const guint tick = app.tty ? g_timeout_add(250, OnProgressTick, &app) : 0;
 
   app.started = app.last_progress = std::chrono::steady_clock::now();
@@ -652,18 +884,19 @@ int Run(App& app) {
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
   // Undecodable files after the last frame (not after an abort or an
   // error: frames between may not have been written).
-  if (app.exit_code == kExitOk) WriteSkipped(app, G_MAXUINT64);
+  if (app.exit_code == kExitOk && !app.aborted && app.out_fd >= 0)
+    WriteSkipped(app, G_MAXUINT64);
   if (app.kind == InputKind::kSequence && app.sequence.decoded == 0 &&
-      app.exit_code == kExitOk) {
+      app.exit_code == kExitOk && app.signal == 0) {
     std::fprintf(stderr,
                  "aam-track: error: no file of '%s' could be decoded as an "
                  "image\n",
-                 app.options.input.c_str());
+                 Shown(app.options.input).c_str());
     app.exit_code = kExitFailure;
   }
   ShowProgress(app, true);
   if (tick != 0) g_source_remove(tick);
-  g_source_remove(sigint);
+  for (const guint id : signal_sources) g_source_remove(id);
   bus = gst_element_get_bus(app.pipeline);
   gst_bus_remove_watch(bus);
   gst_object_unref(bus);
@@ -671,39 +904,33 @@ int Run(App& app) {
   g_main_loop_unref(app.loop);
   if (app.write_failed) {
     std::fprintf(stderr, "aam-track: error: writing '%s' failed\n",
-                 app.options.out.c_str());
+                 Shown(app.options.out).c_str());
     return kExitFailure;
   }
+  // An error stays an error; a run a signal ended says so, as sh would.
+  if (app.exit_code == kExitOk && app.signal != 0)
+    return kExitSignalBase + app.signal;
   return app.exit_code;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
+  // GStreamer first: the option ranges come from aamtrack's properties. The
+  // elements are linked in: the tool runs the code it was built with,
+  // whatever GST_PLUGIN_PATH holds.
+  gst_init(nullptr, nullptr);
+  GST_ELEMENT_REGISTER(aamtrack, nullptr);
+  GST_ELEMENT_REGISTER(aamoverlay, nullptr);
+
   App app;
   try {
     app.options = ParseArgs(argc, argv);
     app.kind = KindOf(app.options.input);
     CheckInputs(app);
+    CheckOutputs(app);
   } catch (const aam::Error& e) {  // a UsageError adds a --help hint
     return aam::tools::ReportError(kTool, e);
-  }
-
-  gst_init(nullptr, nullptr);
-  // The elements are linked in: the tool runs the code it was built with,
-  // whatever GST_PLUGIN_PATH holds.
-  GST_ELEMENT_REGISTER(aamtrack, nullptr);
-  GST_ELEMENT_REGISTER(aamoverlay, nullptr);
-
-  if (app.options.out == "-") {
-    app.out = stdout;
-  } else {
-    app.out = std::fopen(app.options.out.c_str(), "w");
-    if (app.out == nullptr) {
-      std::fprintf(stderr, "aam-track: cannot write '%s': %s\n",
-                   app.options.out.c_str(), std::strerror(errno));
-      return kExitFailure;
-    }
   }
   app.tty = isatty(fileno(stderr)) != 0;
 
@@ -714,6 +941,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "aam-track: error: %s\n", e.what());
     code = kExitFailure;
   }
-  if (app.out != stdout && std::fclose(app.out) != 0) code = kExitFailure;
+  if (app.out_fd >= 0 && app.out_fd != STDOUT_FILENO && close(app.out_fd) != 0)
+    code = kExitFailure;
   return code;
 }

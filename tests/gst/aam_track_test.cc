@@ -1,13 +1,14 @@
 // aam-track: JSON lines on synthetic and real sequences, annotated video,
 // clean SIGINT, errors. Runs the built binary (env AAM_TRACK).
 #include <fcntl.h>
-#include <sys/stat.h>
 
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <cctype>
 #include <chrono>
 #include <cstdio>
@@ -16,6 +17,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <iterator>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
@@ -95,6 +98,70 @@ int CountLines(const std::string& path) {
   return n;
 }
 
+// A model of the cassette with `num_points` landmarks: the 12 of the
+// synthetic views plus points that are fixed convex combinations of three of
+// them (the same weights in every view), so the dense shapes vary exactly
+// as the cassette does. Its JSON lines are several stdio buffers long.
+Model DenseCassetteModel(int num_points) {
+  const std::vector<synth::SyntheticImage> views =
+      synth::RenderCassetteTrainingSet({});
+  const int base = static_cast<int>(views[0].points.cols());
+  cv::RNG rng(7);
+  std::vector<std::array<int, 3>> corners;
+  std::vector<std::array<double, 3>> weights;
+  for (int k = base; k < num_points; k++) {
+    // Three distinct landmarks, so no new point lands on an old one.
+    const int a = rng.uniform(0, base);
+    const int b = (a + rng.uniform(1, base)) % base;
+    int c = rng.uniform(0, base);
+    while (c == a || c == b) c = (c + 1) % base;
+    corners.push_back({a, b, c});
+    std::array<double, 3> w = {rng.uniform(0.05, 1.0), rng.uniform(0.05, 1.0),
+                               rng.uniform(0.05, 1.0)};
+    const double sum = w[0] + w[1] + w[2];
+    for (double& v : w) v /= sum;
+    weights.push_back(w);
+  }
+  TrainingSet training;
+  for (size_t v = 0; v < views.size(); v++) {
+    Shape dense(2, num_points);
+    dense.leftCols(base) = views[v].points;
+    for (int k = base; k < num_points; k++) {
+      const auto& c = corners[k - base];
+      const auto& w = weights[k - base];
+      dense.col(k) = w[0] * views[v].points.col(c[0]) +
+                     w[1] * views[v].points.col(c[1]) +
+                     w[2] * views[v].points.col(c[2]);
+    }
+    training.samples.push_back(
+        {"dense_" + std::to_string(v), views[v].image, dense});
+  }
+  return BuildModel(training, BuildOptions{});
+}
+
+// The lines of a JSONL file that a signal may have cut: every line ends
+// with '\n' (no partial last line) and parses.
+std::vector<Json> ReadWholeLines(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)),
+                         std::istreambuf_iterator<char>());
+  EXPECT_TRUE(text.empty() || text.back() == '\n')
+      << path << ": the last line is partial ("
+      << text.size() - text.rfind('\n') - 1 << " bytes after the last newline)";
+  std::vector<Json> lines;
+  std::istringstream stream(text);
+  std::string line;
+  while (std::getline(stream, line)) {
+    try {
+      lines.push_back(JsonParser(line).Document());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << path << ":" << lines.size() + 1 << ": " << e.what();
+      break;
+    }
+  }
+  return lines;
+}
+
 class AamTrackTool : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -114,6 +181,43 @@ class AamTrackTool : public ::testing::Test {
                       Quote(dir_ + "/stderr.txt"));
   }
   std::string Stderr() { return ReadText(dir_ + "/stderr.txt"); }
+  // kLongSequence symlinks to the synthetic frames; its pattern.
+  std::string LongPattern() {
+    SyntheticPattern();
+    fs::create_directories(dir_ + "/long");
+    for (int i = 0; i < kLongSequence; i++) {
+      char from[64], to[64];
+      std::snprintf(from, sizeof(from), "../synth/sequence/frame_%05d.png",
+                    i % kSyntheticFrames);
+      std::snprintf(to, sizeof(to), "/long/f_%05d.png", i);
+      fs::create_symlink(from, dir_ + to);
+    }
+    return dir_ + "/long/f_%05d.png";
+  }
+  // Starts aam-track with `args` (stderr to stderr.txt); returns its pid.
+  pid_t Spawn(const std::vector<std::string>& args) {
+    const std::string err = dir_ + "/stderr.txt";
+    const std::string tool = Tool();
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      dup2(fd, 2);
+      std::vector<char*> argv = {const_cast<char*>(tool.c_str())};
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(tool.c_str(), argv.data());
+      _exit(127);
+    }
+    return pid;
+  }
+  // Waits until `path` has `lines` lines (or a minute passed).
+  static void WaitForLines(const std::string& path, int lines) {
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (CountLines(path) < lines &&
+           std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
 
   std::string dir_;
 };
@@ -179,53 +283,69 @@ TEST_F(AamTrackTool, FramesWithoutObjectsStillGetALine) {
   for (const Json& l : lines) EXPECT_TRUE(l.at("objects").arr().empty());
 }
 
-TEST_F(AamTrackTool, SigintEndsCleanlyWithEveryFrameWritten) {
-  const std::string pattern = SyntheticPattern();
-  fs::create_directories(dir_ + "/long");
-  for (int i = 0; i < kLongSequence; i++) {
-    char from[64], to[64];
-    std::snprintf(from, sizeof(from), "../synth/sequence/frame_%05d.png",
-                  i % kSyntheticFrames);
-    std::snprintf(to, sizeof(to), "/long/f_%05d.png", i);
-    fs::create_symlink(from, dir_ + to);
-  }
+// SIGINT, SIGTERM and SIGHUP all end a run the same way: the pipeline
+// drains, every line is whole, the video is finalised and holds exactly the
+// frames written, and the exit status is the conventional 128 + signal.
+TEST_F(AamTrackTool, IntTermAndHupEndCleanlyWithStatus128PlusSignal) {
+  const std::string input = LongPattern();
   const std::string out = dir_ + "/fits.jsonl", video = dir_ + "/out.mp4";
   const std::string model = CassetteModelPath();
-  const std::string input = dir_ + "/long/f_%05d.png";
-  const std::string err = dir_ + "/stderr.txt";
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 2);
-    const std::string tool = Tool();
-    execl(tool.c_str(), tool.c_str(), "--model", model.c_str(), "--out",
-          out.c_str(), "--video", video.c_str(), input.c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  // Interrupt once some frames are out, long before the end.
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (CountLines(out) < 20 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  kill(pid, SIGINT);
-  int status = 0;
-  ASSERT_EQ(waitpid(pid, &status, 0), pid);
-  ASSERT_TRUE(WIFEXITED(status)) << "killed by a signal";
-  EXPECT_EQ(WEXITSTATUS(status), 0) << ReadText(err);
+  for (const int signum : {SIGINT, SIGTERM, SIGHUP}) {
+    SCOPED_TRACE(strsignal(signum));
+    fs::remove(out);  // WaitForLines must see this run's lines
+    const pid_t pid = Spawn(
+        {"--model", model, "--out", out, "--video", video, input});
+    ASSERT_GT(pid, 0);
+    WaitForLines(out, 20);  // some frames out, long before the end
+    kill(pid, signum);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status))
+        << "killed by signal " << WTERMSIG(status) << "\n" << Stderr();
+    EXPECT_EQ(WEXITSTATUS(status), 128 + signum) << Stderr();
 
-  const std::vector<Json> lines = ReadFits(out, synth::kCassettePoints);
-  ASSERT_GE(lines.size(), 20u);
-  ASSERT_LT(static_cast<int>(lines.size()), kLongSequence) << "not interrupted";
-  for (size_t i = 0; i < lines.size(); i++)
-    ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
-  // The video was finalised and holds exactly the frames written.
-  ASSERT_EQ(Run("--model " + Quote(model) + " --out " +
-                Quote(dir_ + "/again.jsonl") + " " + Quote(video)),
-            0)
-      << Stderr();
-  EXPECT_EQ(CountLines(dir_ + "/again.jsonl"), static_cast<int>(lines.size()));
+    const std::vector<Json> lines = ReadWholeLines(out);
+    ASSERT_GE(lines.size(), 20u);
+    ASSERT_LT(static_cast<int>(lines.size()), kLongSequence)
+        << "not interrupted";
+    for (size_t i = 0; i < lines.size(); i++)
+      ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
+    // The video was finalised and holds exactly the frames written.
+    EXPECT_EQ(DecodedFrames(video), static_cast<int>(lines.size()));
+  }
+}
+
+// SIGKILL cannot be handled: what is on disk must already be usable. Every
+// line is one write(2), so none is cut; the video is fragmented, so the part
+// written plays. The model has many points so a line spans several stdio
+// buffers.
+TEST_F(AamTrackTool, SigkillLeavesWholeLinesAndAPlayableVideo) {
+  constexpr int kDensePoints = 600;
+  const std::string model = dir_ + "/dense.aam";
+  DenseCassetteModel(kDensePoints).Save(model);
+  const std::string input = LongPattern();
+  for (const char* name : {"out.mp4", "out.mkv"}) {
+    SCOPED_TRACE(name);
+    const std::string out = dir_ + "/fits.jsonl", video = dir_ + "/" + name;
+    fs::remove(out);  // WaitForLines must see this run's lines
+    const pid_t pid =
+        Spawn({"--model", model, "--out", out, "--video", video, input});
+    ASSERT_GT(pid, 0);
+    WaitForLines(out, 150);  // a few video fragments past the encoder delay
+    kill(pid, SIGKILL);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status)) << Stderr();
+
+    const std::vector<Json> lines = ReadWholeLines(out);
+    ASSERT_GE(lines.size(), 150u);
+    ASSERT_LT(static_cast<int>(lines.size()), kLongSequence);
+    for (size_t i = 0; i < lines.size(); i++)
+      ASSERT_EQ(lines[i].at("frame").num(), static_cast<double>(i));
+    for (const Json& o : lines.back().at("objects").arr())
+      EXPECT_EQ(static_cast<int>(o.at("points").arr().size()), kDensePoints);
+    EXPECT_GT(DecodedFrames(video), 0) << video << " does not play";
+  }
 }
 
 TEST_F(AamTrackTool, CorruptModelIsAClearError) {
@@ -268,6 +388,202 @@ TEST_F(AamTrackTool, ADirectoryOrFifoAsTheModelIsNamed) {
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << fifo;
   EXPECT_NE(Run("--model " + Quote(fifo) + " --out " + out + " x.mp4"), 0);
   EXPECT_NE(Stderr().find("model file '" + fifo + "' is not a regular file"), std::string::npos) << Stderr();
+}
+
+// An output that is the model, an input or the other output is refused
+// before anything is opened, naming both paths; the model survives.
+TEST_F(AamTrackTool, OutputThatIsAnInputIsRefused) {
+  const std::string pattern = SyntheticPattern();
+  const std::string model = dir_ + "/m.aam";
+  fs::copy_file(CassetteModelPath(), model);
+  const auto size = fs::file_size(model);
+  fs::create_symlink("m.aam", dir_ + "/link.aam");
+  const std::string first = dir_ + "/synth/sequence/frame_00000.png";
+  const auto first_size = fs::file_size(first);
+  const std::string fits = dir_ + "/fits.jsonl";
+  struct Case {
+    std::string args, named;
+  };
+  const std::vector<Case> cases = {
+      {"--out " + Quote(model), model},
+      {"--out " + Quote(dir_ + "/./m.aam"), "m.aam"},
+      {"--out " + Quote(dir_ + "/link.aam"), "link.aam"},  // same inode
+      {"--out " + Quote(fits) + " --video " + Quote(model), model},
+      {"--out " + Quote(fits) + " --video " + Quote(fits), fits},
+      {"--out " + Quote(first), first},  // a file of the sequence
+      {"--out " + Quote(fits) + " --video " +
+           Quote(dir_ + "/synth/sequence/frame_00007.png"),
+       "frame_00007.png"},
+  };
+  for (const Case& c : cases) {
+    EXPECT_EQ(Run("--model " + Quote(model) + " " + c.args + " " +
+                  Quote(pattern)),
+              1)
+        << c.args;
+    EXPECT_NE(Stderr().find(c.named), std::string::npos) << Stderr();
+    EXPECT_NE(Stderr().find("same file"),
+              std::string::npos)
+        << Stderr();
+    EXPECT_EQ(fs::file_size(model), size) << c.args;
+    EXPECT_EQ(fs::file_size(first), first_size) << c.args;
+  }
+}
+
+// Outputs are created only once the model is loaded and the input opened:
+// a run that fails to start leaves existing files as they were.
+TEST_F(AamTrackTool, FailedStartLeavesExistingOutputsAlone) {
+  const std::string pattern = SyntheticPattern();
+  const std::string corrupt = dir_ + "/corrupt.aam";
+  std::ofstream(corrupt) << "not a model";
+  const std::string fits = dir_ + "/fits.jsonl", video = dir_ + "/out.mp4";
+  const std::string kept = "{\"frame\": 0, \"pts_ns\": 0, \"objects\": []}\n";
+  std::ofstream(fits) << kept;
+  std::ofstream(video) << "an older video";
+  EXPECT_EQ(Run("--model " + Quote(corrupt) + " --out " + Quote(fits) +
+                " --video " + Quote(video) + " " + Quote(pattern)),
+            1);
+  EXPECT_NE(Stderr().find(corrupt), std::string::npos) << Stderr();
+  EXPECT_EQ(ReadText(fits), kept);
+  EXPECT_EQ(ReadText(video), "an older video");
+  // A run that starts replaces them.
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(fits) + " --video " + Quote(video) + " " +
+                Quote(pattern)),
+            0)
+      << Stderr();
+  EXPECT_EQ(CountLines(fits), kSyntheticFrames);
+  EXPECT_EQ(DecodedFrames(video), kSyntheticFrames);
+}
+
+// A field width printf would turn into gigabytes is refused before any
+// formatting, quickly, with a short message naming the pattern.
+TEST_F(AamTrackTool, HugePatternWidthIsAUsageErrorWithAShortMessage) {
+  constexpr size_t kMaxMessage = 2000;  // bytes of stderr
+  constexpr double kMaxSeconds = 10;
+  for (const char* name : {"/f_%0100000000d.png", "/f_%0999999999d.png",
+                           "/f_%33d.png"}) {
+    const auto start = std::chrono::steady_clock::now();
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                  Quote(dir_ + "/fits.jsonl") + " " + Quote(dir_ + name)),
+              1)
+        << name;
+    const double seconds = std::chrono::duration<double>(
+                               std::chrono::steady_clock::now() - start)
+                               .count();
+    ASSERT_LT(Stderr().size(), kMaxMessage) << name;
+    EXPECT_LT(seconds, kMaxSeconds) << name;
+    EXPECT_NE(Stderr().find(name), std::string::npos) << Stderr();
+    EXPECT_NE(Stderr().find("width"), std::string::npos) << Stderr();
+  }
+  // A huge argument anywhere else is shown by a bounded prefix too.
+  const std::string huge(100000, 'x');  // under the kernel's 128 KiB per argument
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(dir_ + "/fits.jsonl") + " --init " + huge + " x"),
+            1);
+  EXPECT_LT(Stderr().size(), kMaxMessage);
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(dir_ + "/fits.jsonl") + " --max-iterations " + huge +
+                " x"),
+            1);
+  EXPECT_LT(Stderr().size(), kMaxMessage);
+}
+
+// Every numeric option that sets an aamtrack property takes exactly the
+// property's range: outside it is a usage error, not a GLib warning and a
+// default.
+TEST_F(AamTrackTool, NumericOptionsTakeTheElementsRange) {
+  gst_init(nullptr, nullptr);
+  GstElement* track = gst_element_factory_make("aamtrack", nullptr);
+  ASSERT_NE(track, nullptr);
+  GParamSpec* spec =
+      g_object_class_find_property(G_OBJECT_GET_CLASS(track), "max-iterations");
+  ASSERT_NE(spec, nullptr);
+  const int lo = G_PARAM_SPEC_INT(spec)->minimum;
+  const int hi = G_PARAM_SPEC_INT(spec)->maximum;
+  gst_object_unref(track);
+  const std::string pattern = SyntheticPattern();
+  for (const int bad : {lo - 1, hi + 1}) {
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                  Quote(dir_ + "/fits.jsonl") + " --max-iterations " +
+                  std::to_string(bad) + " " + Quote(pattern)),
+              1)
+        << bad;
+    EXPECT_NE(Stderr().find("--max-iterations"), std::string::npos)
+        << Stderr();
+    EXPECT_NE(Stderr().find(std::to_string(hi)), std::string::npos)
+        << Stderr();
+  }
+}
+
+// File names are bytes, JSON is UTF-8: a line naming a Latin-1 path stays
+// valid UTF-8 (the bad byte becomes U+FFFD).
+TEST_F(AamTrackTool, NonUtf8PathGivesValidUtf8Lines) {
+  SyntheticPattern();
+  const std::string dir = dir_ + "/lat\xe9n";
+  fs::create_directories(dir);
+  fs::copy_file(dir_ + "/synth/sequence/frame_00000.png", dir + "/f_000.png");
+  std::ofstream(dir + "/f_001.png") << "not a png";
+  fs::copy_file(dir_ + "/synth/sequence/frame_00002.png", dir + "/f_002.png");
+  const std::string out = dir_ + "/fits.jsonl";
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(out) + " " + Quote(dir + "/f_%03d.png")),
+            0)
+      << Stderr();
+  std::ifstream in(out);
+  std::string line;
+  int n = 0, errors = 0;
+  while (std::getline(in, line)) {
+    n++;
+    EXPECT_TRUE(g_utf8_validate(line.data(), static_cast<gssize>(line.size()),
+                                nullptr))
+        << "line " << n << " is not UTF-8: " << line;
+    const Json j = JsonParser(line).Document();
+    if (j.has("error")) {
+      errors++;
+      EXPECT_NE(j.at("error").str().find("lat\xef\xbf\xbdn/f_001.png"),
+                std::string::npos)
+          << j.at("error").str();
+    }
+  }
+  EXPECT_EQ(n, 3);
+  EXPECT_EQ(errors, 1);
+}
+
+// A directory or FIFO is named as such, never "not found", and a FIFO is
+// never opened (that would block until someone writes to it).
+TEST_F(AamTrackTool, DirectoryOrFifoInputsAreNamedAsSuch) {
+  const std::string pattern = SyntheticPattern();
+  const std::string model = Quote(CassetteModelPath());
+  const std::string out = Quote(dir_ + "/fits.jsonl");
+  const std::string fifo = dir_ + "/fifo";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+  fs::create_directories(dir_ + "/seq/f_00000.png");
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases = {
+      {"--model " + Quote(dir_) + " --out " + out + " " + Quote(pattern),
+       "is a directory"},
+      {"--model " + Quote(fifo) + " --out " + out + " " + Quote(pattern),
+       "is not a regular file"},
+      {"--model " + model + " --out " + out + " " + Quote(dir_ + "/synth"),
+       "is a directory"},
+      {"--model " + model + " --out " + out + " " + Quote(fifo),
+       "is not a regular file"},
+      {"--model " + model + " --out " + out + " " +
+           Quote(dir_ + "/seq/f_%05d.png"),
+       "is a directory"},
+  };
+  for (const Case& c : cases) {
+    // timeout: a FIFO opened by mistake would block forever.
+    EXPECT_EQ(RunCommand("timeout 30 " + Quote(Tool()) + " " + c.args +
+                         " 2> " + Quote(dir_ + "/stderr.txt")),
+              1)
+        << c.args;
+    EXPECT_NE(Stderr().find(c.expect), std::string::npos)
+        << c.args << ": " << Stderr();
+    EXPECT_EQ(Stderr().find("not found"), std::string::npos) << Stderr();
+  }
 }
 
 // The real sequence: a person-specific model from every 10th of the first
