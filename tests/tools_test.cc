@@ -2,6 +2,7 @@
 // aam-fit on the synthetic cassette, checked against the ground truth, and
 // their answers to bad input (exit status, message, nothing written).
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -26,6 +28,23 @@ constexpr int kFrames = 50;
 constexpr int kFrame = 42;              // the frame aam-fit is run on
 constexpr double kAutoTolPx = 0.5;      // as Algorithm 1's target
 constexpr double kStartTolPx = 1.0;     // from a box or a shape near the truth
+constexpr int kToolTimeoutS = 120;      // far above any run here; catches a tool that blocks
+
+// One line of aam-track's output: frame n with one object at `points` (or no
+// object when `points` is empty).
+std::string FitsLine(long frame, const Shape& points) {
+  std::string line = "{\"frame\": " + std::to_string(frame) + ", \"pts_ns\": null, \"objects\": [";
+  if (points.cols() > 0) {
+    line += "{\"id\": 1, \"state\": \"tracking\", \"error\": 0.01, \"points\": [";
+    for (Eigen::Index i = 0; i < points.cols(); ++i) {
+      char xy[64];
+      std::snprintf(xy, sizeof(xy), "%s[%.3f, %.3f]", i > 0 ? ", " : "", points(0, i), points(1, i));
+      line += xy;
+    }
+    line += "]}";
+  }
+  return line + "]}\n";
+}
 
 double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
 
@@ -52,12 +71,15 @@ class Tools : public ::testing::Test {
     if (tools_.empty()) GTEST_SKIP() << "AAM_TOOLS_DIR is not set (run via meson test)";
   }
 
-  // Runs tools_/TOOL ARGS; stdout and stderr captured.
+  // Runs tools_/TOOL ARGS under timeout(1) (a tool that blocks, e.g. on a
+  // FIFO, is killed and gets status 124); stdout and stderr captured.
   static Ran Run(const std::string& tool, const std::string& args) {
     static int n = 0;
     const std::string out = work_ + "/out" + std::to_string(n) + ".txt";
     const std::string err = work_ + "/err" + std::to_string(n++) + ".txt";
-    const int raw = std::system((Quote(tools_ + "/" + tool) + " " + args + " >" + Quote(out) + " 2>" + Quote(err)).c_str());
+    const std::string command = "timeout " + std::to_string(kToolTimeoutS) + " " + Quote(tools_ + "/" + tool) + " " +
+                                args + " >" + Quote(out) + " 2>" + Quote(err);
+    const int raw = std::system(command.c_str());
     Ran r;
     r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
     r.out = Slurp(out);
@@ -77,6 +99,12 @@ class Tools : public ::testing::Test {
     return work_ + name;
   }
   static Shape Truth() { return ReadPts(Frame("pts")).points; }
+  static Shape TruthOf(int frame) {
+    char name[64];
+    std::snprintf(name, sizeof(name), "/synth/sequence/frame_%05d.pts", frame);
+    return ReadPts(work_ + name).points;
+  }
+  static std::string Sequence() { return work_ + "/synth/sequence"; }
 
   static std::string tools_, work_;
 };
@@ -159,6 +187,79 @@ TEST_F(Tools, BadInputIsAClearError) {
     EXPECT_NE(r.err.find(c.says), std::string::npos) << c.tool << " " << c.args << ": " << r.err;
   }
   EXPECT_FALSE(fs::exists(work_ + "/empty.aam")) << "aam-build wrote a model from nothing";
+}
+
+// aam-score against each form of ground truth: the synthetic CSV, a
+// directory of per-frame .pts files and a printf pattern naming them.
+TEST_F(Tools, ScoreMeasuresFitsAgainstCsvOrPtsTruth) {
+  // Frames 0-9: the truth moved by (3, 4) px, an error of exactly 5 px;
+  // frame 10 lost.
+  const std::string fits = work_ + "/moved.jsonl";
+  {
+    std::ofstream out(fits);
+    for (int f = 0; f < 10; ++f) {
+      Shape moved = TruthOf(f);
+      moved.row(0).array() += 3.0;
+      moved.row(1).array() += 4.0;
+      out << FitsLine(f, moved);
+    }
+    out << FitsLine(10, Shape());
+  }
+  const std::string expected =
+      "frames 11, with a fit 10, lost while present 1, mean error 5.000 px, max 5.000 px";
+  for (const std::string& truth :
+       {Sequence() + "/groundtruth.csv", Sequence(), Sequence() + "/", Sequence() + "/frame_%05d.pts"}) {
+    const Ran r = Run("aam-score", "--truth " + Quote(truth) + " --fits " + Quote(fits));
+    EXPECT_EQ(r.status, 0) << truth << ": " << r.err;
+    EXPECT_NE(r.out.find(expected), std::string::npos) << truth << ": " << r.out << r.err;
+  }
+  const Ran help = Run("aam-score", "--help");
+  EXPECT_NE(help.out.find("frame_%05d.pts"), std::string::npos) << help.out;
+}
+
+// Wrong fits, empty inputs and bad numbers are errors naming file and
+// line, never a perfect score.
+TEST_F(Tools, ScoreRefusesMismatchedEmptyOrMalformedInput) {
+  const std::string dir = work_ + "/score";
+  fs::create_directories(dir);
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir + "/" + name) << text;
+    return Quote(dir + "/" + name);
+  };
+  const std::string csv = Quote(Sequence() + "/groundtruth.csv");
+  const Shape many = Shape::Constant(2, 58, 20.0);
+  const std::string wrong_count = write("fits58.jsonl", FitsLine(2, TruthOf(2)) + FitsLine(3, many));
+  const std::string empty = write("empty.jsonl", "");
+  const std::string far = write("far.jsonl", FitsLine(1000, TruthOf(1)) + FitsLine(1001, TruthOf(1)));
+  const std::string bad_frame = write("badframe.jsonl", "{\"frame\": x12, \"objects\": []}\n");
+  const std::string bad_point =
+      write("badpoint.jsonl", FitsLine(1, TruthOf(1)) + "{\"frame\": 2, \"objects\": [{\"points\": [[1, 2e]]}]}\n");
+  const std::string good = write("good.jsonl", FitsLine(1, TruthOf(1)));
+  const std::string bad_csv = write("badframe.csv", "frame,present,x0,y0\n0,1,1,2\n4x,1,1,2\n");
+  const std::string bad_coord = write("badcoord.csv", "frame,present,x0,y0\n1,1,1,2..5\n");
+  const std::string no_truth_pts = Quote(dir);  // a directory without .pts files
+  struct Case {
+    std::string args;
+    std::string says;  // expected in stderr
+  };
+  const Case cases[] = {
+      {"--truth " + csv + " --fits " + wrong_count, "fits58.jsonl:2: 58 points, the truth has 12"},
+      {"--truth " + Quote(Sequence()) + " --fits " + wrong_count, "fits58.jsonl:2: 58 points, the truth has 12"},
+      {"--truth " + csv + " --fits " + empty, "empty.jsonl: no fits"},
+      {"--truth " + csv + " --fits " + far, "far.jsonl: none of its 2 frames is in the truth"},
+      {"--truth " + csv + " --fits " + bad_frame, "badframe.jsonl:1: frame: expected an integer, got 'x12'"},
+      {"--truth " + csv + " --fits " + bad_point, "badpoint.jsonl:2: point: expected a number, got '2e'"},
+      {"--truth " + bad_csv + " --fits " + good, "badframe.csv:3: frame: expected an integer, got '4x'"},
+      {"--truth " + bad_coord + " --fits " + good, "badcoord.csv:2: y0: expected a number, got '2..5'"},
+      {"--truth " + no_truth_pts + " --fits " + good, "holds no .pts files"},
+      {"--truth " + Quote(dir + "/frame_%d_%d.pts") + " --fits " + good, "one %d"},
+      {"--fits " + good, "--truth"},
+  };
+  for (const Case& c : cases) {
+    const Ran r = Run("aam-score", c.args);
+    EXPECT_EQ(r.status, 1) << c.args << ": " << r.out << r.err;
+    EXPECT_NE(r.err.find(c.says), std::string::npos) << c.args << ": " << r.out << r.err;
+  }
 }
 
 }  // namespace
