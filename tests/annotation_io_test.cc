@@ -373,6 +373,61 @@ TEST(AnnotationIo, PtsPointsOutsideTheImageAreRejectedWhenASizeIsGiven) {
   EXPECT_EQ(ReadPts(file).points(0, 0), -0.5);  // no size: no bounds
 }
 
+// The same lines as bytes: an optional UTF-8 byte-order mark, then each line
+// followed by `eol`.
+void WriteBytes(const std::string& path, const std::vector<std::string>& lines, bool bom, const char* eol) {
+  std::ofstream out(path, std::ios::binary);
+  if (bom) out << "\xEF\xBB\xBF";
+  for (const std::string& l : lines) out << l << eol;
+}
+
+// Files written by Windows editors (CRLF, often a BOM) and by classic Mac
+// tools (CR only) read as the same landmarks as the plain LF file.
+TEST(AnnotationIo, ByteOrderMarkAndCrOrCrlfLineEndingsReadAsPlainLf) {
+  const std::string dir = test::TempDir();
+  const Annotation asf_lf = [&] {
+    WriteLines(Join(dir, "lf.asf"), GoodAsf());
+    return ReadAsf(Join(dir, "lf.asf"), 100, 50);
+  }();
+  const Annotation pts_lf = [&] {
+    WriteLines(Join(dir, "lf.pts"), GoodPts());
+    return ReadPts(Join(dir, "lf.pts"));
+  }();
+  struct Variant {
+    const char* name;
+    bool bom;
+    const char* eol;
+  };
+  for (const Variant& v : {Variant{"bom_lf", true, "\n"}, Variant{"crlf", false, "\r\n"},
+                           Variant{"bom_crlf", true, "\r\n"}, Variant{"cr", false, "\r"},
+                           Variant{"bom_cr", true, "\r"}}) {
+    const std::string asf = Join(dir, std::string(v.name) + ".asf"), pts = Join(dir, std::string(v.name) + ".pts");
+    WriteBytes(asf, GoodAsf(), v.bom, v.eol);
+    WriteBytes(pts, GoodPts(), v.bom, v.eol);
+    try {
+      const Annotation a = ReadAsf(asf, 100, 50);
+      EXPECT_EQ(a.points, asf_lf.points) << v.name;
+      EXPECT_EQ(a.image_file, "img.jpg") << v.name;
+      ASSERT_EQ(a.topology.size(), asf_lf.topology.size()) << v.name;
+      EXPECT_EQ(a.topology[2].connects_from, asf_lf.topology[2].connects_from) << v.name;
+      EXPECT_EQ(ReadPts(pts).points, pts_lf.points) << v.name;
+    } catch (const Error& e) {
+      ADD_FAILURE() << v.name << ": " << e.what();
+    }
+  }
+  // CR-only lines are counted as lines: a fault is reported on its own line.
+  const std::string bad = Join(dir, "bad_cr.pts");
+  WriteBytes(bad, Replace(GoodPts(), 5, "3 x"), true, "\r");
+  EXPECT_THAT(ErrorOf([&] { ReadPts(bad); }), HasSubstr(bad + ":5: y: expected a number, got 'x'"));
+}
+
+// A UTF-16 file is not text these readers understand; say so.
+TEST(AnnotationIo, Utf16IsRejectedNamingTheEncoding) {
+  const std::string file = Join(test::TempDir(), "utf16.pts");
+  std::ofstream(file, std::ios::binary) << std::string("\xFF\xFE" "v\0e\0r\0", 8);
+  EXPECT_THAT(ErrorOf([&] { ReadPts(file); }), HasSubstr(file + ": UTF-16"));
+}
+
 TEST(AnnotationIo, MissingFileIsRejectedNamingIt) {
   const std::string file = Join(test::TempDir(), "absent.asf");
   EXPECT_THAT(ErrorOf([&] { ReadAsf(file, 10, 10); }), HasSubstr(file + ": cannot open"));

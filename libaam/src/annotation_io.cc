@@ -2,7 +2,9 @@
 //
 // Both readers are strict: a file that does not say exactly what the format
 // allows is refused with "<file>:<line>: <what>", because a silently
-// misread landmark poisons every model built from it.
+// misread landmark poisons every model built from it. What editors add
+// without changing the content is accepted: a UTF-8 byte-order mark and
+// CRLF or CR-only line endings.
 #include "aam/annotation_io.h"
 
 #include <algorithm>
@@ -69,15 +71,22 @@ class LineReader {
     text_.resize(static_cast<size_t>(size));
     in.seekg(0);
     if (!in.read(text_.data(), size)) throw Error(path + ": cannot read file");
+    // Windows editors often start UTF-8 text with a byte-order mark; it
+    // carries nothing for these ASCII formats.
+    if (text_.rfind("\xEF\xBB\xBF", 0) == 0) pos_ = 3;
+    if (text_.rfind("\xFF\xFE", 0) == 0 || text_.rfind("\xFE\xFF", 0) == 0)
+      throw Error(path + ": UTF-16 text (it starts with a UTF-16 byte-order mark) is not supported: save it as UTF-8");
   }
 
   // The next line, without its end-of-line; false at the end of the file.
+  // LF, CRLF and a lone CR (classic Mac OS) all end a line: a CR is never
+  // part of a field, so taking it as a break cannot misread a valid file.
   bool Next(std::string_view* line) {
     if (pos_ >= text_.size()) return false;
-    size_t end = text_.find('\n', pos_);
+    size_t end = text_.find_first_of("\r\n", pos_);
     if (end == std::string::npos) end = text_.size();
     *line = std::string_view(text_).substr(pos_, end - pos_);
-    pos_ = end + 1;
+    pos_ = end + (text_.compare(end, 2, "\r\n") == 0 ? 2 : 1);
     ++line_;
     return true;
   }

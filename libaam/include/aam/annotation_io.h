@@ -1,4 +1,7 @@
 // Landmark annotation files: AAM-API .asf and ibug .pts.
+//
+// Both readers take UTF-8 (or ASCII) text with an optional byte-order mark
+// and LF, CRLF or CR-only line endings; UTF-16 is refused, naming it.
 #pragma once
 
 #include <string>
