@@ -183,6 +183,18 @@ TEST(Fitter, ResultFieldsAreConsistent) {
   EXPECT_GT(r1.iterations_per_level[0], 0);
 }
 
+// A shape of coincident points has no size, so no pose can start from it.
+TEST(Fitter, StartFromShapeRefusesADegenerateShape) {
+  const Model& model = test::CassetteModel();
+  const Shape coincident = Shape::Constant(2, model.num_points(), 50.0);
+  EXPECT_NE(test::ErrorOf([&] { StartFromShape(model, coincident); }).find("points coincide (zero size)"),
+            std::string::npos);
+  Shape huge = Shape::Zero(2, model.num_points());
+  huge(0, 0) = 1e308;
+  huge(0, 1) = -1e308;  // finite points, but the size overflows
+  EXPECT_NE(test::ErrorOf([&] { StartFromShape(model, huge); }).find("not finite"), std::string::npos);
+}
+
 TEST(Fitter, StartingOutsideTheImageIsReported) {
   const Model& model = test::CassetteModel();
   const Fitter fitter(model);

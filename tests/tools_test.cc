@@ -262,5 +262,16 @@ TEST_F(Tools, ScoreRefusesMismatchedEmptyOrMalformedInput) {
   }
 }
 
+// A start shape whose points all coincide has no scale to start from.
+TEST_F(Tools, FitFromACoincidentShapeIsAClearError) {
+  const std::string start = work_ + "/coincident.pts";
+  WritePts(start, Shape::Constant(2, Truth().cols(), 50.0));
+  const Ran r = Run("aam-fit", "--model " + Quote(Model()) + " --init shape:" + Quote(start) + " " + Quote(Frame("png")));
+  EXPECT_EQ(r.status, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find(start + ": the shape's points coincide (zero size): cannot start a fit from it"),
+            std::string::npos)
+      << r.err;
+}
+
 }  // namespace
 }  // namespace aam

@@ -2,6 +2,7 @@
 // automatically (Algorithm 1), from a box or from a shape.
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -153,6 +154,12 @@ int Run(int argc, char** argv) {
       if (a.points.cols() != model.num_points())
         throw aam::Error(shape_path + ": has " + std::to_string(a.points.cols()) + " points, " + model_path +
                          " has " + std::to_string(model.num_points()));
+      // Said here, naming the file: a start shape without a size has no pose.
+      const aam::Box extent = aam::BoundingBox(a.points);
+      if (!(std::max(extent.width, extent.height) > 0))
+        throw aam::Error(shape_path + ": the shape's points coincide (zero size): cannot start a fit from it");
+      if (!std::isfinite(extent.width) || !std::isfinite(extent.height))
+        throw aam::Error(shape_path + ": the shape's size is not finite: cannot start a fit from it");
       start = aam::StartFromShape(model, a.points);
     }
     fitter.Fit(pyramid, start, workspace, &result);

@@ -149,6 +149,9 @@ FitState StartFromShape(const Model& model, const Shape& shape_in_image) {
     throw Error("StartFromShape: shape has " + std::to_string(shape_in_image.cols()) + " points, model has " +
                 std::to_string(model.num_points()));
   if (!shape_in_image.allFinite()) throw Error("StartFromShape: shape is not finite");
+  if (const double size = internal::RmsRadius(shape_in_image); !(size > 1e-12 && std::isfinite(size)))
+    throw Error(size > 1e-12 ? "StartFromShape: the shape's size is not finite"
+                             : "StartFromShape: the shape's points coincide (zero size)");
   const ModelData& d = internal::DataOf(model);
   const LevelModel& l0 = d.levels[0];
   FitState st;

@@ -39,6 +39,9 @@ struct FitState {
 // Mean shape placed in a box (its bounding box matches the box).
 FitState StartFromBox(const Model& model, const Box& box);
 // The pose and parameters that best reproduce a shape given in pixels.
+// Throws aam::Error for a point count other than the model's, non-finite
+// points, or a shape without a size (coincident points, or a size that
+// overflows).
 FitState StartFromShape(const Model& model, const Shape& shape_in_image);
 
 enum class ErrorNorm {
