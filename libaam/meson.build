@@ -1,6 +1,7 @@
 libaam_sources = files(
   'src/shape.cc',
   'src/annotation_io.cc',
+  'src/image_io.cc',
   'src/training_set.cc',
   'src/procrustes.cc',
   'src/pca.cc',

@@ -17,6 +17,7 @@ test_util_dep = declare_dependency(link_with : test_util,
 unit_tests = {
   'shape_test' : [60, 'core'],
   'annotation_io_test' : [60, 'core'],
+  'image_io_test' : [60, 'core'],
   'training_set_test' : [60, 'core'],
   'procrustes_test' : [60, 'core'],
   'pca_test' : [60, 'core'],

@@ -273,5 +273,23 @@ TEST_F(Tools, FitFromACoincidentShapeIsAClearError) {
       << r.err;
 }
 
+// An image above the tools' limit is refused from its header, before it is
+// decoded: a PNG whose pixel data is cut off gets the same message.
+TEST_F(Tools, ImagesAboveTheSizeLimitAreRefusedFromTheirHeader) {
+  const std::string big = work_ + "/big.png", cut = work_ + "/big_cut.png";
+  ASSERT_TRUE(cv::imwrite(big, cv::Mat(8000, 8000, CV_8UC1, cv::Scalar(128))));
+  {
+    std::ifstream in(big, std::ios::binary);
+    std::string head(64, '\0');
+    in.read(head.data(), 64);
+    std::ofstream(cut, std::ios::binary) << head;  // signature + IHDR, no pixels
+  }
+  for (const std::string& image : {big, cut}) {
+    const Ran r = Run("aam-fit", "--model " + Quote(Model()) + " " + Quote(image));
+    EXPECT_EQ(r.status, 1) << r.out << r.err;
+    EXPECT_NE(r.err.find(image + ": 8000x8000 pixels is above the limit"), std::string::npos) << r.err;
+  }
+}
+
 }  // namespace
 }  // namespace aam

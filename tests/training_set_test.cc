@@ -178,6 +178,12 @@ TEST(TrainingSet, BadInputsAreRejectedNamingTheFile) {
   EXPECT_THAT(message, HasSubstr(Join(dir, "outside.pts")));
   EXPECT_THAT(message, HasSubstr("outside the 40x30 image"));
 
+  // Above the image size limit (64 MP): refused before it is decoded.
+  const std::string big = Join(dir, "big.png");
+  ASSERT_TRUE(cv::imwrite(big, cv::Mat(8000, 8000, CV_8UC1, cv::Scalar(0))));
+  WritePtsBeside(big, SomeShape(0));
+  EXPECT_THAT(ErrorOf([&] { LoadTrainingSet({big}); }), HasSubstr(big + ": 8000x8000 pixels is above the limit"));
+
   const std::string fewer = Join(dir, "fewer.png");
   const std::string first = Join(dir, "first.png");
   ASSERT_TRUE(cv::imwrite(fewer, grey));

@@ -45,6 +45,9 @@ constexpr char kUsage[] =
     "  --threads N           threads of the automatic search, 0 = all cores (default 0)\n"
     "  --help                show this text\n"
     "\n"
+    "IMAGE may have at most 50 megapixels (8K UHD 7680x4320 fits); a larger one\n"
+    "is refused from its header, before it is decoded.\n"
+    "\n"
     "Exit status: 0 when the fit passed the model's quality threshold, 2 when no\n"
     "object passed it (nothing is written then), 1 on any error.\n";
 

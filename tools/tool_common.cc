@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "aam/image_io.h"
 #include "mesh_drawing.h"
 
 namespace aam::tools {
@@ -187,9 +188,7 @@ std::vector<std::string> ExpandImageInputs(const std::vector<std::string>& input
 cv::Mat ReadImage(const std::string& path, bool grey) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw Error(path + ": no such image file");
-  cv::Mat image = cv::imread(path, grey ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
-  if (image.empty()) throw Error(path + ": cannot read image");
-  return image;
+  return aam::ReadImage(path, grey ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
 }
 
 void WriteImage(const std::string& path, const cv::Mat& image) {

@@ -93,8 +93,9 @@ std::vector<int> ParseIndexList(const std::string& option, const std::string& te
 // input or an empty directory.
 std::vector<std::string> ExpandImageInputs(const std::vector<std::string>& inputs);
 
-// Reads an image as 8-bit BGR (or grey when `grey`); throws aam::Error naming
-// the file.
+// Reads an image as 8-bit BGR (or grey when `grey`) with aam::ReadImage's
+// checks (at most aam::kMaxImagePixels = 50 megapixels, refused from the
+// header before decoding); throws aam::Error naming the file.
 cv::Mat ReadImage(const std::string& path, bool grey = false);
 // Writes an image (format from the extension); throws aam::Error naming the file.
 void WriteImage(const std::string& path, const cv::Mat& image);

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
+#include "aam/image_io.h"
 #include "aam/model_builder.h"
 
 namespace aam {
@@ -63,9 +64,8 @@ fs::path FindAnnotation(const fs::path& image) {
 
 // 8-bit grey stays grey, colour becomes BGR; other depths are refused
 // rather than silently rescaled.
-cv::Mat ReadImage(const std::string& path) {
-  cv::Mat raw = cv::imread(path, cv::IMREAD_UNCHANGED);
-  if (raw.empty()) throw Error(path + ": cannot read image");
+cv::Mat ReadTrainingImage(const std::string& path) {
+  cv::Mat raw = ReadImage(path, cv::IMREAD_UNCHANGED);
   if (raw.depth() != CV_8U)
     throw Error(path + ": unsupported pixel depth (only 8-bit images; 16-bit and float are not supported)");
   switch (raw.channels()) {
@@ -93,7 +93,7 @@ TrainingSet LoadTrainingSet(const std::vector<std::string>& inputs) {
     for (const fs::path& image_path : ExpandInput(input)) {
       TrainingSample sample;
       sample.name = image_path.string();
-      sample.image = ReadImage(sample.name);
+      sample.image = ReadTrainingImage(sample.name);
       const std::string annotation_path = FindAnnotation(image_path).string();
       Annotation a = ReadAnnotation(annotation_path, sample.image.cols, sample.image.rows);
       const Box box = BoundingBox(a.points);

@@ -26,7 +26,8 @@ struct TrainingSet {
 // Loads images and their annotations. Each input is an image or a directory
 // (its .jpg/.png/.bmp/.pgm files, sorted). An image's annotation is the .asf
 // or .pts beside it with the same stem. Throws aam::Error naming the file
-// for an unreadable image, a missing or malformed annotation, points outside
+// for an unreadable image, one above aam::kMaxImagePixels (image_io.h),
+// a missing or malformed annotation, points outside
 // the image or point counts that differ across the set.
 TrainingSet LoadTrainingSet(const std::vector<std::string>& inputs);
 
