@@ -1,5 +1,7 @@
 #include "aam/annotation_io.h"
 
+#include <sys/stat.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -432,6 +434,18 @@ TEST(AnnotationIo, MissingFileIsRejectedNamingIt) {
   const std::string file = Join(test::TempDir(), "absent.asf");
   EXPECT_THAT(ErrorOf([&] { ReadAsf(file, 10, 10); }), HasSubstr(file + ": cannot open"));
   EXPECT_THAT(ErrorOf([&] { ReadPts(file); }), HasSubstr(file + ": cannot open"));
+}
+
+// A directory or a FIFO is named for what it is; a FIFO is never opened
+// (opening one blocks until a writer appears).
+TEST(AnnotationIo, DirectoryOrFifoIsRejectedNamingWhatItIs) {
+  const std::string dir = test::TempDir();
+  const std::string sub = Join(dir, "dir.pts"), fifo = Join(dir, "fifo.pts");
+  fs::create_directory(sub);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_THAT(ErrorOf([&] { ReadPts(sub); }), HasSubstr(sub + ": is a directory"));
+  EXPECT_THAT(ErrorOf([&] { ReadAsf(sub, 10, 10); }), HasSubstr(sub + ": is a directory"));
+  EXPECT_THAT(ErrorOf([&] { ReadPts(fifo); }), HasSubstr(fifo + ": is not a regular file (a FIFO)"));
 }
 
 TEST(AnnotationIo, WritersRefuseWhatTheReadersWouldRefuse) {

@@ -1,6 +1,9 @@
 // Tests of libaam/include/aam/image_io.h: header sizes of every format the
-// loaders list and the size limit applied before decoding.
+// loaders list, the size limit applied before decoding, and inputs that are
+// not regular files.
 #include "aam/image_io.h"
+
+#include <sys/stat.h>
 
 #include <filesystem>
 #include <fstream>
@@ -92,6 +95,18 @@ TEST(ImageIo, ReadImageReadsColourAndGrey) {
   EXPECT_EQ(grey.type(), CV_8UC1);
   EXPECT_EQ(grey.at<uint8_t>(4, 6), 42);
   EXPECT_EQ(bgr.cols, 7);
+}
+
+TEST(ImageIo, MissingDirectoryFifoOrUndecodableInputIsNamed) {
+  const std::string dir = test::TempDir();
+  const std::string sub = Join(dir, "sub.png"), fifo = Join(dir, "fifo.png"), bad = Join(dir, "bad.png");
+  fs::create_directory(sub);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  std::ofstream(bad) << "not a png";
+  EXPECT_THAT(ErrorOf([&] { ReadImage(Join(dir, "absent.png")); }), HasSubstr("absent.png: no such file"));
+  EXPECT_THAT(ErrorOf([&] { ReadImage(sub); }), HasSubstr(sub + ": is a directory"));
+  EXPECT_THAT(ErrorOf([&] { ReadImage(fifo); }), HasSubstr(fifo + ": is not a regular file (a FIFO)"));
+  EXPECT_THAT(ErrorOf([&] { ReadImage(bad); }), HasSubstr(bad + ": cannot read image"));
 }
 
 }  // namespace

@@ -291,5 +291,36 @@ TEST_F(Tools, ImagesAboveTheSizeLimitAreRefusedFromTheirHeader) {
   }
 }
 
+// A directory or FIFO where a file is expected is named for what it is,
+// and no tool blocks opening a FIFO.
+TEST_F(Tools, DirectoryOrFifoInputIsNamedForWhatItIs) {
+  const std::string dir = work_ + "/not_files";
+  fs::create_directories(dir + "/frame.png");
+  const std::string fifo = dir + "/fifo.png", fifo_jsonl = dir + "/fifo.jsonl";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  ASSERT_EQ(mkfifo(fifo_jsonl.c_str(), 0600), 0);
+  const std::string model = "--model " + Quote(Model()) + " ";
+  const std::string csv = Quote(Sequence() + "/groundtruth.csv");
+  struct Case {
+    const char* tool;
+    std::string args;
+    std::string says;
+  };
+  const Case cases[] = {
+      {"aam-fit", model + Quote(dir + "/frame.png"), dir + "/frame.png: is a directory"},
+      {"aam-fit", model + Quote(fifo), fifo + ": is not a regular file (a FIFO)"},
+      {"aam-build", "--out " + Quote(dir + "/m.aam") + " " + Quote(fifo), fifo + ": is not a regular file (a FIFO)"},
+      {"aam-score", "--truth " + csv + " --fits " + Quote(fifo_jsonl), fifo_jsonl + ": is not a regular file (a FIFO)"},
+      {"aam-score", "--truth " + csv + " --fits " + Quote(dir), dir + ": is a directory"},
+      {"aam-score", "--truth " + Quote(fifo_jsonl) + " --fits " + Quote(fifo_jsonl),
+       fifo_jsonl + ": is not a regular file (a FIFO)"},
+  };
+  for (const Case& c : cases) {
+    const Ran r = Run(c.tool, c.args);
+    EXPECT_EQ(r.status, 1) << c.tool << " " << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find(c.says), std::string::npos) << c.tool << " " << c.args << ": " << r.err;
+  }
+}
+
 }  // namespace
 }  // namespace aam

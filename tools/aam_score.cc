@@ -144,6 +144,7 @@ Truth::Truth(const std::string& spec) : spec_(spec) {
     ReadDirectory();
     return;
   }
+  aam::tools::CheckRegularFile(spec);
   std::string ext = fs::path(spec).extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (ext != ".csv")
@@ -320,6 +321,7 @@ int Run(int argc, char** argv) {
   }
   if (truth_spec.empty()) throw UsageError("--truth TRUTH is required");
   if (fits_path.empty()) throw UsageError("--fits FITS.jsonl is required");
+  aam::tools::CheckRegularFile(fits_path);
   const Truth truth(truth_spec);
   std::ifstream in(fits_path);
   if (!in) throw Error(fits_path + ": cannot open");

@@ -167,6 +167,7 @@ std::vector<std::string> ExpandImageInputs(const std::vector<std::string>& input
     const fs::file_status status = fs::status(input, ec);
     if (ec || !fs::exists(status)) throw Error(input + ": no such file or directory");
     if (!fs::is_directory(status)) {
+      CheckRegularFile(input);  // before anything counts it as an image
       images.push_back(input);
       continue;
     }
@@ -186,9 +187,16 @@ std::vector<std::string> ExpandImageInputs(const std::vector<std::string>& input
 }
 
 cv::Mat ReadImage(const std::string& path, bool grey) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw Error(path + ": no such image file");
   return aam::ReadImage(path, grey ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
+}
+
+void CheckRegularFile(const std::string& path) {
+  std::error_code ec;
+  const fs::file_status status = fs::status(path, ec);
+  if (fs::is_regular_file(status)) return;
+  if (ec || !fs::exists(status)) throw Error(path + ": no such file");
+  if (fs::is_directory(status)) throw Error(path + ": is a directory");
+  throw Error(path + ": is not a regular file" + (fs::is_fifo(status) ? " (a FIFO)" : ""));
 }
 
 void WriteImage(const std::string& path, const cv::Mat& image) {

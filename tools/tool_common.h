@@ -90,13 +90,18 @@ std::vector<int> ParseIndexList(const std::string& option, const std::string& te
 // Images named by inputs: files are taken as they are, directories
 // contribute their .jpg/.jpeg/.png/.bmp/.pgm/.ppm files sorted by name (the
 // same rule as aam::LoadTrainingSet). Throws aam::Error naming a missing
-// input or an empty directory.
+// input, an input that is neither a directory nor a regular file (a FIFO is
+// never opened) or an empty directory.
 std::vector<std::string> ExpandImageInputs(const std::vector<std::string>& inputs);
 
 // Reads an image as 8-bit BGR (or grey when `grey`) with aam::ReadImage's
 // checks (at most aam::kMaxImagePixels = 50 megapixels, refused from the
 // header before decoding); throws aam::Error naming the file.
 cv::Mat ReadImage(const std::string& path, bool grey = false);
+// Throws aam::Error unless `path` is a regular file: "no such file", "is a
+// directory", "is not a regular file (a FIFO)". Only stats the path, so a
+// FIFO is never opened (that would block until a writer appears).
+void CheckRegularFile(const std::string& path);
 // Writes an image (format from the extension); throws aam::Error naming the file.
 void WriteImage(const std::string& path, const cv::Mat& image);
 // Throws aam::Error when `path` could not be created because its directory

@@ -11,6 +11,7 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <locale>
@@ -19,6 +20,7 @@
 #include <system_error>
 
 #include "aam/error.h"
+#include "regular_file.h"
 
 namespace aam {
 namespace {
@@ -63,6 +65,10 @@ std::string Quote(std::string_view s) {
 class LineReader {
  public:
   explicit LineReader(const std::string& path) : path_(path) {
+    // A directory or FIFO is named, never opened (a FIFO would block); a
+    // missing file keeps its "cannot open" below.
+    std::error_code ec;
+    if (std::filesystem::exists(path, ec)) internal::CheckRegularFile(path);
     std::ifstream in(path, std::ios::binary | std::ios::ate);
     if (!in) throw Error(path + ": cannot open file");
     std::streamoff size = in.tellg();

@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "aam/error.h"
+#include "regular_file.h"
 
 namespace aam {
 namespace {
@@ -136,6 +137,7 @@ std::optional<ImageSize> PeekImageSize(const std::string& path) {
 }
 
 cv::Mat ReadImage(const std::string& path, int imread_flags) {
+  internal::CheckRegularFile(path);
   if (const std::optional<ImageSize> size = PeekImageSize(path)) CheckLimit(path, size->width, size->height);
   cv::Mat image;
   try {

@@ -10,6 +10,7 @@
 #include "aam/error.h"
 #include "aam/image_io.h"
 #include "aam/model_builder.h"
+#include "regular_file.h"
 
 namespace aam {
 namespace {
@@ -34,7 +35,10 @@ std::vector<fs::path> ExpandInput(const std::string& input) {
   std::error_code ec;
   const fs::file_status status = fs::status(input, ec);
   if (ec || !fs::exists(status)) throw Error(input + ": no such file or directory");
-  if (!fs::is_directory(status)) return {fs::path(input)};
+  if (!fs::is_directory(status)) {
+    internal::CheckRegularFile(input);
+    return {fs::path(input)};
+  }
   std::vector<fs::path> images;
   for (fs::directory_iterator it(input, ec), end; !ec && it != end; it.increment(ec)) {
     std::error_code type_ec;
