@@ -2,6 +2,7 @@
 // automatically (Algorithm 1), from a box or from a shape.
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -43,6 +44,9 @@ constexpr char kUsage[] =
     "  --max-iterations N    iterations per pyramid level (default 20)\n"
     "  --threads N           threads of the automatic search, 0 = all cores (default 0)\n"
     "  --help                show this text\n"
+    "\n"
+    "IMAGE may have at most 50 megapixels (8K UHD 7680x4320 fits); a larger one\n"
+    "is refused from its header, before it is decoded.\n"
     "\n"
     "Exit status: 0 when the fit passed the model's quality threshold, 2 when no\n"
     "object passed it (nothing is written then), 1 on any error.\n";
@@ -153,6 +157,12 @@ int Run(int argc, char** argv) {
       if (a.points.cols() != model.num_points())
         throw aam::Error(shape_path + ": has " + std::to_string(a.points.cols()) + " points, " + model_path +
                          " has " + std::to_string(model.num_points()));
+      // Said here, naming the file: a start shape without a size has no pose.
+      const aam::Box extent = aam::BoundingBox(a.points);
+      if (!(std::max(extent.width, extent.height) > 0))
+        throw aam::Error(shape_path + ": the shape's points coincide (zero size): cannot start a fit from it");
+      if (!std::isfinite(extent.width) || !std::isfinite(extent.height))
+        throw aam::Error(shape_path + ": the shape's size is not finite: cannot start a fit from it");
       start = aam::StartFromShape(model, a.points);
     }
     fitter.Fit(pyramid, start, workspace, &result);
