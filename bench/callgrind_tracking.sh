@@ -11,7 +11,7 @@ command -v valgrind >/dev/null || { echo "callgrind_tracking: valgrind is not in
 [ -d "$data/talking_face" ] || { echo "callgrind_tracking: $data/talking_face is absent" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-valgrind --tool=callgrind --callgrind-out-file="$out/cg" --toggle-collect='aam::Tracker::Process*' \
+valgrind --tool=callgrind --callgrind-out-file="$out/cg" --toggle-collect='aam::Tracker::Process(cv::Mat const&, std::vector*' \
   "$build/tools/aam-eval" talking --data "$data/talking_face" --threads 1 \
   --shape-variance 0.99 --combined-variance 0.99 --texture-variance 0.98 >"$out/log" 2>&1 \
   || { cat "$out/log" >&2; exit 1; }

@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "aam/error.h"
+#include "aam/image_io.h"
 #include "aam_fit_serialise.h"
 #include "gstaamoverlay.h"
 #include "gstaamtrack.h"
@@ -459,13 +460,10 @@ void OnPadAdded(GstElement* decoder, GstPad* pad, gpointer user_data) {
 GstBuffer* DecodeImage(App& app, const std::string& path, std::string* why) {
   cv::Mat image;
   try {  // this runs in a GStreamer callback: no exception may leave it
-    image = cv::imread(path, cv::IMREAD_UNCHANGED);
+    // The tools' reader: the size limit from the header, no FIFO opened.
+    image = aam::ReadImage(path, cv::IMREAD_UNCHANGED);
   } catch (const std::exception& e) {
-    *why = "cannot decode '" + path + "': " + e.what();
-    return nullptr;
-  }
-  if (image.empty()) {
-    *why = "cannot decode '" + path + "'";
+    *why = e.what();
     return nullptr;
   }
   if (image.depth() != CV_8U) {  // 16-bit PNG/TIFF, float EXR: to 0..255

@@ -1059,6 +1059,38 @@ void Damage(const std::string& path, const std::string& how) {
   }
 }
 
+// An image above the tools' size limit in a sequence is refused from its
+// header (not decoded: 8000x8000 is 64 MP): its line says why, the others
+// are tracked.
+TEST_F(AamTrackBadInput, OversizedImageInASequenceIsRefusedFromItsHeader) {
+  const std::string seq = dir_ + "/oversized";
+  fs::create_directories(seq);
+  constexpr int kFiles = 5, kBig = 2;
+  for (int i = 0; i < kFiles; i++) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "/f_%05d.png", i);
+    if (i == kBig) cv::imwrite(seq + name, cv::Mat(8000, 8000, CV_8UC1, cv::Scalar(90)));
+    else cv::imwrite(seq + name, cv::imread(Png(i), cv::IMREAD_GRAYSCALE));
+  }
+  const std::string out = dir_ + "/oversized.jsonl";
+  ASSERT_EQ(Run(seq + "/f_%05d.png", out), 0) << Stderr();
+  const std::vector<Json> lines = ReadLines(out);
+  ASSERT_EQ(static_cast<int>(lines.size()), kFiles);
+  ExpectConsecutive(lines);
+  for (int i = 0; i < kFiles; i++) {
+    const Json& line = lines[static_cast<size_t>(i)];
+    if (i == kBig) {
+      ASSERT_TRUE(line.has("error"));
+      EXPECT_NE(line.at("error").str().find("8000x8000 pixels is above the limit"), std::string::npos)
+          << line.at("error").str();
+      EXPECT_TRUE(line.at("objects").arr().empty());
+    } else {
+      EXPECT_FALSE(line.has("error")) << "line " << i;
+      EXPECT_EQ(line.at("objects").arr().size(), 1u) << "line " << i;
+    }
+  }
+}
+
 // The contract of aam-track --help for every kind of damage, PNG and JPEG:
 // a clean exit and one valid line per file, numbered as the files are, in
 // order; every intact file tracked under its own number; a file that cannot
