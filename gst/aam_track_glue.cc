@@ -20,7 +20,6 @@ TrackerOptions MakeOptions(const TrackSettings& t) {
   options.fit.quality_factor = t.quality;
   options.fit.norm = t.robust ? ErrorNorm::kHuber : ErrorNorm::kL2;
   options.max_objects = t.max_objects;
-  options.init.max_objects = t.max_objects;
   options.redetect_interval = t.redetect_interval;
   options.temporal_filter = t.temporal_filter;
   options.init.max_configurations = t.max_search_configurations;

@@ -10,10 +10,8 @@
 namespace aam::gst {
 namespace {
 
-// OpenCV draws with integer coordinates; a 4-bit fractional shift keeps the
-// sub-pixel landmarks where they are (a 1/16 px grid).
-constexpr int kShift = 4;
-constexpr double kOne = 1 << kShift;
+using drawing::kSubpixelOne;
+using drawing::kSubpixelShift;
 constexpr double kFontScale = 0.4;
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
@@ -22,9 +20,7 @@ bool Visible(const GstAamFitObject& o) {
 }
 
 cv::Point ToFixed(const GstAamFitObject& o, guint k, cv::Point2d origin) {
-  return {
-      static_cast<int>(std::lround((o.points[2 * k] - origin.x) * kOne)),
-      static_cast<int>(std::lround((o.points[2 * k + 1] - origin.y) * kOne))};
+  return drawing::Subpixel(o.points[2 * k], o.points[2 * k + 1], origin);
 }
 
 cv::Rect2d PointsRect(const GstAamFitObject& o) {
@@ -105,20 +101,20 @@ void DrawFits(const GstAamFitMeta& meta,
     if (style.points) {
       for (guint k = 0; k < o.n_points; k++) {
         cv::circle(image, ToFixed(o, k, origin),
-                   static_cast<int>(style.point_radius * kOne), colour,
-                   cv::FILLED, cv::LINE_AA, kShift);
+                   static_cast<int>(style.point_radius * kSubpixelOne), colour,
+                   cv::FILLED, cv::LINE_AA, kSubpixelShift);
       }
     }
     const cv::Rect2d box = PointsRect(o);
     if (style.box) {
       const cv::Point tl(
-          static_cast<int>(std::lround((box.x - origin.x) * kOne)),
-          static_cast<int>(std::lround((box.y - origin.y) * kOne)));
+          static_cast<int>(std::lround((box.x - origin.x) * kSubpixelOne)),
+          static_cast<int>(std::lround((box.y - origin.y) * kSubpixelOne)));
       const cv::Point br(
-          static_cast<int>(std::lround((box.br().x - origin.x) * kOne)),
-          static_cast<int>(std::lround((box.br().y - origin.y) * kOne)));
+          static_cast<int>(std::lround((box.br().x - origin.x) * kSubpixelOne)),
+          static_cast<int>(std::lround((box.br().y - origin.y) * kSubpixelOne)));
       cv::rectangle(image, tl, br, colour, style.line_thickness, cv::LINE_8,
-                    kShift);
+                    kSubpixelShift);
     }
     if (style.id) {
       const cv::Point at(static_cast<int>(std::lround(box.x - origin.x)),

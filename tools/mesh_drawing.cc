@@ -10,8 +10,6 @@ namespace {
 
 // OpenCV draws with integer coordinates; a 4-bit fractional shift keeps
 // sub-pixel landmarks where they are (a 1/16 px grid).
-constexpr int kShift = 4;
-constexpr double kOne = 1 << kShift;
 
 void SortUnique(std::vector<MeshEdge>& edges) {
   std::sort(edges.begin(), edges.end());
@@ -31,8 +29,7 @@ void AddTriangle(const Index* t, std::vector<MeshEdge>& edges) {
 
 template <typename Coord>
 cv::Point Fixed(const Coord* xy, int i, cv::Point2d origin) {
-  return {static_cast<int>(std::lround((xy[2 * i] - origin.x) * kOne)),
-          static_cast<int>(std::lround((xy[2 * i + 1] - origin.y) * kOne))};
+  return Subpixel(xy[2 * i], xy[2 * i + 1], origin);
 }
 
 template <typename Coord>
@@ -42,7 +39,7 @@ void Draw(cv::Mat& image, std::span<const MeshEdge> edges, const Coord* xy,
   for (const MeshEdge& e : edges) {
     if (e.from < 0 || static_cast<size_t>(e.to) >= n_points) continue;
     cv::line(image, Fixed(xy, e.from, origin), Fixed(xy, e.to, origin), colour,
-             thickness, cv::LINE_AA, kShift);
+             thickness, cv::LINE_AA, kSubpixelShift);
   }
 }
 

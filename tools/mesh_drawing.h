@@ -4,12 +4,24 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <opencv2/core.hpp>
 #include <span>
 #include <vector>
 
 namespace aam::drawing {
+
+// OpenCV draws with integer coordinates; a 4-bit fractional shift keeps
+// sub-pixel landmarks where they are (a 1/16 px grid). Pass kSubpixelShift
+// as the `shift` of cv::line/circle/rectangle with points from Subpixel().
+inline constexpr int kSubpixelShift = 4;
+inline constexpr double kSubpixelOne = 1 << kSubpixelShift;
+// The point (x, y) - origin in 1/16 pixel.
+inline cv::Point Subpixel(double x, double y, cv::Point2d origin = {0, 0}) {
+  return {static_cast<int>(std::lround((x - origin.x) * kSubpixelOne)),
+          static_cast<int>(std::lround((y - origin.y) * kSubpixelOne))};
+}
 
 // An undirected mesh edge between landmarks `from` < `to`.
 struct MeshEdge {

@@ -283,16 +283,6 @@ cv::Mat ToBgr(const cv::Mat& image) {
   return bgr;
 }
 
-namespace {
-
-// OpenCV's sub-pixel drawing: coordinates in 1/16 pixel.
-constexpr int kShift = 4;
-cv::Point Fixed(double x, double y) {
-  return {static_cast<int>(std::lround(x * (1 << kShift))), static_cast<int>(std::lround(y * (1 << kShift)))};
-}
-
-}  // namespace
-
 void DrawMesh(cv::Mat& bgr, const Shape& points, const std::vector<std::array<int, 3>>& triangles,
               const cv::Scalar& colour, int thickness) {
   drawing::DrawMeshEdges(bgr, drawing::MeshEdges(triangles), points.data(),
@@ -301,8 +291,8 @@ void DrawMesh(cv::Mat& bgr, const Shape& points, const std::vector<std::array<in
 
 void DrawPoints(cv::Mat& bgr, const Shape& points, const cv::Scalar& colour, int radius) {
   for (Eigen::Index i = 0; i < points.cols(); ++i)
-    cv::circle(bgr, Fixed(points(0, i), points(1, i)), radius << kShift, colour, cv::FILLED, cv::LINE_AA,
-               kShift);
+    cv::circle(bgr, drawing::Subpixel(points(0, i), points(1, i)), radius << drawing::kSubpixelShift, colour,
+               cv::FILLED, cv::LINE_AA, drawing::kSubpixelShift);
 }
 
 void DrawLabel(cv::Mat& bgr, const std::string& text, cv::Point origin, double font_scale,

@@ -29,7 +29,7 @@ const char* NewObjectsName(NewObjects n);
 struct TrackerOptions {
   TrackerOptions();
   FitOptions fit;                 // fit.max_iterations defaults to 3, as the paper
-  InitOptions init;
+  InitOptions init;               // init.max_objects is not read: max_objects below is
   NewObjects new_objects = NewObjects::kSearchFrame;
   int max_objects = 1;
   int redetect_interval = 0;      // frames between full searches for new objects; 0 = only when lost
