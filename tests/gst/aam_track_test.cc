@@ -139,29 +139,6 @@ Model DenseCassetteModel(int num_points) {
   return BuildModel(training, BuildOptions{});
 }
 
-// The lines of a JSONL file that a signal may have cut: every line ends
-// with '\n' (no partial last line) and parses.
-std::vector<Json> ReadWholeLines(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  const std::string text((std::istreambuf_iterator<char>(in)),
-                         std::istreambuf_iterator<char>());
-  EXPECT_TRUE(text.empty() || text.back() == '\n')
-      << path << ": the last line is partial ("
-      << text.size() - text.rfind('\n') - 1 << " bytes after the last newline)";
-  std::vector<Json> lines;
-  std::istringstream stream(text);
-  std::string line;
-  while (std::getline(stream, line)) {
-    try {
-      lines.push_back(JsonParser(line).Document());
-    } catch (const std::exception& e) {
-      ADD_FAILURE() << path << ":" << lines.size() + 1 << ": " << e.what();
-      break;
-    }
-  }
-  return lines;
-}
-
 class AamTrackTool : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -304,7 +281,7 @@ TEST_F(AamTrackTool, IntTermAndHupEndCleanlyWithStatus128PlusSignal) {
         << "killed by signal " << WTERMSIG(status) << "\n" << Stderr();
     EXPECT_EQ(WEXITSTATUS(status), 128 + signum) << Stderr();
 
-    const std::vector<Json> lines = ReadWholeLines(out);
+    const std::vector<Json> lines = ReadJsonLines(out);
     ASSERT_GE(lines.size(), 20u);
     ASSERT_LT(static_cast<int>(lines.size()), kLongSequence)
         << "not interrupted";
@@ -337,7 +314,7 @@ TEST_F(AamTrackTool, SigkillLeavesWholeLinesAndAPlayableVideo) {
     ASSERT_EQ(waitpid(pid, &status, 0), pid);
     ASSERT_TRUE(WIFSIGNALED(status)) << Stderr();
 
-    const std::vector<Json> lines = ReadWholeLines(out);
+    const std::vector<Json> lines = ReadJsonLines(out);
     ASSERT_GE(lines.size(), 150u);
     ASSERT_LT(static_cast<int>(lines.size()), kLongSequence);
     for (size_t i = 0; i < lines.size(); i++)

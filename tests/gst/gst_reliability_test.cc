@@ -821,31 +821,6 @@ TEST_F(Reliability, SoakKeepsMemoryAndTimeFlat) {
 // --- aam-track on truncated and damaged inputs ------------------------------
 
 
-// Every line of a JSON lines file, parsed; a line that is not valid JSON,
-// or a file not ending in a newline, is a failure naming the line.
-std::vector<Json> ReadLines(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
-  EXPECT_TRUE(text.empty() || text.back() == '\n')
-      << path << ": the last line is cut";
-  std::vector<Json> lines;
-  std::istringstream stream(text);
-  std::string line;
-  while (std::getline(stream, line)) {
-    try {
-      lines.push_back(JsonParser(line).Document());
-    } catch (const std::exception& e) {
-      ADD_FAILURE() << path << ":" << lines.size() + 1 << ": " << e.what()
-                    << "\n"
-                    << line;
-      break;
-    }
-  }
-  return lines;
-}
-
 // Lines numbered 0, 1, ... with increasing timestamps, each object with the
 // model's point count.
 void ExpectConsecutive(const std::vector<Json>& lines) {
@@ -903,40 +878,6 @@ std::optional<std::string> RunPipeline(const std::string& launch) {
   gst_element_set_state(pipeline, GST_STATE_NULL);
   gst_object_unref(pipeline);
   return result;
-}
-
-// Frames a plain decoder gets out of `path` (the reference for "every
-// decodable frame"); -1 when it cannot open the file at all.
-int DecodableFrames(const std::string& path) {
-  const std::string launch = "filesrc location=\"" + path +
-                             "\" ! qtdemux ! h264parse ! avdec_h264 ! "
-                             "fakesink name=sink signal-handoffs=true";
-  GError* error = nullptr;
-  GstElement* pipeline = gst_parse_launch(launch.c_str(), &error);
-  if (error != nullptr) {
-    ADD_FAILURE() << error->message;
-    g_clear_error(&error);
-    return -1;
-  }
-  GstElement* sink = gst_bin_get_by_name(GST_BIN(pipeline), "sink");
-  std::atomic<int> frames{0};
-  g_signal_connect(
-      sink, "handoff",
-      G_CALLBACK(+[](GstElement*, GstBuffer*, GstPad*, gpointer data) {
-        (*static_cast<std::atomic<int>*>(data))++;
-      }),
-      &frames);
-  gst_object_unref(sink);
-  gst_element_set_state(pipeline, GST_STATE_PLAYING);
-  GstBus* bus = gst_element_get_bus(pipeline);
-  GstMessage* m = gst_bus_timed_pop_filtered(
-      bus, 60 * GST_SECOND,
-      static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
-  if (m != nullptr) gst_message_unref(m);
-  gst_object_unref(bus);
-  gst_element_set_state(pipeline, GST_STATE_NULL);
-  gst_object_unref(pipeline);
-  return frames;
 }
 
 void Truncate(const std::string& from, const std::string& to, double keep) {
@@ -1000,15 +941,15 @@ class AamTrackBadInput : public ::testing::Test {
 TEST_F(AamTrackBadInput, TruncatedMp4GivesEveryDecodableFrame) {
   for (const char* mux : {"faststart=true", "fragment-duration=400"}) {
     const std::string full = Mp4("full.mp4", mux);
-    ASSERT_EQ(DecodableFrames(full), kFrames) << mux;
+    ASSERT_EQ(DecodedFrames(full), kFrames) << mux;
     const std::string cut = dir_ + "/cut.mp4";
     Truncate(full, cut, 0.5);
-    const int decodable = DecodableFrames(cut);
+    const int decodable = DecodedFrames(cut);
     ASSERT_GT(decodable, 0) << mux;
     ASSERT_LT(decodable, kFrames) << mux << ": the cut removed no frame";
     const std::string out = dir_ + "/fits.jsonl";
     ASSERT_EQ(Run(cut, out), 0) << mux << ": " << Stderr();
-    const std::vector<Json> lines = ReadLines(out);
+    const std::vector<Json> lines = ReadJsonLines(out);
     EXPECT_EQ(static_cast<int>(lines.size()), decodable) << mux;
     ExpectConsecutive(lines);
   }
@@ -1024,11 +965,11 @@ TEST_F(AamTrackBadInput, CorruptBytesInsideAnMp4GiveEveryDecodableFrame) {
     std::mt19937 rng(3);
     for (int i = 0; i < 20000; i++) f.put(static_cast<char>(rng()));
   }
-  const int decodable = DecodableFrames(path);
+  const int decodable = DecodedFrames(path);
   ASSERT_GT(decodable, 0);
   const std::string out = dir_ + "/fits.jsonl";
   ASSERT_EQ(Run(path, out), 0) << Stderr();
-  const std::vector<Json> lines = ReadLines(out);
+  const std::vector<Json> lines = ReadJsonLines(out);
   EXPECT_EQ(static_cast<int>(lines.size()), decodable);
   ExpectConsecutive(lines);
 }
@@ -1042,7 +983,7 @@ TEST_F(AamTrackBadInput, Mp4WithoutItsIndexIsAClearError) {
   const std::string out = dir_ + "/fits.jsonl";
   EXPECT_EQ(Run(cut, out), 1);
   EXPECT_NE(Stderr().find("error"), std::string::npos) << Stderr();
-  EXPECT_TRUE(ReadLines(out).empty());
+  EXPECT_TRUE(ReadJsonLines(out).empty());
 }
 
 // An image sequence with one damaged file. `damage` rewrites file kDamaged.
@@ -1074,7 +1015,7 @@ TEST_F(AamTrackBadInput, OversizedImageInASequenceIsRefusedFromItsHeader) {
   }
   const std::string out = dir_ + "/oversized.jsonl";
   ASSERT_EQ(Run(seq + "/f_%05d.png", out), 0) << Stderr();
-  const std::vector<Json> lines = ReadLines(out);
+  const std::vector<Json> lines = ReadJsonLines(out);
   ASSERT_EQ(static_cast<int>(lines.size()), kFiles);
   ExpectConsecutive(lines);
   for (int i = 0; i < kFiles; i++) {
@@ -1112,7 +1053,7 @@ TEST_F(AamTrackBadInput, DamagedFileInAnImageSequenceLosesNothing) {
       const std::string pattern = seq + "/f_%05d." + ext;
       const std::string out = dir_ + "/" + how + "_" + ext + ".jsonl";
       ASSERT_EQ(Run(pattern, out), 0) << where << ": " << Stderr();
-      const std::vector<Json> lines = ReadLines(out);
+      const std::vector<Json> lines = ReadJsonLines(out);
       ASSERT_EQ(static_cast<int>(lines.size()), kFrames) << where;
       ExpectConsecutive(lines);
       for (int i = 0; i < kFrames; i++) {
@@ -1169,7 +1110,7 @@ TEST_F(AamTrackBadInput, MixedImageLayoutsInASequenceAreAllTracked) {
   }
   const std::string out = dir_ + "/mixed.jsonl";
   ASSERT_EQ(Run(seq + "/f_%05d.png", out), 0) << Stderr();
-  const std::vector<Json> lines = ReadLines(out);
+  const std::vector<Json> lines = ReadJsonLines(out);
   ASSERT_EQ(static_cast<int>(lines.size()), kMixed);
   ExpectConsecutive(lines);
   for (int i = 0; i < kMixed; i++) {
@@ -1197,7 +1138,7 @@ TEST_F(AamTrackBadInput, SequenceWithNothingDecodableIsAClearError) {
   const std::string out = dir_ + "/garbage.jsonl";
   EXPECT_EQ(Run(seq + "/f_%05d.png", out), 1) << Stderr();
   EXPECT_NE(Stderr().find("could be decoded"), std::string::npos) << Stderr();
-  const std::vector<Json> lines = ReadLines(out);
+  const std::vector<Json> lines = ReadJsonLines(out);
   ASSERT_EQ(lines.size(), 3u);
   ExpectConsecutive(lines);
   for (const Json& line : lines) EXPECT_TRUE(line.has("error"));

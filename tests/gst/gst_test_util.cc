@@ -9,8 +9,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <mutex>
+#include <sstream>
 
 #include <opencv2/imgproc.hpp>
 
@@ -269,6 +272,26 @@ int DecodedFrames(const std::string& path) {
   gst_element_set_state(pipeline, GST_STATE_NULL);
   gst_object_unref(pipeline);
   return frames;
+}
+
+std::vector<Json> ReadJsonLines(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(text.empty() || text.back() == '\n')
+      << path << ": the last line is partial (" << text.size() - text.rfind('\n') - 1
+      << " bytes after the last newline)";
+  std::vector<Json> lines;
+  std::istringstream stream(text);
+  std::string line;
+  while (std::getline(stream, line)) {
+    try {
+      lines.push_back(JsonParser(line).Document());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << path << ":" << lines.size() + 1 << ": " << e.what() << "\n" << line;
+      break;
+    }
+  }
+  return lines;
 }
 
 }  // namespace aam::gsttest

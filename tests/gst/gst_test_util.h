@@ -14,6 +14,7 @@
 
 #include "aam/model_builder.h"
 #include "aam/shape.h"
+#include "json_reader.h"
 #include "synthetic.h"
 
 namespace aam::gsttest {
@@ -67,5 +68,9 @@ int RunCommand(const std::string& command);
 // EOS or the first error (a truncated file counts what precedes the cut);
 // 0 when nothing plays ("no playable streams").
 int DecodedFrames(const std::string& path);
+// Every line of a JSON lines file, parsed. A line that is not valid JSON, or
+// a last line without its '\n' (a write cut short), is a test failure
+// naming the file and line.
+std::vector<Json> ReadJsonLines(const std::string& path);
 
 }  // namespace aam::gsttest
