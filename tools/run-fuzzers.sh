@@ -15,7 +15,13 @@ if [ ! -f "$build/build.ninja" ]; then
   CC=clang CXX=clang++ meson setup "$build" "$root" -Dfuzzers=true \
     -Dgstreamer=disabled -Dtests=disabled -Dbenchmarks=disabled >/dev/null
 fi
-ninja -C "$build" -j2 tests/fuzz/fuzz_asf tests/fuzz/fuzz_pts tests/fuzz/fuzz_model tests/fuzz/fuzz_model_fields >/dev/null
+# Quiet unless the build fails: then its output says why.
+if ! ninja -C "$build" -j2 tests/fuzz/fuzz_asf tests/fuzz/fuzz_pts tests/fuzz/fuzz_model tests/fuzz/fuzz_model_fields \
+    >"$build/build.log" 2>&1; then
+  tail -n 40 "$build/build.log"
+  echo "run-fuzzers: the fuzz targets did not build (full log: $build/build.log)" >&2
+  exit 1
+fi
 
 # Annotations are small text files; the seed models are about 8 KB.
 declare -A max_len=([asf]=4096 [pts]=4096 [model]=16384 [model_fields]=32768)

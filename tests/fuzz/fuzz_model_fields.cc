@@ -426,14 +426,16 @@ void Exercise(const aam::Model& model) {
     } catch (const aam::Error&) {
     }
   }
+  aam::SearchArea area;
+  area.region = aam::Box{8, 6, 48, 36};
   aam::InitOptions io;
-  io.region = aam::Box{8, 6, 48, 36};
   io.max_configurations = 64;
   io.transient_iterations = 1;
   io.final_iterations = 2;
   io.candidates = 2;
   try {
-    (void)aam::Initialiser(model, io, fo).Detect(pyramid);
+    (void)aam::Initialiser(model, io, fo).Detect(pyramid, area);
+    (void)aam::Initialiser(model, io, fo).Detect(pyramid);  // whole frame, bounded parts
   } catch (const aam::Error&) {
   }
 }
