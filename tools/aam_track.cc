@@ -786,6 +786,29 @@ void CheckOutputs(const App& app) {
   if (!o.video.empty()) outputs.push_back({"--video", o.video});
   for (const auto& [option, path] : outputs) {
     const std::string what = option + " '" + Shown(path) + "'";
+    // An existing output must be a file (or a device such as /dev/null):
+    // a directory cannot be written, and opening a FIFO blocks until a
+    // reader comes (the JSON lines may go to a FIFO that has one; see
+    // OpenLinesOutput).
+    struct stat st;
+    if (stat(path.c_str(), &st) == 0) {
+      if (S_ISDIR(st.st_mode)) throw UsageError(what + " is a directory");
+      if (S_ISSOCK(st.st_mode) || (S_ISFIFO(st.st_mode) && option == "--video"))
+        throw UsageError(what + " is not a regular file");
+      // A link (symbolic or hard) to an image of the sequence under another
+      // name: compare with every file of the sequence that exists.
+      if (app.kind == InputKind::kSequence && S_ISREG(st.st_mode)) {
+        constexpr int kMaxFilesCompared = 1000000;
+        for (int i = 0; i < kMaxFilesCompared; i++) {
+          const std::string image = ImagePath(o.input, static_cast<guint64>(o.start_number) + i);
+          struct stat si;
+          if (stat(image.c_str(), &si) != 0) break;
+          if (si.st_dev == st.st_dev && si.st_ino == st.st_ino)
+            throw UsageError(what + " is the same file as '" + Shown(image) + "', an image of INPUT '" +
+                             Shown(o.input) + "'");
+        }
+      }
+    }
     if (SameFile(path, o.model))
       throw UsageError(what + " is the same file as --model '" +
                        Shown(o.model) + "'");
@@ -840,13 +863,17 @@ bool Start(App& app) {
   if (app.options.out == "-") {
     app.out_fd = STDOUT_FILENO;
   } else {
+    // O_NONBLOCK: a FIFO without a reader fails at once (ENXIO) instead of
+    // blocking here, out of reach of the signal handlers; writes block again.
     app.out_fd = open(app.options.out.c_str(),
-                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+                      O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NONBLOCK, 0666);
     if (app.out_fd < 0) {
       std::fprintf(stderr, "aam-track: error: cannot write '%s': %s\n",
-                   Shown(app.options.out).c_str(), std::strerror(errno));
+                   Shown(app.options.out).c_str(),
+                   errno == ENXIO ? "a FIFO with no reader" : std::strerror(errno));
       return false;
     }
+    fcntl(app.out_fd, F_SETFL, fcntl(app.out_fd, F_GETFL) & ~O_NONBLOCK);
   }
   if (app.video_sink != nullptr) {
     gst_element_set_locked_state(app.video_sink, FALSE);

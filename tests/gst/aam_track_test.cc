@@ -367,6 +367,38 @@ TEST_F(AamTrackTool, ADirectoryOrFifoAsTheModelIsNamed) {
   EXPECT_NE(Stderr().find("model file '" + fifo + "' is not a regular file"), std::string::npos) << Stderr();
 }
 
+// An output that is a link, under another name, to an image of the
+// sequence is refused and the image kept; a FIFO output without a reader,
+// or as --video, is an error at once (opening it used to block for ever,
+// deaf to signals); a directory output is named.
+TEST_F(AamTrackTool, LinkedFifoOrDirectoryOutputsAreRefused) {
+  const std::string pattern = SyntheticPattern();
+  const std::string frame = dir_ + "/synth/sequence/frame_00003.png";
+  const auto size = fs::file_size(frame);
+  fs::create_symlink(frame, dir_ + "/sym.jsonl");
+  fs::create_hard_link(frame, dir_ + "/hard.jsonl");
+  for (const char* link : {"/sym.jsonl", "/hard.jsonl"}) {
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(dir_ + link) + " " + Quote(pattern)), 1)
+        << link;
+    EXPECT_NE(Stderr().find("frame_00003.png"), std::string::npos) << Stderr();
+    EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(dir_ + "/f.jsonl") + " --video " +
+                  Quote(dir_ + link) + " " + Quote(pattern)),
+              1)
+        << link;
+  }
+  EXPECT_EQ(fs::file_size(frame), size) << "the image was overwritten";
+  const std::string fifo = dir_ + "/out.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(fifo) + " " + Quote(pattern)), 1);
+  EXPECT_NE(Stderr().find("a FIFO with no reader"), std::string::npos) << Stderr();
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(dir_ + "/f.jsonl") + " --video " +
+                Quote(fifo) + " " + Quote(pattern)),
+            1);
+  EXPECT_NE(Stderr().find("is not a regular file"), std::string::npos) << Stderr();
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(dir_) + " " + Quote(pattern)), 1);
+  EXPECT_NE(Stderr().find("is a directory"), std::string::npos) << Stderr();
+}
+
 // An output that is the model, an input or the other output is refused
 // before anything is opened, naming both paths; the model survives.
 TEST_F(AamTrackTool, OutputThatIsAnInputIsRefused) {
