@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "aam/error.h"
+#include "model_data.h"
 #include "synthetic.h"
 #include "test_util.h"
 
@@ -216,6 +217,28 @@ TEST(Initialiser, SplitsALargeSearchIntoBoundedParts) {
   const std::vector<FitResult> whole = init.Detect(pyramid, TwoThreads());
   ASSERT_EQ(whole.size(), 1u);
   EXPECT_LE(MeanError(whole[0].shape_in_image, img.points), kFoundTolPx);
+}
+
+// A model whose translation convergence range is 0 (a crafted file can say
+// so) would search a 1-pixel grid: over a 2000x2000 frame that is millions
+// of configurations, which is refused with a message instead of taking
+// gigabytes; the real model's search of the same frame is far below it.
+TEST(Initialiser, AnAbsurdlyLargeSearchIsRefusedBeforeItIsAllocated) {
+  const Model& model = test::CassetteModel();
+  internal::ModelData tiny = internal::DataOf(model);
+  for (internal::LevelModel& l : tiny.levels) l.convergence_translation = 0;
+  const Model crafted = internal::Freeze(std::move(tiny));
+  const cv::Mat frame(2000, 2000, CV_8UC1, cv::Scalar(128));
+  ImagePyramid pyramid;
+  pyramid.Build(frame, model.num_levels(), model.channels());
+  const Initialiser init(crafted, TwoThreads());
+  EXPECT_NE(test::ErrorOf([&] { init.Detect(pyramid); }).find("configurations, above the limit"), std::string::npos);
+  EXPECT_NE(test::ErrorOf([&] { (void)init.NumConfigurations(2000, 2000, TwoThreads()); }).find("above the limit"),
+            std::string::npos);
+  const int real = Initialiser(model, TwoThreads()).NumConfigurations(2000, 2000, TwoThreads());
+  std::cout << "the real model over 2000x2000: " << real << " configurations\n";
+  EXPECT_GT(real, 0);
+  EXPECT_LT(real, 400000);
 }
 
 TEST(InitOptions, InvalidOptionsAreRejected) {

@@ -36,6 +36,10 @@ void SearchArea::Validate() const {
 
 namespace {
 
+// Psi may hold at most this many configurations (48 bytes each): the
+// cassette model over an 8K UHD frame needs about 1.1 million.
+constexpr int kMaxConfigurations = 4'000'000;
+
 // A search configuration theta of Algorithm 1.
 struct Config {
   Similarity pose;
@@ -100,29 +104,53 @@ std::vector<Config> Populate(const Model& model, int width, int height, const In
     params.push_back({j, 1.0});
     params.push_back({j, -1.0});
   }
-  std::vector<Config> out;
-  for (double s : scales) {
+  struct Grid {
+    double x0, x1, y0, y1;
+    int nx, ny;
+  };
+  auto grid_at = [&](double s) {
     // A square grid of spacing sqrt(2) r leaves no point further than r from
     // a grid point, r being the translation convergence range in pixels.
     const double r = std::max(1.0, lm.convergence_translation * s);
     const double step = std::sqrt(2.0) * r;
     // Centre positions: where the object lies inside the image (or region).
-    double x0, x1, y0, y1;
+    Grid g;
     if (region) {
-      x0 = region->x + 0.25 * region->width;
-      x1 = region->x + 0.75 * region->width;
-      y0 = region->y + 0.25 * region->height;
-      y1 = region->y + 0.75 * region->height;
+      g.x0 = region->x + 0.25 * region->width;
+      g.x1 = region->x + 0.75 * region->width;
+      g.y0 = region->y + 0.25 * region->height;
+      g.y1 = region->y + 0.75 * region->height;
     } else {
-      x0 = -mb.x * s;
-      x1 = width - (mb.x + mb.width) * s;
-      y0 = -mb.y * s;
-      y1 = height - (mb.y + mb.height) * s;
-      if (x1 < x0) x0 = x1 = 0.5 * width;
-      if (y1 < y0) y0 = y1 = 0.5 * height;
+      g.x0 = -mb.x * s;
+      g.x1 = width - (mb.x + mb.width) * s;
+      g.y0 = -mb.y * s;
+      g.y1 = height - (mb.y + mb.height) * s;
+      if (g.x1 < g.x0) g.x0 = g.x1 = 0.5 * width;
+      if (g.y1 < g.y0) g.y0 = g.y1 = 0.5 * height;
     }
-    const int nx = std::max(1, static_cast<int>(std::ceil((x1 - x0) / step)) + 1);
-    const int ny = std::max(1, static_cast<int>(std::ceil((y1 - y0) / step)) + 1);
+    const double nx = std::ceil((g.x1 - g.x0) / step) + 1, ny = std::ceil((g.y1 - g.y0) / step) + 1;
+    g.nx = !(nx >= 1) ? 1 : nx > kMaxConfigurations ? kMaxConfigurations + 1 : static_cast<int>(nx);
+    g.ny = !(ny >= 1) ? 1 : ny > kMaxConfigurations ? kMaxConfigurations + 1 : static_cast<int>(ny);
+    return g;
+  };
+  // Counted before anything is allocated: a model whose convergence ranges
+  // are tiny for the image (or crafted so) is an error, not gigabytes.
+  double total = 0;
+  for (double s : scales) {
+    const Grid g = grid_at(s);
+    total += static_cast<double>(g.nx) * g.ny * static_cast<double>(rotations.size() * params.size());
+  }
+  if (total > kMaxConfigurations)
+    throw Error("Initialiser: the search over " + std::to_string(width) + "x" + std::to_string(height) +
+                " would examine " + std::to_string(static_cast<long long>(std::min(total, 9e18))) +
+                " configurations, above the limit of " + std::to_string(kMaxConfigurations) +
+                ": the model's convergence ranges are too small for this image");
+  std::vector<Config> out;
+  out.reserve(static_cast<size_t>(total));
+  for (double s : scales) {
+    const Grid g = grid_at(s);
+    const int nx = g.nx, ny = g.ny;
+    const double x0 = g.x0, x1 = g.x1, y0 = g.y0, y1 = g.y1;
     for (int iy = 0; iy < ny; ++iy) {
       for (int ix = 0; ix < nx; ++ix) {
         const double cx = nx == 1 ? 0.5 * (x0 + x1) : x0 + (x1 - x0) * ix / (nx - 1);
