@@ -260,6 +260,10 @@ struct App {
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
   int out_fd = -1;     // the fits; opened by Start() once the model loaded
+  // Until the first frame is written the outputs live under temporary names
+  // beside the real ones (see Start); "" when written directly or renamed.
+  std::string out_temp, video_temp;
+  std::atomic<bool> committed{false};
   std::string line;    // the line being built, then written whole
   int exit_code = kExitOk;
   int signal = 0;      // the first of SIGINT/TERM/HUP received, or 0
@@ -280,7 +284,10 @@ GstClockTime SequencePts(const App& app, guint64 index) {
 // Writes app.line, a whole line, with one write(2) (a loop only for a
 // short write, as to a pipe): no stdio buffer can flush half a line, so the
 // file holds complete lines whenever the process dies, SIGKILL included.
+void CommitOutputs(App& app);
+
 void FinishLine(App& app) {
+  if (!app.committed) CommitOutputs(app);
   const char* data = app.line.data();
   size_t left = app.line.size();
   while (left > 0 && !app.write_failed) {
@@ -824,6 +831,42 @@ void CheckOutputs(const App& app) {
                      Shown(o.video) + "' are the same file");
 }
 
+// True when `path` is (or will be) a regular file, which can be written under
+// a temporary name and renamed; a device such as /dev/null is written as is.
+bool WritesAFile(const std::string& path) {
+  struct stat st;
+  return stat(path.c_str(), &st) != 0 || S_ISREG(st.st_mode);
+}
+
+// A name beside `path` (same directory, so rename(2) is atomic) that no
+// other run uses.
+std::string TemporaryName(const std::string& path) {
+  const fs::path p(path);
+  return (p.parent_path() / ("." + p.filename().string() + ".aam-track-" + std::to_string(getpid()))).string();
+}
+
+// The first frame is written: the start succeeded, so the outputs take
+// their real names (replacing what was there). Writers keep writing to the
+// same files through the rename.
+void CommitOutputs(App& app) {
+  if (app.committed.exchange(true)) return;
+  if (!app.out_temp.empty() && rename(app.out_temp.c_str(), app.options.out.c_str()) != 0)
+    app.write_failed = true;
+  if (!app.video_temp.empty() && rename(app.video_temp.c_str(), app.options.video.c_str()) != 0)
+    app.write_failed = true;
+  app.out_temp.clear();
+  app.video_temp.clear();
+}
+
+// A run that wrote no frame and failed leaves the existing outputs alone.
+void DiscardOutputs(App& app) {
+  if (app.committed.exchange(true)) return;
+  if (!app.out_temp.empty()) unlink(app.out_temp.c_str());
+  if (!app.video_temp.empty()) unlink(app.video_temp.c_str());
+  app.out_temp.clear();
+  app.video_temp.clear();
+}
+
 // After a failed state change: prints the element's error (e.g. a corrupt
 // model) and returns false.
 bool StartFailed(App& app) {
@@ -848,10 +891,13 @@ bool StartFailed(App& app) {
 // Starts in the order that keeps a failed start harmless: the pipeline to
 // READY with the video's filesink held in NULL (it creates its file on
 // NULL->READY), aamtrack alone to PAUSED (its start() loads the model),
-// then the fits file and the video are created, then PLAYING. A corrupt
-// model leaves existing outputs as they were. The real paths are written directly (no temporary file and
-// rename) because an interrupted run, SIGKILL included, must leave valid
-// files under the names asked for: whole lines, a fragmented video.
+// then the fits file and the video are created, then PLAYING. They are
+// created under temporary names beside the real ones and renamed when the
+// first frame is written (CommitOutputs), so a start that fails later (a
+// video that cannot be written, an input that does not decode) also leaves
+// existing outputs as they were; from the first frame on they are written
+// under their real names, so an interrupted run, SIGKILL included, leaves
+// valid files there: whole lines, a fragmented video.
 bool Start(App& app) {
   if (app.video_sink != nullptr)
     gst_element_set_locked_state(app.video_sink, TRUE);
@@ -862,6 +908,15 @@ bool Start(App& app) {
     return StartFailed(app);
   if (app.options.out == "-") {
     app.out_fd = STDOUT_FILENO;
+  } else if (WritesAFile(app.options.out)) {
+    app.out_temp = TemporaryName(app.options.out);
+    app.out_fd = open(app.out_temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (app.out_fd < 0) {
+      std::fprintf(stderr, "aam-track: error: cannot write '%s': %s\n",
+                   Shown(app.options.out).c_str(), std::strerror(errno));
+      app.out_temp.clear();
+      return false;
+    }
   } else {
     // O_NONBLOCK: a FIFO without a reader fails at once (ENXIO) instead of
     // blocking here, out of reach of the signal handlers; writes block again.
@@ -876,6 +931,10 @@ bool Start(App& app) {
     fcntl(app.out_fd, F_SETFL, fcntl(app.out_fd, F_GETFL) & ~O_NONBLOCK);
   }
   if (app.video_sink != nullptr) {
+    if (WritesAFile(app.options.video)) {
+      app.video_temp = TemporaryName(app.options.video);
+      g_object_set(app.video_sink, "location", app.video_temp.c_str(), nullptr);
+    }
     gst_element_set_locked_state(app.video_sink, FALSE);
     if (gst_element_set_state(app.video_sink, GST_STATE_READY) ==
         GST_STATE_CHANGE_FAILURE)
@@ -907,6 +966,10 @@ int Run(App& app) {
 
   // NULL stops the streaming threads: no probe runs after this line.
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
+  // No frame written: a failed run leaves the existing outputs as they
+  // were; a run that ended cleanly (a signal, an empty input) writes them.
+  if (app.exit_code == kExitOk) CommitOutputs(app);
+  else DiscardOutputs(app);
   // Undecodable files after the last frame (not after an abort or an
   // error: frames between may not have been written).
   if (app.exit_code == kExitOk && !app.aborted && app.out_fd >= 0)

@@ -454,6 +454,22 @@ TEST_F(AamTrackTool, FailedStartLeavesExistingOutputsAlone) {
   EXPECT_NE(Stderr().find(corrupt), std::string::npos) << Stderr();
   EXPECT_EQ(ReadText(fits), kept);
   EXPECT_EQ(ReadText(video), "an older video");
+  // Failures after the model loaded: a video that cannot be created, an
+  // input that does not decode (both truncated the outputs before).
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(fits) + " --video " +
+                Quote(dir_ + "/no/such/dir/x.mp4") + " " + Quote(pattern)),
+            1);
+  EXPECT_EQ(ReadText(fits), kept);
+  const std::string garbage = dir_ + "/garbage.mp4";
+  std::ofstream(garbage) << "garbage, not a video";
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(fits) + " --video " + Quote(video) +
+                " " + Quote(garbage)),
+            1);
+  EXPECT_EQ(ReadText(fits), kept);
+  EXPECT_EQ(ReadText(video), "an older video");
+  for (const auto& entry : fs::directory_iterator(dir_))
+    EXPECT_EQ(entry.path().filename().string().find(".aam-track-"), std::string::npos)
+        << "a temporary output was left: " << entry.path();
   // A run that starts replaces them.
   ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
                 Quote(fits) + " --video " + Quote(video) + " " +
