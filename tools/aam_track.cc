@@ -14,6 +14,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -257,6 +258,7 @@ struct App {
   GstElement* track = nullptr;
   GstElement* convert = nullptr;  // first element after the source
   GstElement* video_sink = nullptr;  // filesink of --video, or nullptr
+  std::vector<GstElement*> video_branch;  // overlay ... filesink of --video
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
   int out_fd = -1;     // the fits; opened by Start() once the model loaded
@@ -421,7 +423,12 @@ gboolean OnBusMessage(GstBus* bus, GstMessage* message, gpointer user_data) {
       gst_message_parse_error(message, &error, &debug);
       // A demuxer or decoder failing after frames came through is a truncated
       // or damaged input: what was read is kept and the run ends normally.
-      const bool truncated = app.frames.load() > 0 && !IsFromTracker(message) &&
+      // The video output failing (e.g. a muxer refusing a size change) is
+      // not: the run did not do what was asked.
+      const bool from_video =
+          std::find(app.video_branch.begin(), app.video_branch.end(),
+                    reinterpret_cast<GstElement*>(GST_MESSAGE_SRC(message))) != app.video_branch.end();
+      const bool truncated = app.frames.load() > 0 && !IsFromTracker(message) && !from_video &&
                              error->domain == GST_STREAM_ERROR;
       std::fprintf(stderr, "aam-track: %s: %s\n",
                    truncated ? "input ended early" : "error", error->message);
@@ -689,6 +696,7 @@ void BuildPipeline(App& app) {
     // Each buffer reaches the disk as the muxer pushes it: a fragment in
     // filesink's buffer would be lost to a SIGKILL.
     gst_util_set_object_arg(G_OBJECT(sink), "buffer-mode", "unbuffered");
+    app.video_branch = {overlay, convert, encoder, mux, sink};
     gst_bin_add_many(bin, overlay, convert, encoder, mux, sink, nullptr);
     if (!gst_element_link_many(track, overlay, convert, encoder, mux, sink,
                                nullptr))

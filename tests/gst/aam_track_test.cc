@@ -3,6 +3,7 @@
 #include <fcntl.h>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 #include <signal.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -478,6 +479,27 @@ TEST_F(AamTrackTool, FailedStartLeavesExistingOutputsAlone) {
       << Stderr();
   EXPECT_EQ(CountLines(fits), kSyntheticFrames);
   EXPECT_EQ(DecodedFrames(video), kSyntheticFrames);
+}
+
+// A video output that fails mid-run (Matroska refuses a frame size change)
+// is an error, not the "input ended early" of a damaged input.
+TEST_F(AamTrackTool, AVideoOutputFailingMidRunIsAnError) {
+  SyntheticPattern();
+  const std::string seq = dir_ + "/mixed";
+  fs::create_directories(seq);
+  for (int i = 0; i < 4; i++) {
+    char from[64], to[64];
+    std::snprintf(from, sizeof(from), "/synth/sequence/frame_%05d.png", i);
+    std::snprintf(to, sizeof(to), "/f_%05d.png", i);
+    cv::Mat image = cv::imread(dir_ + from, cv::IMREAD_GRAYSCALE);
+    if (i == 2) cv::resize(image, image, cv::Size(), 2, 2);
+    cv::imwrite(seq + to, image);
+  }
+  EXPECT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " + Quote(dir_ + "/m.jsonl") + " --video " +
+                Quote(dir_ + "/m.mkv") + " " + Quote(seq + "/f_%05d.png")),
+            1)
+      << Stderr();
+  EXPECT_NE(Stderr().find("error"), std::string::npos) << Stderr();
 }
 
 // A field width printf would turn into gigabytes is refused before any
