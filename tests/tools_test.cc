@@ -159,6 +159,21 @@ TEST_F(Tools, NoObjectIsExitTwoAndWritesNothing) {
   EXPECT_FALSE(fs::exists(pts));
 }
 
+// An integer outside an option's range, even beyond 32 or 64 bits, is named
+// as out of range (it used to read "is not an integer"); a non-number is
+// still "not an integer".
+TEST_F(Tools, OutOfRangeIntegersAreNamedAsSuch) {
+  for (const char* value : {"1001", "2147483648", "99999999999999999999999"}) {
+    const Ran r = Run("aam-modes", Quote(Model()) + " --out " + Quote(work_ + "/modes") + " --modes " + value);
+    EXPECT_EQ(r.status, 1) << value;
+    EXPECT_NE(r.err.find("--modes: " + std::string(value) + " is out of range [1, 1000]"), std::string::npos)
+        << r.err;
+  }
+  const Ran r = Run("aam-modes", Quote(Model()) + " --out " + Quote(work_ + "/modes") + " --modes 3x");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("'3x' is not an integer"), std::string::npos) << r.err;
+}
+
 TEST_F(Tools, BadInputIsAClearError) {
   struct Case {
     const char* tool;

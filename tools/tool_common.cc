@@ -69,13 +69,7 @@ double ParseDouble(const std::string& option, const std::string& text) {
 }
 
 int ParseInt(const std::string& option, const std::string& text) {
-  errno = 0;
-  char* end = nullptr;
-  long v = std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || v < -1000000000 ||
-      v > 1000000000)
-    throw UsageError(option + ": '" + text + "' is not an integer");
-  return static_cast<int>(v);
+  return ParseInt(option, text, -1000000000, 1000000000);
 }
 
 double ParseDouble(const std::string& option, const std::string& text, double lo, double hi) {
@@ -89,11 +83,16 @@ double ParseDouble(const std::string& option, const std::string& text, double lo
 }
 
 int ParseInt(const std::string& option, const std::string& text, int lo, int hi) {
-  const int v = ParseInt(option, text);
-  if (v < lo || v > hi)
+  errno = 0;
+  char* end = nullptr;
+  const long v = std::strtol(text.c_str(), &end, 10);
+  if (text.empty() || end != text.c_str() + text.size() || (errno != 0 && errno != ERANGE))
+    throw UsageError(option + ": '" + text + "' is not an integer");
+  // An integer, but one outside the range (or beyond long): say so.
+  if (errno == ERANGE || v < lo || v > hi)
     throw UsageError(option + ": " + text + " is out of range [" + std::to_string(lo) + ", " +
                      std::to_string(hi) + "]");
-  return v;
+  return static_cast<int>(v);
 }
 
 namespace {
