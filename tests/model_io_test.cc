@@ -157,6 +157,7 @@ void ExpectSameModel(const ModelData& a, const ModelData& b) {
   EXPECT_EQ(a.num_points, b.num_points);
   EXPECT_EQ(a.channels, b.channels);
   EXPECT_EQ(a.num_samples, b.num_samples);
+  EXPECT_EQ(a.name, b.name);
   ASSERT_EQ(a.topology.size(), b.topology.size());
   for (size_t i = 0; i < a.topology.size(); ++i) {
     EXPECT_EQ(a.topology[i].path, b.topology[i].path);
@@ -289,6 +290,7 @@ Layout WalkLayout(const std::string& b) {
   skip("ws", 8);
   skip("mean_size", 8);
   skip("predictor_code", 4);
+  vec("name", 1);
   const uint64_t levels = u64("levels.count", true);
   for (uint64_t i = 0; i < levels; ++i) {
     const std::string l = "level" + std::to_string(i) + ".";
@@ -491,7 +493,11 @@ TEST_F(ModelIoTest, EverySingleBitFlipIsCaught) {
       // A flipped payload length no longer matches the file's size (or
       // exceeds the limit): "... the file is N bytes, its header declares M"
       // or "the header declares a payload of N bytes".
+      // The version 3 -> 2 flip names a readable version: the checksum
+      // catches that one.
+      const bool to_version_2 = i == 8 && bit == 0;
       const char* want = i < 8 ? "not an AAM model file (bad magic)"
+                         : to_version_2 ? "checksum mismatch"
                          : i < kPayloadLengthAt ? "unsupported model format version"
                          : i < kHeaderBytes ? ""
                                             : "checksum mismatch";
@@ -508,13 +514,70 @@ TEST_F(ModelIoTest, WrongMagicAndWrongVersionAreNamed) {
   wrong[7] = 'X';
   EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": not an AAM model file (bad magic)"));
   wrong = bytes_;
-  Patch<uint32_t>(wrong, 8, 3);
+  Patch<uint32_t>(wrong, 8, 4);
   FixChecksum(wrong);
-  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 3 (this build reads version 2"));
+  EXPECT_THAT(LoadError(wrong),
+              HasSubstr(path_ + ": unsupported model format version 4 (this build reads versions 2 to 3"));
   // Version 1 (no payload length) is named as such, not misread.
   Patch<uint32_t>(wrong, 8, 1);
-  EXPECT_THAT(LoadError(wrong), HasSubstr(path_ + ": unsupported model format version 1 (this build reads version 2"));
+  EXPECT_THAT(LoadError(wrong),
+              HasSubstr(path_ + ": unsupported model format version 1 (this build reads versions 2 to 3"));
   EXPECT_THAT(LoadError("<html>not a model at all</html>"), HasSubstr("bad magic"));
+}
+
+// Version 3 added the class name after the predictor code; a version 2
+// file (the same bytes without it) still loads, as the default class.
+TEST_F(ModelIoTest, TheClassNameRoundTripsAndVersion2FilesReadAsTheDefault) {
+  EXPECT_EQ(Model::Load(path_).name(), kDefaultModelName);
+  std::shared_ptr<ModelData> named = MakeModelData(5, 1, Predictor::kRegression);
+  named->name = "cassette-2.b_x";
+  internal::Freeze(*named).Save(path_);
+  EXPECT_EQ(Model::Load(path_).name(), "cassette-2.b_x");
+  EXPECT_EQ(Model::Load(path_).Summary().name, "cassette-2.b_x");
+
+  std::string v2 = bytes_;
+  const size_t at = At("name.count");
+  uint64_t length = 0;
+  std::memcpy(&length, v2.data() + at, 8);
+  ASSERT_EQ(length, std::string(kDefaultModelName).size());
+  v2.erase(at, 8 + length);
+  Patch<uint32_t>(v2, 8, 2);
+  FixChecksum(v2);
+  WriteBytes(path_, v2);
+  const Model old = Model::Load(path_);
+  EXPECT_EQ(old.name(), kDefaultModelName);
+  ExpectSameModel(*data_, internal::DataOf(old));
+  // The same bytes labelled version 3 are misaligned from the name on: a
+  // clear error, not a misread model.
+  Patch<uint32_t>(v2, 8, 3);
+  FixChecksum(v2);
+  EXPECT_THAT(LoadError(v2), HasSubstr(path_ + ": "));
+}
+
+TEST_F(ModelIoTest, ClassNamesThatCannotBeAnRoiTypeAreRefused) {
+  for (const char* bad : {"", "9lives", "face detector", "a\"b", "caf\xc3\xa9", "x/y"}) {
+    std::shared_ptr<ModelData> d = MakeModelData(5, 1, Predictor::kRegression);
+    d->name = bad;
+    // Save refuses it (the validator runs on save) ...
+    EXPECT_THAT(ErrorOf([&] { internal::Freeze(*d).Save(path_ + ".named"); }), HasSubstr("class name"))
+        << bad;
+    // ... and so does Load, for a file written by other means.
+    std::string bytes = bytes_;
+    const size_t at = At("name.count");
+    bytes.erase(at, 8 + std::string(kDefaultModelName).size());
+    std::string field(8, '\0');
+    const uint64_t n = std::strlen(bad);
+    std::memcpy(field.data(), &n, 8);
+    bytes.insert(at, field + bad);
+    FixChecksum(bytes);
+    EXPECT_THAT(LoadError(bytes), HasSubstr(path_ + ": the class name ")) << bad;
+  }
+  std::shared_ptr<ModelData> longest = MakeModelData(5, 1, Predictor::kRegression);
+  longest->name = std::string(64, 'a');
+  EXPECT_NO_THROW(internal::Freeze(*longest).Save(path_ + ".long"));
+  longest->name += 'a';
+  EXPECT_THAT(ErrorOf([&] { internal::Freeze(*longest).Save(path_ + ".long"); }),
+              HasSubstr("65 characters long"));
 }
 
 TEST_F(ModelIoTest, SizeFieldsClaimingBillionsAreRejectedBeforeAllocating) {

@@ -15,6 +15,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "aam/annotation_io.h"
+#include "aam/model.h"
 #include "aam/shape.h"
 #include "synthetic.h"
 #include "test_util.h"
@@ -172,6 +173,29 @@ TEST_F(Tools, OutOfRangeIntegersAreNamedAsSuch) {
   const Ran r = Run("aam-modes", Quote(Model()) + " --out " + Quote(work_ + "/modes") + " --modes 3x");
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("'3x' is not an integer"), std::string::npos) << r.err;
+}
+
+// aam-build --name stores the class; aam-info shows it; a name that cannot
+// be a roi-type is refused before any image is read, and nothing written.
+TEST_F(Tools, BuildNameIsTheModelsClass) {
+  const Ran info = Run("aam-info", Quote(Model()));
+  ASSERT_EQ(info.status, 0) << info.err;
+  EXPECT_NE(info.out.find("class aam "), std::string::npos) << info.out;
+  const std::string named = work_ + "/named.aam";
+  const Ran build =
+      Run("aam-build", "--name face-2 --out " + Quote(named) + " " + Quote(work_ + "/synth/train"));
+  ASSERT_EQ(build.status, 0) << build.err;
+  EXPECT_NE(build.out.find("class face-2 "), std::string::npos) << build.out;
+  EXPECT_NE(Run("aam-info", Quote(named)).out.find("class face-2 "), std::string::npos);
+  EXPECT_EQ(aam::Model::Load(named).name(), "face-2");
+  for (const char* bad : {"'my face'", "2faces", "''"}) {
+    const std::string out = work_ + "/badname.aam";
+    const Ran r = Run("aam-build", std::string("--name ") + bad + " --out " + Quote(out) + " " +
+                                       Quote(work_ + "/synth/train"));
+    EXPECT_EQ(r.status, 1) << bad;
+    EXPECT_NE(r.err.find("BuildOptions.name"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << bad;
+  }
 }
 
 TEST_F(Tools, BadInputIsAClearError) {

@@ -28,6 +28,8 @@ constexpr char kUsage[] =
     "have at most 50 megapixels (a larger one is refused from its header).\n"
     "\n"
     "  --out MODEL              model file to write (atomically)\n"
+    "  --name NAME              the object class, e.g. face: the roi-type of aamtrack's\n"
+    "                           boxes; letters, digits, _ . - (default aam)\n"
     "  --levels N               pyramid levels, 1-6 (default 2)\n"
     "  --shape-variance F       fraction of shape variance kept, (0, 1] (default 0.95)\n"
     "  --texture-variance F     fraction of texture variance kept (default 0.95)\n"
@@ -82,6 +84,8 @@ int Run(int argc, char** argv) {
       return 0;
     } else if (args.Is("--out")) {
       out_path = args.Value();
+    } else if (args.Is("--name")) {
+      options.name = args.Value();
     } else if (args.Is("--levels")) {
       options.levels = ParseInt(a, args.Value(), 1, 6);
     } else if (args.Is("--shape-variance")) {

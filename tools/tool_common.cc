@@ -249,6 +249,7 @@ void PrintModelSummary(std::FILE* out, const ModelSummary& s) {
   std::fprintf(out, "model: %d points, %d triangles, %d training samples, %s (%d channel%s)\n",
                s.num_points, s.num_triangles, s.num_samples, s.channels == 3 ? "colour" : "grey",
                s.channels, s.channels == 1 ? "" : "s");
+  std::fprintf(out, "  class %s (aamtrack's roi-type)\n", s.name.c_str());
   std::fprintf(out, "  predictor %s, Ws = %.4g (Eq. 6), mean object size %.1f px (RMS radius)\n",
                PredictorName(s.predictor), s.ws, s.mean_size);
   std::fprintf(out, "shape model: %zu modes, %.1f %% of variance\n", s.shape_variance.size(),

@@ -38,8 +38,20 @@ Model Freeze(const ModelData& data) { return Freeze(ModelData(data)); }
 
 const ModelData& DataOf(const Model& model) { return ModelAccess::Data(model); }
 
+std::string ModelNameProblem(const std::string& name) {
+  if (name.empty()) return "is empty";
+  if (name.size() > 64) return "is " + std::to_string(name.size()) + " characters long (at most 64)";
+  auto letter = [](char c) { return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z'); };
+  if (!letter(name[0])) return "must start with a letter";
+  for (char c : name)
+    if (!(letter(c) || (c >= '0' && c <= '9') || c == '_' || c == '.' || c == '-'))
+      return "may hold only letters, digits, '_', '.' and '-'";
+  return "";
+}
+
 }  // namespace internal
 
+const std::string& Model::name() const { return data_->name; }
 int Model::num_points() const { return data_->num_points; }
 int Model::num_levels() const { return static_cast<int>(data_->levels.size()); }
 int Model::channels() const { return data_->channels; }
@@ -63,6 +75,7 @@ std::vector<double> Fractions(const Eigen::VectorXd& eig, double total) {
 ModelSummary Model::Summary() const {
   const internal::ModelData& d = *data_;
   ModelSummary s;
+  s.name = d.name;
   s.num_points = d.num_points;
   s.num_triangles = static_cast<int>(d.triangles.size());
   s.num_samples = d.num_samples;

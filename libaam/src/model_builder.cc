@@ -36,6 +36,8 @@ void BuildOptions::Validate() const {
   if (!(reference_scale >= 0.05 && reference_scale <= 8))
     throw Error("BuildOptions.reference_scale must be in [0.05, 8], got " + std::to_string(reference_scale));
   if (threads < 0 || threads > 256) throw Error("BuildOptions.threads must be in [0, 256]");
+  if (const std::string problem = internal::ModelNameProblem(name); !problem.empty())
+    throw Error("BuildOptions.name '" + name + "' " + problem);
 }
 
 namespace {
@@ -210,6 +212,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   d.channels = o.colour ? 3 : 1;
   d.num_samples = N;
   d.predictor = o.predictor;
+  d.name = o.name;
   if (training.topology.size() == static_cast<size_t>(d.num_points)) d.topology = training.topology;
 
   // Section 2.1: Procrustes alignment, then the shape PCA of Eq. (2).

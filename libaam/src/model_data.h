@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -79,6 +80,11 @@ struct LevelModel {
   double convergence_rotation = 0.1;     // radians
 };
 
+// Why `name` cannot be a model's class name, or "" when it can: 1 to 64
+// characters of [A-Za-z0-9_.-] starting with a letter (it becomes a GQuark,
+// a caps-safe ROI type and a JSON string without escaping).
+std::string ModelNameProblem(const std::string& name);
+
 struct ModelData {
   int num_points = 0;
   int channels = 1;
@@ -89,6 +95,9 @@ struct ModelData {
   double ws = 1;            // Ws = ws * I, Eq. (6)
   double mean_size = 0;     // mean RMS radius of the training shapes, pixels
   Predictor predictor = Predictor::kRegression;
+  // The object class (BuildOptions::name): the ROI type of the element's
+  // boxes. Version 2 files have none and read as kDefaultModelName.
+  std::string name = kDefaultModelName;
   std::vector<LevelModel> levels;
   // Process-unique identity, set by Freeze() and never saved: caches keyed
   // by it (FitWorkspace) cannot mistake a new model for a freed one that

@@ -1,11 +1,13 @@
 // The model file: Model::Save and Model::Load.
 //
 // Layout (all integers and floats little-endian, IEEE 754):
-//   "AAMMODEL"  uint32 version (= 2)  uint64 payload length in bytes
+//   "AAMMODEL"  uint32 version (= 3)  uint64 payload length in bytes
 //   payload: every field of internal::ModelData in declaration order
 //   uint64 FNV-1a of every byte before it (header and payload)
 // (Version 1 had no payload length: a reader had to read the whole file
-// before it could tell a model from 2 GB of zeros behind a model's magic.)
+// before it could tell a model from 2 GB of zeros behind a model's magic.
+// Version 2 had no class name; it is still read, as kDefaultModelName.)
+// A string is a uint64 byte count then the bytes (no terminator).
 // In the payload a vector is a uint64 count then its elements, a matrix is
 // uint64 rows, uint64 cols, then rows*cols elements in column-major order
 // (Eigen's own), an int is int32 and a bool-like enum is int32.
@@ -42,7 +44,8 @@ using internal::ShapeModel;
 using internal::WarpTable;
 
 constexpr char kMagic[8] = {'A', 'A', 'M', 'M', 'O', 'D', 'E', 'L'};
-constexpr uint32_t kFormatVersion = 2;
+constexpr uint32_t kFormatVersion = 3;
+constexpr uint32_t kOldestReadableVersion = 2;  // no class name
 constexpr size_t kHeaderBytes = sizeof(kMagic) + sizeof(uint32_t) + sizeof(uint64_t);
 constexpr size_t kChecksumBytes = sizeof(uint64_t);
 // A colour model of a 300 000-pixel reference frame with 100 texture and
@@ -136,6 +139,13 @@ class Reader {
   }
 
   int GetInt(const char* what) { return Get<int32_t>(what); }
+
+  std::string GetString(const std::string& what) {
+    const size_t n = GetCount(1, what);
+    std::string out(reinterpret_cast<const char*>(data_ + pos_), n);
+    pos_ += n;
+    return out;
+  }
 
   // A count of elements of `element_size` bytes that must fit in what is
   // left, checked before the caller allocates anything.
@@ -257,6 +267,8 @@ std::string Serialize(const ModelData& d) {
   w.Put(d.ws);
   w.Put(d.mean_size);
   w.Put(PredictorCode(d.predictor));
+  w.Put<uint64_t>(d.name.size());
+  w.bytes().append(d.name);
   w.Put<uint64_t>(d.levels.size());
   for (const LevelModel& l : d.levels) WriteLevel(w, l);
   std::string& bytes = w.bytes();
@@ -298,7 +310,7 @@ LevelModel ReadLevel(Reader& r, const std::string& name) {
   return l;
 }
 
-ModelData Parse(Reader& r) {
+ModelData Parse(Reader& r, uint32_t version) {
   ModelData d;
   d.num_points = r.GetInt("num_points");
   d.channels = r.GetInt("channels");
@@ -327,6 +339,7 @@ ModelData Parse(Reader& r) {
   const int32_t predictor = r.GetInt("predictor");
   if (predictor != 0 && predictor != 1) r.Fail("unknown predictor code " + std::to_string(predictor));
   d.predictor = predictor == 1 ? Predictor::kJacobian : Predictor::kRegression;
+  if (version >= 3) d.name = r.GetString("class name");
   const uint64_t num_levels = r.Get<uint64_t>("level count");
   if (num_levels < 1 || num_levels > static_cast<uint64_t>(kMaxLevels))
     r.Fail("level count " + std::to_string(num_levels) + " is outside [1, " + std::to_string(kMaxLevels) + "]");
@@ -490,6 +503,8 @@ void Validate(const std::string& path, const ModelData& d) {
            std::to_string(kMaxPoints) + "]");
   if (d.channels != 1 && d.channels != 3) v.Fail("channels " + std::to_string(d.channels) + " is not 1 or 3");
   if (d.num_samples < 0) v.Fail("num_samples " + std::to_string(d.num_samples) + " is negative");
+  if (const std::string problem = internal::ModelNameProblem(d.name); !problem.empty())
+    v.Fail("the class name " + problem);
   if (!d.topology.empty()) {
     v.Size("topology", d.topology.size(), n);
     for (size_t i = 0; i < d.topology.size(); ++i) {
@@ -643,9 +658,10 @@ std::string ReadModelFile(const std::string& path) {
   if (have >= sizeof(kMagic) + sizeof(uint32_t)) {
     Reader version(path, data + sizeof(kMagic), sizeof(uint32_t));
     const uint32_t v = version.Get<uint32_t>("version");
-    if (v != kFormatVersion)
-      throw Error(path + ": unsupported model format version " + std::to_string(v) + " (this build reads version " +
-                  std::to_string(kFormatVersion) + "; rebuild the model with aam-build)");
+    if (v < kOldestReadableVersion || v > kFormatVersion)
+      throw Error(path + ": unsupported model format version " + std::to_string(v) + " (this build reads versions " +
+                  std::to_string(kOldestReadableVersion) + " to " + std::to_string(kFormatVersion) +
+                  "; rebuild the model with aam-build)");
   }
   if (have < kHeaderBytes || file_size < kHeaderBytes + kChecksumBytes)
     throw Error(path + ": truncated: " + std::to_string(file_size) + " bytes is too short for a model");
@@ -681,8 +697,10 @@ Model Model::Load(const std::string& path) {
   Reader trailer(path, data + body, kChecksumBytes);
   if (trailer.Get<uint64_t>("checksum") != internal::ModelFileChecksum(data, body))
     throw Error(path + ": checksum mismatch: the file is truncated or corrupted");
+  Reader version(path, data + sizeof(kMagic), sizeof(uint32_t));
+  const uint32_t v = version.Get<uint32_t>("version");
   Reader payload(path, data + kHeaderBytes, body - kHeaderBytes);
-  ModelData model = Parse(payload);
+  ModelData model = Parse(payload, v);
   Validate(path, model);
   return internal::Freeze(std::move(model));
 }

@@ -47,7 +47,7 @@ extern "C" size_t LLVMFuzzerMutate(uint8_t* data, size_t size, size_t max_size);
 namespace {
 
 constexpr char kMagic[8] = {'A', 'A', 'M', 'M', 'O', 'D', 'E', 'L'};
-constexpr uint32_t kVersion = 2;
+constexpr uint32_t kVersion = 3;
 constexpr size_t kHeaderBytes = 20, kChecksumBytes = 8;
 constexpr int kMaxLevels = 8;
 
@@ -70,9 +70,12 @@ void FixHeaderAndChecksum(uint8_t* data, size_t size) {
 
 // ---- the file as fields ----------------------------------------------
 
-enum class Type : uint8_t { kI32, kF32, kF64, kU64 };
+enum class Type : uint8_t { kI32, kF32, kF64, kU64, kU8 };
 
-size_t ElementBytes(Type t) { return t == Type::kI32 || t == Type::kF32 ? 4 : 8; }
+size_t ElementBytes(Type t) {
+  if (t == Type::kU8) return 1;
+  return t == Type::kI32 || t == Type::kF32 ? 4 : 8;
+}
 
 enum class Shape : uint8_t { kScalar, kVector, kMatrix };
 
@@ -93,6 +96,7 @@ const std::vector<Spec> kModelSpec = {
     {Type::kF64, Shape::kVector, 1},        // shape eigenvalues
     kF64, kF64, kF64,                       // total_variance ws mean_size
     kI32,                                   // predictor
+    {Type::kU8, Shape::kVector, 1},         // class name
     {Type::kU64, Shape::kScalar, 1},        // level count
 };
 const std::vector<Spec> kLevelSpec = {
@@ -262,6 +266,11 @@ void MutateElement(Field& f, size_t i, int64_t hint, std::mt19937& rng) {
     case Type::kI32:
       StoreElement<int32_t>(f.data, i, static_cast<int32_t>(SpecialInteger(LoadElement<int32_t>(f.data, i), hint, rng)));
       break;
+    case Type::kU8: {
+      const char kBytes[] = {'\0', ' ', '"', '\\', '/', '-', '0', 'a', 'Z', '\x7f', '\xc3', '\xff'};
+      f.data[i] = kBytes[rng() % std::size(kBytes)];
+      break;
+    }
     case Type::kU64: StoreElement<uint64_t>(f.data, i, static_cast<uint64_t>(SpecialInteger(0, hint, rng))); break;
   }
 }

@@ -26,6 +26,10 @@ enum class Predictor {
 
 const char* PredictorName(Predictor p);
 
+// The class name of a model built without one (BuildOptions::name), and of
+// model files older than format version 3.
+inline constexpr const char* kDefaultModelName = "aam";
+
 // What `aam-info` prints: sizes and the variance kept by each PCA.
 struct ModelSummary {
   struct Level {
@@ -38,6 +42,7 @@ struct ModelSummary {
     double convergence_scale = 0;           // relative, e.g. 0.1
     double convergence_rotation = 0;        // radians
   };
+  std::string name;                         // object class (Model::name)
   int num_points = 0;
   int num_triangles = 0;
   int num_samples = 0;
@@ -60,6 +65,9 @@ class Model {
   // Writes the model atomically (temporary file + rename). Throws aam::Error.
   void Save(const std::string& path) const;
 
+  // The object class, e.g. "face" (aam-build --name): the element uses it
+  // as the roi-type of its GstVideoRegionOfInterestMeta boxes.
+  const std::string& name() const;
   int num_points() const;
   int num_levels() const;
   int channels() const;  // 1 = grey, 3 = colour (BGR)

@@ -50,6 +50,9 @@ struct BuildOptions {
   double reference_scale = 1.0;      // reference frame size / mean object size
   int threads = 0;                   // 0 = all cores (see EffectiveThreads)
   uint32_t seed = 1;                 // perturbation experiments
+  // The object class stored in the model (Model::name): 1 to 64 characters
+  // of [A-Za-z0-9_.-] starting with a letter.
+  std::string name = kDefaultModelName;
   // Throws aam::Error naming the first invalid field.
   void Validate() const;
 };
