@@ -28,14 +28,14 @@ gboolean RemoveOwn(GstBuffer* buffer, GstMeta** meta, gpointer user_data) {
   if (api == GST_AAM_FIT_META_API_TYPE) {
     *meta = nullptr;
   } else if (api == GST_VIDEO_REGION_OF_INTEREST_META_API_TYPE) {
-    auto roi = reinterpret_cast<GstVideoRegionOfInterestMeta*>(*meta);
-    if (roi->roi_type == g_quark_from_static_string(kRoiType)) *meta = nullptr;
+    if (IsOwnRoi(reinterpret_cast<GstVideoRegionOfInterestMeta*>(*meta)))
+      *meta = nullptr;
   }
   return TRUE;
 }
 
 void AddRoiMeta(GstBuffer* buffer, const GstAamFitObject& o, guint width,
-                guint height) {
+                guint height, const FitLabels& labels) {
   const Box box = PointsBox(o);
   // Pixel i spans [i - 0.5, i + 0.5]: the box is the pixels the fit touches.
   auto pixel = [](double v, guint size) {
@@ -48,11 +48,12 @@ void AddRoiMeta(GstBuffer* buffer, const GstAamFitObject& o, guint width,
   const guint bottom =
       std::max(top, std::min(pixel(box.y + box.height, height) + 1, height));
   GstVideoRegionOfInterestMeta* roi =
-      gst_buffer_add_video_region_of_interest_meta(buffer, kRoiType, left, top,
-                                                   right - left, bottom - top);
+      gst_buffer_add_video_region_of_interest_meta_id(
+          buffer, labels.roi_type, left, top, right - left, bottom - top);
   roi->id = static_cast<gint>(o.id);
-  gst_video_region_of_interest_meta_add_param(roi,
-                                              FitStructure(o, width, height));
+  roi->parent_id = labels.ParentOf(o.id);
+  gst_video_region_of_interest_meta_add_param(
+      roi, FitStructure(o, width, height, roi->parent_id));
 }
 
 void AppendNumber(std::string& out, double v, const char* format) {
@@ -94,6 +95,17 @@ void AppendFitJson(std::string& out, const GstStructure* fit) {
 
 }  // namespace
 
+bool IsOwnRoi(GstVideoRegionOfInterestMeta* roi) {
+  return gst_video_region_of_interest_meta_get_param(roi, kFitStructureName) !=
+         nullptr;
+}
+
+int FitLabels::ParentOf(guint id) const {
+  for (const TrackParent& p : parents)
+    if (p.track_id == static_cast<int>(id)) return p.parent_id;
+  return -1;
+}
+
 Box PointsBox(const GstAamFitObject& o) {
   if (o.n_points == 0) return {};
   double x0 = o.points[0], x1 = x0, y0 = o.points[1], y1 = y0;
@@ -113,7 +125,7 @@ void RemoveFitMetas(GstBuffer* buffer) {
 GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
                           GBytes* triangles,
                           const std::vector<TrackedObject>& objects,
-                          std::vector<float>& scratch) {
+                          const FitLabels& labels, std::vector<float>& scratch) {
   GstAamFitMeta* meta =
       gst_buffer_add_aam_fit_meta(buffer, width, height, triangles);
   for (const TrackedObject& obj : objects) {
@@ -141,19 +153,19 @@ GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
   for (guint i = 0; i < meta->n_objects; i++) {
     const GstAamFitObject& o = meta->objects[i];
     if (o.state != GST_AAM_FIT_STATE_LOST && o.n_points > 0)
-      AddRoiMeta(buffer, o, width, height);
+      AddRoiMeta(buffer, o, width, height, labels);
   }
   return meta;
 }
 
 GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
-                           guint frame_height) {
+                           guint frame_height, int parent_id) {
   GstStructure* s = gst_structure_new(
       kFitStructureName, "id", G_TYPE_UINT, o.id, "state", G_TYPE_STRING,
       gst_aam_fit_state_get_name(o.state), "error", G_TYPE_DOUBLE, o.error,
       "converged", G_TYPE_BOOLEAN, o.converged, "iterations", G_TYPE_UINT,
       o.iterations, "frame-width", G_TYPE_UINT, frame_width, "frame-height",
-      G_TYPE_UINT, frame_height, nullptr);
+      G_TYPE_UINT, frame_height, "parent-id", G_TYPE_INT, parent_id, nullptr);
   GValue points = G_VALUE_INIT;
   g_value_init(&points, GST_TYPE_ARRAY);
   for (guint k = 0; k < 2 * o.n_points; k++) {
@@ -166,14 +178,16 @@ GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
   return s;
 }
 
-void SetObjects(GstStructure* s, const GstAamFitMeta& meta) {
+void SetObjects(GstStructure* s, const GstAamFitMeta& meta,
+                const FitLabels* labels) {
   GValue list = G_VALUE_INIT;
   g_value_init(&list, GST_TYPE_LIST);
   for (guint i = 0; i < meta.n_objects; i++) {
     GValue v = G_VALUE_INIT;
     g_value_init(&v, GST_TYPE_STRUCTURE);
-    g_value_take_boxed(&v,
-                       FitStructure(meta.objects[i], meta.width, meta.height));
+    const GstAamFitObject& o = meta.objects[i];
+    g_value_take_boxed(&v, FitStructure(o, meta.width, meta.height,
+                                        labels ? labels->ParentOf(o.id) : -1));
     gst_value_list_append_and_take_value(&list, &v);
   }
   gst_structure_take_value(s, "objects", &list);
@@ -181,15 +195,17 @@ void SetObjects(GstStructure* s, const GstAamFitMeta& meta) {
 
 GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
                                     GstBuffer* buffer,
-                                    const GstSegment& segment) {
+                                    const GstSegment& segment,
+                                    const FitLabels& labels) {
   const GstClockTime pts = GST_BUFFER_PTS(buffer);
   GstStructure* s = gst_structure_new(
       kMessageName, "timestamp", G_TYPE_UINT64, pts, "stream-time",
       G_TYPE_UINT64, gst_segment_to_stream_time(&segment, GST_FORMAT_TIME, pts),
       "running-time", G_TYPE_UINT64,
       gst_segment_to_running_time(&segment, GST_FORMAT_TIME, pts), "duration",
-      G_TYPE_UINT64, GST_BUFFER_DURATION(buffer), nullptr);
-  SetObjects(s, meta);
+      G_TYPE_UINT64, GST_BUFFER_DURATION(buffer), "class", G_TYPE_STRING,
+      g_quark_to_string(labels.roi_type), nullptr);
+  SetObjects(s, meta, &labels);
   return s;
 }
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <gst/gst.h>
+#include <gst/video/video.h>
 #include <gstaammeta.h>
 
 #include <string>
@@ -17,7 +18,6 @@
 
 namespace aam::gst {
 
-inline constexpr char kRoiType[] = "aam";
 inline constexpr char kFitStructureName[] = "aam/fit";
 inline constexpr char kMessageName[] = "aamtrack";
 
@@ -26,37 +26,63 @@ inline constexpr char kMessageName[] = "aamtrack";
 // aamoverlay draws and clips with it.
 Box PointsBox(const GstAamFitObject& o);
 
+// True for a ROI meta an aamtrack attached (it carries an "aam/fit"
+// parameter), whatever its roi-type (the model's class name).
+bool IsOwnRoi(GstVideoRegionOfInterestMeta* roi);
+
 // Removes the metas a previous aamtrack attached to `buffer` (its
-// GstAamFitMeta and "aam" ROI metas), so a buffer run through the element
+// GstAamFitMeta and its ROI metas), so a buffer run through the element
 // twice carries one set. Precondition: `buffer` is writable.
 void RemoveFitMetas(GstBuffer* buffer);
 
+// Per track, the id of the upstream ROI (detector box) that started it.
+struct TrackParent {
+  int track_id = 0;
+  int parent_id = -1;
+};
+
+// What the outputs say beyond the fits themselves: the model's class name
+// (the ROI type and the message's "class") and the tracks' parents.
+struct FitLabels {
+  GQuark roi_type = 0;
+  std::vector<TrackParent> parents;
+  // The parent of track `id`, -1 when it has none.
+  int ParentOf(guint id) const;
+};
+
 // Attaches one GstAamFitMeta holding `objects` (frame of width x height,
-// the stream's `triangles`, a reference taken) and one "aam" ROI meta with
-// an "aam/fit" parameter per object not lost. `scratch` is reused for the
-// points so a steady stream does not allocate for them. Returns the meta
-// (owned by the buffer). Precondition: `buffer` is writable.
+// the stream's `triangles`, a reference taken) and, per object not lost,
+// one ROI meta of type labels.roi_type (the model's class name) whose id is
+// the track id, parent_id the upstream box that started it (else -1), with
+// an "aam/fit" parameter. `scratch` is reused for the points so a
+// steady stream does not allocate for them. Returns the meta (owned by the
+// buffer). Precondition: `buffer` is writable.
 GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
                           GBytes* triangles,
                           const std::vector<TrackedObject>& objects,
-                          std::vector<float>& scratch);
+                          const FitLabels& labels, std::vector<float>& scratch);
 
 // One object as an "aam/fit" structure: id, state, error, converged,
-// iterations, frame-width, frame-height and points (flat x0, y0, x1, y1, ...
+// iterations, frame-width, frame-height, parent-id (the upstream ROI id
+// that started the track, -1 for none) and points (flat x0, y0, x1, y1, ...
 // array of doubles, frame pixels). Caller owns the result.
 GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
-                           guint frame_height);
+                           guint frame_height, int parent_id);
 
 // Sets the field "objects" of `s` to a list of the FitStructure()s of every
-// object of `meta`, in the meta's order (lost ones included).
-void SetObjects(GstStructure* s, const GstAamFitMeta& meta);
+// object of `meta`, in the meta's order (lost ones included), parents
+// from `labels` (none without).
+void SetObjects(GstStructure* s, const GstAamFitMeta& meta,
+                const FitLabels* labels = nullptr);
 
 // The element message's structure: "aamtrack" with timestamp (the PTS),
+// class (the model's class name, `meta`'s ROI type),
 // stream-time and running-time (of `segment`, a TIME segment), duration
 // and "objects" as SetObjects(). Caller owns the result.
 GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
                                     GstBuffer* buffer,
-                                    const GstSegment& segment);
+                                    const GstSegment& segment,
+                                    const FitLabels& labels);
 
 // The "objects" list of `s` (as SetObjects() makes it, e.g. a message
 // structure) as JSON: [{"id": k, "state": s, "error": e, "points": [[x, y],

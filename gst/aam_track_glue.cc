@@ -76,6 +76,7 @@ void TrackerGlue::LoadModel(const std::string& path, const Settings& s) {
 
   next->model_generation = s.model_generation;
   next->applied = s.track;
+  next->labels.roi_type = g_quark_from_string(model.name().c_str());
 
   FrameInput input;
   if (info_) input = FrameInput::Plan(*info_, model.channels());
@@ -87,18 +88,31 @@ void TrackerGlue::LoadModel(const std::string& path, const Settings& s) {
 
 const std::vector<Box>& TrackerGlue::CollectPriors(GstBuffer* buffer) {
   priors_.clear();
-  const GQuark own = g_quark_from_static_string(kRoiType);
+  prior_ids_.clear();
   gpointer state = nullptr;
   GstMeta* m;
   while ((m = gst_buffer_iterate_meta_filtered(
               buffer, &state, GST_VIDEO_REGION_OF_INTEREST_META_API_TYPE))) {
     auto roi = reinterpret_cast<GstVideoRegionOfInterestMeta*>(m);
-    if (roi->roi_type != own)
-      priors_.push_back(
-          {static_cast<double>(roi->x), static_cast<double>(roi->y),
-           static_cast<double>(roi->w), static_cast<double>(roi->h)});
+    if (IsOwnRoi(roi)) continue;
+    priors_.push_back({static_cast<double>(roi->x), static_cast<double>(roi->y),
+                       static_cast<double>(roi->w), static_cast<double>(roi->h)});
+    prior_ids_.push_back(roi->id);
   }
   return priors_;
+}
+
+void TrackerGlue::UpdateParents(Stream& stream,
+                                const std::vector<TrackedObject>& objects) {
+  std::vector<TrackParent>& next = stream.next_parents;
+  next.clear();
+  for (const TrackedObject& o : objects) {
+    int parent = stream.labels.ParentOf(static_cast<guint>(o.id));
+    if (o.prior >= 0 && static_cast<size_t>(o.prior) < prior_ids_.size())
+      parent = prior_ids_[static_cast<size_t>(o.prior)];
+    next.push_back({o.id, parent});
+  }
+  std::swap(next, stream.labels.parents);
 }
 
 GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
@@ -112,15 +126,17 @@ GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
 
   MappedFrame scratch;
   const cv::Mat image = input_.Image(frame, scratch);
+  prior_ids_.clear();
   const std::vector<TrackedObject>& objects =
       s.track.init == GST_AAM_TRACK_INIT_ROI
           ? stream.tracker.Process(image, CollectPriors(buffer))
           : stream.tracker.Process(image);
+  UpdateParents(stream, objects);
 
   RemoveFitMetas(buffer);
   return AttachFits(buffer, GST_VIDEO_INFO_WIDTH(&*info_),
                     GST_VIDEO_INFO_HEIGHT(&*info_), stream.triangles.get(),
-                    objects, points_);
+                    objects, stream.labels, points_);
 }
 
 void TrackerGlue::Draw(const GstAamFitMeta& meta, GstVideoFrame* frame) {

@@ -15,6 +15,7 @@
 
 #include "aam/shape.h"
 #include "aam/tracker.h"
+#include "aam_fit_serialise.h"
 #include "aam_frame_input.h"
 #include "gstaamdraw.h"
 #include "gstaamtrack.h"
@@ -116,6 +117,9 @@ class TrackerGlue {
 
   // The loaded model, for log messages. Precondition: Start() succeeded.
   const Model& model() const { return stream_->tracker.model(); }
+  // The class name and track parents of the last Track(), for its message.
+  // Precondition: Start() succeeded.
+  const FitLabels& labels() const { return stream_->labels; }
 
  private:
   struct BytesUnref {
@@ -129,11 +133,19 @@ class TrackerGlue {
     guint64 model_generation = 0;
     // The triangulation, shared by every meta of the stream.
     std::unique_ptr<GBytes, BytesUnref> triangles;
+    // The model's class name (roi-type) and, per current track, the
+    // upstream box that started it.
+    FitLabels labels;
+    std::vector<TrackParent> next_parents;  // scratch of UpdateParents
   };
 
   // The upstream detections of this frame (init=roi): every ROI meta that
-  // is not our own, as priors for NewObjects::kFromPriors.
+  // is not our own, as priors for NewObjects::kFromPriors, and their ids
+  // (prior_ids_, index for index).
   const std::vector<Box>& CollectPriors(GstBuffer* buffer);
+  // The parents of this frame's objects: a track started from prior k gets
+  // that ROI's id, a track keeps its parent while it lives, others have -1.
+  void UpdateParents(Stream& stream, const std::vector<TrackedObject>& objects);
 
   std::unique_ptr<Stream> stream_;
   std::optional<GstVideoInfo> info_;  // the negotiated caps
@@ -144,6 +156,7 @@ class TrackerGlue {
   // Per-frame scratch, kept to avoid reallocations.
   std::vector<float> points_;
   std::vector<Box> priors_;
+  std::vector<int> prior_ids_;
 };
 
 }  // namespace aam::gst

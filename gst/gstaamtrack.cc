@@ -15,16 +15,22 @@
  *   holding every object of the frame (possibly none): id, state, landmarks
  *   in frame pixels, pose, combined parameters, error, iterations; scalers
  *   such as videoscale rescale it;
- * - one GstVideoRegionOfInterestMeta per visible object (roi-type "aam",
- *   id = track id, the fit's bounding box) with an "aam/fit" parameter
+ * - one GstVideoRegionOfInterestMeta per visible object (roi-type = the
+ *   model's class name, `aam-build --name`, "aam" by default; id = track
+ *   id; parent_id = the id of the upstream ROI that started the track with
+ *   init=roi, else -1; the fit's bounding box) with an "aam/fit" parameter
  *   structure (id, state, error, converged, iterations, frame-width,
- *   frame-height, points = flat x0, y0, x1, y1, ... array of doubles) for
+ *   frame-height, parent-id, points = flat x0, y0, x1, y1, ... array of
+ *   doubles) for
  *   consumers that do not know our header. The points of that structure
  *   are in the pixels of a frame-width x frame-height frame and are not
  *   rescaled by scalers (the box is);
  * - an element message "aamtrack" per frame (post-messages=true) laid out as
- *   facedetect's: timestamp, stream-time, running-time, duration and a list
- *   "objects" of "aam/fit" structures.
+ *   facedetect's: timestamp, stream-time, running-time, duration, class
+ *   (the model's class name) and a list "objects" of "aam/fit" structures.
+ *
+ * GST_DEBUG=aamtrack:5 logs the objects found and lost, aamtrack:6 a line
+ * per frame with the objects by state and the frame's processing time.
  *
  * Input: GRAY8 and planar/semi-planar YUV are read in place through the luma
  * plane (any stride); packed RGB is converted to luma (or BGR for a colour
@@ -168,6 +174,32 @@ static void post_model_error(GstAamTrack* self, const std::string& path,
 
 /* ------------------------------------------------------------------------ */
 /* GstBaseTransform / GstVideoFilter vfuncs                                  */
+
+// GST_DEBUG=aamtrack:5 logs every object found or lost, aamtrack:6 one
+// line per frame (objects by state and the time the frame took).
+static void log_frame(GstAamTrack* self, GstBuffer* buffer,
+                      const GstAamFitMeta& meta, gint64 elapsed_us) {
+  if (gst_debug_category_get_threshold(GST_CAT_DEFAULT) < GST_LEVEL_DEBUG)
+    return;
+  guint counts[3] = {0, 0, 0};
+  for (guint i = 0; i < meta.n_objects; i++) {
+    const GstAamFitObject& o = meta.objects[i];
+    counts[o.state]++;
+    if (o.state == GST_AAM_FIT_STATE_INITIALISED)
+      GST_DEBUG_OBJECT(self, "%" GST_TIME_FORMAT ": object %u found, error %.4g",
+                       GST_TIME_ARGS(GST_BUFFER_PTS(buffer)), o.id, o.error);
+    else if (o.state == GST_AAM_FIT_STATE_LOST)
+      GST_DEBUG_OBJECT(self, "%" GST_TIME_FORMAT ": object %u lost",
+                       GST_TIME_ARGS(GST_BUFFER_PTS(buffer)), o.id);
+  }
+  GST_LOG_OBJECT(self,
+                 "frame %" GST_TIME_FORMAT ": %u tracking, %u found, %u lost, "
+                 "%.3f ms",
+                 GST_TIME_ARGS(GST_BUFFER_PTS(buffer)),
+                 counts[GST_AAM_FIT_STATE_TRACKING],
+                 counts[GST_AAM_FIT_STATE_INITIALISED],
+                 counts[GST_AAM_FIT_STATE_LOST], elapsed_us / 1000.0);
+}
 
 static gboolean gst_aam_track_start(GstBaseTransform* trans) {
   GstAamTrack* self = GST_AAM_TRACK(trans);
@@ -313,12 +345,15 @@ static GstFlowReturn gst_aam_track_transform_ip(GstBaseTransform* trans,
                       (settings.draw ? GST_MAP_READWRITE : GST_MAP_READ);
     if (!frame.Map(&filter->in_info, buffer, flags)) goto map_failed;
 
+    const gint64 start_us = g_get_monotonic_time();
     const GstAamFitMeta* meta = glue.Track(buffer, frame.get(), settings);
+    log_frame(self, buffer, *meta, g_get_monotonic_time() - start_us);
     if (settings.draw) glue.Draw(*meta, frame.get());
     if (settings.post_messages)
       message = gst_message_new_element(
           GST_OBJECT(self),
-          aam::gst::TrackMessageStructure(*meta, buffer, trans->segment));
+          aam::gst::TrackMessageStructure(*meta, buffer, trans->segment,
+                                          glue.labels()));
   } catch (const std::exception& e) {
     why = e.what();
     goto failed;

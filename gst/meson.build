@@ -27,7 +27,7 @@ gst_package_args = [
   '-DPACKAGE="@0@"'.format(meson.project_name()),
   '-DGST_PACKAGE_NAME="@0@ (Active Appearance Model tracking)"'.format(meson.project_name()),
   '-DPACKAGE_VERSION="@0@"'.format(meson.project_version()),
-  '-DGST_PACKAGE_ORIGIN="https://example.invalid/aamtrack"',
+  '-DGST_PACKAGE_ORIGIN="@0@"'.format(get_option('package_origin')),
 ]
 # gstaamtrack.cc is the GObject part; aam_track_glue (settings and stream
 # state), aam_frame_input (format -> tracker image) and aam_fit_serialise

@@ -200,15 +200,34 @@ TEST(Tracker, FromPriorsStartsObjectsOnlyInThePriorBoxes) {
   EXPECT_TRUE(tracker.Process(seq[3].image, {Box{NAN, 0, 10, 10}, Box{0, 0, INFINITY, 10}}).empty())
       << "non-finite boxes are ignored, not an error";
   const Box t = BoundingBox(seq[4].points);
+  // A box far from the object first: the object names the box (index 1)
+  // that started it, so a caller can link it to its detection.
   const std::vector<TrackedObject>& out =
-      tracker.Process(seq[4].image, {Box{t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height}});
+      tracker.Process(seq[4].image, {Box{0, 0, 12, 12},
+                                     Box{t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height}});
   ASSERT_EQ(out.size(), 1u);
   EXPECT_EQ(out[0].state, TrackState::kInitialised);
+  EXPECT_EQ(out[0].prior, 1);
   EXPECT_LE(MeanError(out[0].fit.shape_in_image, seq[4].points), kTrackMeanTolPx);
-  // Then it is tracked without priors.
+  // Then it is tracked without priors, and only its first frame names one.
   const std::vector<TrackedObject>& next = tracker.Process(seq[5].image);
   ASSERT_EQ(next.size(), 1u);
   EXPECT_EQ(next[0].state, TrackState::kTracking);
+  EXPECT_EQ(next[0].prior, -1);
+}
+
+// Objects found by a whole-frame search or at the centre name no prior.
+TEST(Tracker, SearchedObjectsNameNoPrior) {
+  const auto& seq = Sequence(false);
+  for (NewObjects policy : {NewObjects::kSearchFrame, NewObjects::kAtCentre}) {
+    TrackerOptions o;
+    o.new_objects = policy;
+    Tracker tracker(test::CassetteModel(), o);
+    const std::vector<TrackedObject>& out = tracker.Process(seq[0].image);
+    ASSERT_EQ(out.size(), 1u) << NewObjectsName(policy);
+    EXPECT_EQ(out[0].state, TrackState::kInitialised);
+    EXPECT_EQ(out[0].prior, -1) << NewObjectsName(policy);
+  }
 }
 
 // NewObjects::kAtCentre starts from the mean shape at the frame centre: an

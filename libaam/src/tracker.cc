@@ -61,6 +61,7 @@ struct Tracker::Impl {
   struct Track {
     int id = 0;
     bool fresh = true;   // detected in this frame
+    int prior = -1;      // the prior box it started from, in its first frame
     FitResult fit;
     internal::ConstantVelocityKalman kalman;
   };
@@ -196,8 +197,10 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   existing.clear();
   for (int i = 0; i < active; ++i) existing.push_back(BoundingBox(tracks[static_cast<size_t>(i)].fit.shape_in_image));
   std::vector<FitResult> found;
+  std::vector<int> found_prior;  // per found: its prior's index, or -1
   if (regions != nullptr) {
-    for (const Box& region : *regions) {
+    for (size_t k = 0; k < regions->size(); ++k) {
+      const Box& region = (*regions)[k];
       if (!(region.width > 0 && region.height > 0 && std::isfinite(region.x) && std::isfinite(region.y) &&
             std::isfinite(region.width) && std::isfinite(region.height)))
         continue;
@@ -207,7 +210,10 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
       SearchArea area;
       area.region = region;
       area.max_objects = 1;
-      for (FitResult& f : initialiser.Detect(pyramid, area)) found.push_back(std::move(f));
+      for (FitResult& f : initialiser.Detect(pyramid, area)) {
+        found.push_back(std::move(f));
+        found_prior.push_back(regions == &priors ? static_cast<int>(k) : -1);
+      }
     }
   } else {
     SearchArea whole;
@@ -219,7 +225,8 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
     // tracked; a new track starts the next search from part 0 (Emit).
     search_part = (search_part + 1) % (1 << 30);
   }
-  for (FitResult& f : found) {
+  for (size_t k = 0; k < found.size(); ++k) {
+    FitResult& f = found[k];
     if (active + static_cast<int>(added.size()) >= options.max_objects) break;
     const Box b = BoundingBox(f.shape_in_image);
     bool overlaps = false;
@@ -228,6 +235,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
     existing.push_back(b);
     Track t;
     t.id = next_id++;
+    t.prior = k < found_prior.size() ? found_prior[k] : -1;
     t.fit = std::move(f);
     if (options.temporal_filter) StartKalman(t);
     added.push_back(std::move(t));
@@ -244,6 +252,7 @@ const std::vector<TrackedObject>& Tracker::Impl::Emit(int active) {
     obj.id = t.id;
     obj.state = state;
     obj.fit = t.fit;
+    obj.prior = state == TrackState::kInitialised ? t.prior : -1;
   };
   for (int i = 0; i < active; ++i) {
     const Track& t = tracks[static_cast<size_t>(i)];
@@ -253,7 +262,10 @@ const std::vector<TrackedObject>& Tracker::Impl::Emit(int active) {
   for (size_t i = static_cast<size_t>(active); i < tracks.size(); ++i) emit(tracks[i], TrackState::kLost);
   tracks.resize(static_cast<size_t>(active));
   if (!added.empty()) search_part = 0;
-  for (Track& t : added) tracks.push_back(std::move(t));
+  for (Track& t : added) {
+    t.prior = -1;  // only its first frame names the box it started from
+    tracks.push_back(std::move(t));
+  }
   added.clear();
   out.resize(n_out);
   return out;

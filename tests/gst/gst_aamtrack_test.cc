@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <mutex>
 #include <opencv2/imgproc.hpp>
 
 #include "aam/model_builder.h"
@@ -132,6 +133,17 @@ TEST_F(AamTrack, LargeFramesAreSearchedInBoundedParts) {
   truth.row(0).array() += at.x;
   truth.row(1).array() += at.y;
   EXPECT_LT(MeanDistance(PointsOf(*p.object()), truth), kFirstFramePx);
+}
+
+// gst-inspect's "Origin URL" is the build's package_origin option, not a
+// placeholder address.
+TEST(AamTrackPlugin, OriginIsTheConfiguredOne) {
+  GstPlugin* plugin = gst_registry_find_plugin(gst_registry_get(), "aam");
+  ASSERT_NE(plugin, nullptr) << "plugin 'aam' not found: is GST_PLUGIN_PATH set?";
+  const std::string origin = gst_plugin_get_origin(plugin);
+  gst_object_unref(plugin);
+  EXPECT_EQ(origin, AAM_EXPECTED_ORIGIN);
+  EXPECT_EQ(origin.find("example.invalid"), std::string::npos) << origin;
 }
 
 TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
@@ -411,6 +423,179 @@ TEST_F(AamTrack, InitRoiSearchesOnlyInsideUpstreamBoxes) {
   EXPECT_EQ(p.object()->state, GST_AAM_FIT_STATE_INITIALISED);
   EXPECT_LT(MeanDistance(PointsOf(*p.object()), SequenceFrame(1).points),
             kFirstFramePx);
+}
+
+// A model built with a class name: its boxes carry it as roi-type, the
+// message as "class"; with init=roi each track's ROI names the upstream box
+// that started it (parent_id = that box's id) for as long as it lives, also
+// when the detector's boxes have the same roi-type as ours.
+TEST_F(AamTrack, RoiTypeIsTheClassNameAndParentIdTheBoxThatStartedTheTrack) {
+  TrainingSet training;
+  const std::vector<synth::SyntheticImage> views =
+      synth::RenderCassetteTrainingSet({});
+  for (size_t i = 0; i < views.size(); i++)
+    training.samples.push_back(
+        {"view" + std::to_string(i), views[i].image, views[i].points});
+  training.topology = synth::CassetteTopology();
+  BuildOptions options;
+  options.name = "cassette";
+  const std::string path = aam::test::TempDir() + "/named.aam";
+  BuildModel(training, options).Save(path);
+  h_ = TrackHarness(path, CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth,
+                                  synth::kQcifHeight),
+                    &bus_);
+  ASSERT_NE(h_, nullptr);
+  gst_util_set_object_arg(G_OBJECT(h_->element), "init", "roi");
+  const GQuark cassette = g_quark_from_static_string("cassette");
+
+  auto roi_of = [](GstBuffer* b, guint id) {
+    return gst_buffer_get_video_region_of_interest_meta_id(
+        b, static_cast<gint>(id));
+  };
+  guint track = 0;
+  for (int i = 0; i < 5; i++) {
+    GstBuffer* in = Timestamped(
+        MakeFrame(SequenceFrame(i).image, GST_VIDEO_FORMAT_GRAY8), i);
+    if (i == 0) {
+      // Two detections: a far-away one (id 3) and the object's (id 7), both
+      // of our own roi-type.
+      GstVideoRegionOfInterestMeta* far =
+          gst_buffer_add_video_region_of_interest_meta(in, "cassette", 0, 0,
+                                                       20, 20);
+      far->id = 3;
+      const Box truth = BoundingBox(SequenceFrame(0).points);
+      GstVideoRegionOfInterestMeta* box =
+          gst_buffer_add_video_region_of_interest_meta(
+              in, "cassette", static_cast<guint>(truth.x),
+              static_cast<guint>(truth.y), static_cast<guint>(truth.width),
+              static_cast<guint>(truth.height));
+      box->id = 7;
+    }
+    Pulled p;
+    PushPull(in, &p);
+    ASSERT_NE(p.object(), nullptr) << "frame " << i;
+    if (i == 0) track = p.object()->id;
+    EXPECT_EQ(p.object()->id, track) << "frame " << i;
+    EXPECT_LT(MeanDistance(PointsOf(*p.object()), SequenceFrame(i).points),
+              kFirstFramePx)
+        << "frame " << i;
+    // Our ROI: the class as type, the starting box as parent; the input's
+    // detections pass through untouched.
+    guint ours = 0;
+    gpointer state = nullptr;
+    while (GstMeta* m = gst_buffer_iterate_meta_filtered(
+               p.buffer, &state, GST_VIDEO_REGION_OF_INTEREST_META_API_TYPE)) {
+      auto* roi = reinterpret_cast<GstVideoRegionOfInterestMeta*>(m);
+      EXPECT_EQ(roi->roi_type, cassette);
+      if (gst_video_region_of_interest_meta_get_param(roi, "aam/fit")) ours++;
+    }
+    EXPECT_EQ(ours, 1u) << "frame " << i;
+    const GstVideoRegionOfInterestMeta* roi = roi_of(p.buffer, track);
+    ASSERT_NE(roi, nullptr);
+    ASSERT_NE(gst_video_region_of_interest_meta_get_param(
+                  const_cast<GstVideoRegionOfInterestMeta*>(roi), "aam/fit"),
+              nullptr)
+        << "frame " << i << ": the id names a detection, not our fit";
+    EXPECT_EQ(roi->parent_id, 7) << "frame " << i;
+
+    std::vector<GstMessage*> messages = PopElementMessages(bus_, "aamtrack");
+    ASSERT_EQ(messages.size(), 1u);
+    const GstStructure* s = gst_message_get_structure(messages[0]);
+    EXPECT_STREQ(gst_structure_get_string(s, "class"), "cassette");
+    const GValue* objects = gst_structure_get_value(s, "objects");
+    ASSERT_NE(objects, nullptr);
+    ASSERT_EQ(gst_value_list_get_size(objects), 1u);
+    gint parent = 0;
+    EXPECT_TRUE(gst_structure_get_int(
+        gst_value_get_structure(gst_value_list_get_value(objects, 0)),
+        "parent-id", &parent));
+    EXPECT_EQ(parent, 7) << "frame " << i;
+    for (GstMessage* m : messages) gst_message_unref(m);
+  }
+}
+
+// Our own ROIs (they carry "aam/fit") are never priors, whatever their
+// type; a buffer run through the element again still starts nothing from
+// them, and carries one set of our metas.
+TEST_F(AamTrack, OwnRoisAreNotPriors) {
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
+  Pulled first;
+  PushSequenceFrame(0, &first);
+  ASSERT_NE(first.object(), nullptr);
+  gst_harness_teardown(h_);
+  h_ = nullptr;
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
+  gst_util_set_object_arg(G_OBJECT(h_->element), "init", "roi");
+  Pulled again;
+  PushPull(gst_buffer_copy(first.buffer), &again);
+  EXPECT_EQ(again.object(), nullptr) << "started from its own ROI";
+  EXPECT_EQ(again.meta()->n_objects, 0u);
+  EXPECT_EQ(gst_buffer_get_n_meta(again.buffer,
+                                  GST_VIDEO_REGION_OF_INTEREST_META_API_TYPE),
+            0u);
+  // The default class of an unnamed model.
+  const GstVideoRegionOfInterestMeta* roi =
+      gst_buffer_get_video_region_of_interest_meta_id(
+          first.buffer, static_cast<gint>(first.object()->id));
+  ASSERT_NE(roi, nullptr);
+  EXPECT_STREQ(g_quark_to_string(roi->roi_type), kDefaultModelName);
+  EXPECT_EQ(roi->parent_id, -1);
+}
+
+// GST_DEBUG=aamtrack:6: a line per frame with its objects by state and its
+// time; at 5 the objects found and lost.
+TEST_F(AamTrack, LogLevelDebugOutputNamesFoundLostAndTime) {
+  struct Log {
+    std::mutex mutex;
+    std::vector<std::pair<GstDebugLevel, std::string>> lines;
+  } log;
+  auto capture = [](GstDebugCategory* category, GstDebugLevel level,
+                    const gchar*, const gchar*, gint, GObject*,
+                    GstDebugMessage* message, gpointer data) {
+    if (std::string(gst_debug_category_get_name(category)) != "aamtrack")
+      return;
+    auto* l = static_cast<Log*>(data);
+    std::lock_guard<std::mutex> lock(l->mutex);
+    l->lines.emplace_back(level, gst_debug_message_get(message));
+  };
+  // Called as functions: the header's macros of the same names do not
+  // compile as C++ (they compare a function pointer with void*).
+  const GstLogFunction function = +capture;
+  (gst_debug_add_log_function)(function, &log, nullptr);
+  const GstDebugLevel before = gst_debug_get_default_threshold();
+  gst_debug_set_threshold_for_name("aamtrack", GST_LEVEL_LOG);
+  const bool active = gst_debug_is_active();
+  gst_debug_set_active(TRUE);
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
+  for (int i = 0; i < 3; i++) {
+    Pulled p;
+    PushSequenceFrame(i, &p);
+  }
+  // An empty frame: the track is lost.
+  Pulled empty;
+  PushPull(Timestamped(MakeFrame(cv::Mat(synth::kQcifHeight, synth::kQcifWidth,
+                                         CV_8UC1, cv::Scalar(128)),
+                                 GST_VIDEO_FORMAT_GRAY8),
+                       3),
+           &empty);
+  (gst_debug_remove_log_function)(function);
+  gst_debug_unset_threshold_for_name("aamtrack");
+  gst_debug_set_default_threshold(before);
+  gst_debug_set_active(active);
+
+  int frames = 0, found = 0, lost = 0;
+  for (const auto& [level, text] : log.lines) {
+    if (level == GST_LEVEL_LOG && text.find("frame ") == 0 &&
+        text.find(" ms") != std::string::npos)
+      frames++;
+    if (level == GST_LEVEL_DEBUG && text.find("found") != std::string::npos)
+      found++;
+    if (level == GST_LEVEL_DEBUG && text.find("lost") != std::string::npos)
+      lost++;
+  }
+  EXPECT_EQ(frames, 4);
+  EXPECT_EQ(found, 1);
+  EXPECT_EQ(lost, 1);
 }
 
 TEST_F(AamTrack, InitNoneStartsFromTheFrameCentre) {

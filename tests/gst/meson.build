@@ -32,7 +32,8 @@ gst_tests = {
   'gst_reliability_test' : 300,
 }
 foreach name, timeout : gst_tests
-  exe = executable(name, name + '.cc', dependencies : gst_test_util_dep)
+  exe = executable(name, name + '.cc', dependencies : gst_test_util_dep,
+    cpp_args : ['-DAAM_EXPECTED_ORIGIN="@0@"'.format(get_option('package_origin'))])
   test(name, exe, env : test_env, timeout : timeout, suite : 'gst',
        depends : [gstaam_plugin, aam_track_exe], is_parallel : true)
 endforeach

@@ -45,6 +45,10 @@ struct TrackedObject {
   int id = 0;
   TrackState state = TrackState::kLost;
   FitResult fit;
+  // In the frame an object starts from one of Process()'s prior boxes: that
+  // box's index in `priors` (so a caller can link the track to the
+  // detection that started it); -1 in every other case.
+  int prior = -1;
 };
 
 // The one stateful type: carries fits from frame to frame. Move-only: its
