@@ -1,7 +1,9 @@
 # Sourced by the pipeline scripts: paths, defaults and helpers.
 # Environment knobs (all optional):
 #   AAM_BUILD_DIR  meson build dir holding gst/libgstaam.so (default <root>/build)
-#   VIDEO_SINK     display sink (default autovideosink; fakesink = headless)
+#   VIDEO_SINK     display sink or sink chain (default autovideosink; fakesink =
+#                  headless; e.g. "videoscale ! video/x-raw,width=320 ! ximagesink";
+#                  split into words, so property values may not hold spaces)
 #   GST_LAUNCH     gst-launch command (default "gst-launch-1.0 -e": Ctrl-C
 #                  sends EOS, so files are finalised)
 set -euo pipefail
@@ -28,6 +30,8 @@ DEFAULT_SEQUENCE="$DEFAULT_SYNTH/sequence/frame_%05d.png"
 DEFAULT_VIDEO="$DEFAULT_SYNTH/sequence.mp4"
 
 VIDEO_SINK="${VIDEO_SINK:-autovideosink}"
+read -r -a SINK <<< "$VIDEO_SINK"
+[ ${#SINK[@]} -gt 0 ] || SINK=(autovideosink)
 read -r -a LAUNCH <<< "${GST_LAUNCH:-gst-launch-1.0 -e}"
 
 die() { echo "$(basename "$0"): $*" >&2; exit 1; }
@@ -53,13 +57,46 @@ need_sequence() {
   need_file "$first" "first image" "pattern '$1', start number $2"
 }
 
-# The decoder for an image pattern, by extension.
+# The decoder for an image pattern, by extension, into the array DECODE
+# (caps first). Sets a variable rather than printing, so that die() ends
+# the script and not a command-substitution subshell.
 image_decoder() {
   case "${1,,}" in
-    *.jpg|*.jpeg) echo "image/jpeg,framerate=25/1 ! jpegdec" ;;
-    *.png) echo "image/png,framerate=25/1 ! pngdec" ;;
-    *) die "unsupported image type '$1' (use .jpg, .jpeg or .png)" ;;
+    *.jpg|*.jpeg) DECODE=("image/jpeg,framerate=25/1" ! jpegdec) ;;
+    *.png) DECODE=("image/png,framerate=25/1" ! pngdec) ;;
+    *) die "unsupported image type '$1' (use .jpg, .jpeg or .png, or a video file)" ;;
   esac
+}
+
+# The source chain for INPUT into the array SOURCE: a printf-style image
+# pattern (frame_%05d.png) from START, or a video file through decodebin.
+source_chain() {
+  local input="$1" start="${2:-0}"
+  if [[ "$input" == *%* ]]; then
+    need_sequence "$input" "$start"
+    image_decoder "$input"
+    SOURCE=(multifilesrc location="$input" start-index="$start" index="$start"
+            caps="${DECODE[0]}" "${DECODE[@]:1}")
+  elif [ -f "$input" ]; then
+    SOURCE=(filesrc location="$input" ! decodebin)
+  else
+    die "input '$input' not found (an image pattern such as frame_%05d.png, or a video file)"
+  fi
+}
+
+# facedetect with the frontal-face cascade of Debian's opencv-data, into the
+# array FACEDETECT; display=false keeps its drawing out of the frame.
+# facedetect also loads nose, mouth and eye-pair cascades when it is created,
+# before any property applies, and opencv-data does not ship those
+# (haarcascade_mcs_*): OpenCV then logs three errors per element and
+# facedetect simply skips those features. OPENCV_LOG_LEVEL=FATAL (unless the
+# caller set it) keeps the log clean; faces are detected the same.
+facedetect_chain() {
+  local cascades=/usr/share/opencv4/haarcascades
+  local face="$cascades/haarcascade_frontalface_default.xml"
+  need_file "$face" "face cascade" "install opencv-data"
+  export OPENCV_LOG_LEVEL="${OPENCV_LOG_LEVEL:-FATAL}"
+  FACEDETECT=(facedetect display=false profile="$face")
 }
 
 run() {

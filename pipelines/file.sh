@@ -9,4 +9,4 @@ need_model "$MODEL"
 need_file "$FILE" "video" "make one with pipelines/make_synth_video.sh"
 need_aamtrack
 run filesrc location="$FILE" ! decodebin ! videoconvert \
-    ! aamtrack model="$MODEL" ! aamoverlay ! videoconvert ! "$VIDEO_SINK"
+    ! aamtrack model="$MODEL" ! aamoverlay ! videoconvert ! "${SINK[@]}"

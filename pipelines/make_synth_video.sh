@@ -8,7 +8,7 @@ OUT="${2:-$DEFAULT_VIDEO}"
 START="${3:-0}"
 need_sequence "$PATTERN" "$START"
 need_element x264enc "gstreamer1.0-plugins-ugly"
-read -r -a DECODE <<< "$(image_decoder "$PATTERN")"
+image_decoder "$PATTERN"
 mkdir -p "$(dirname "$OUT")"
 run multifilesrc location="$PATTERN" start-index="$START" index="$START" \
     caps="${DECODE[0]}" "${DECODE[@]:1}" ! videoconvert \

@@ -9,7 +9,7 @@ START="${3:-0}"
 need_model "$MODEL"
 need_sequence "$PATTERN" "$START"
 need_aamtrack
-read -r -a DECODE <<< "$(image_decoder "$PATTERN")"
+image_decoder "$PATTERN"
 run multifilesrc location="$PATTERN" start-index="$START" index="$START" \
     caps="${DECODE[0]}" "${DECODE[@]:1}" ! videoconvert \
-    ! aamtrack model="$MODEL" ! aamoverlay ! videoconvert ! "$VIDEO_SINK"
+    ! aamtrack model="$MODEL" ! aamoverlay ! videoconvert ! "${SINK[@]}"

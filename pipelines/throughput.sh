@@ -9,7 +9,7 @@ START="${3:-0}"
 need_model "$MODEL"
 need_sequence "$PATTERN" "$START"
 need_aamtrack
-read -r -a DECODE <<< "$(image_decoder "$PATTERN")"
+image_decoder "$PATTERN"
 
 frames=0
 # shellcheck disable=SC2059

@@ -14,4 +14,4 @@ fi
 # videoconvert only converts formats aamtrack cannot read (e.g. YUY2 from
 # most webcams); I420/NV12/GRAY8 pass through untouched.
 run "${SRC[@]}" ! videoconvert ! aamtrack model="$MODEL" ! aamoverlay \
-    ! videoconvert ! "$VIDEO_SINK"
+    ! videoconvert ! "${SINK[@]}"

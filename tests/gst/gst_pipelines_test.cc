@@ -108,6 +108,55 @@ TEST_F(Pipelines, DetectorPrior) {
   EXPECT_EQ(status, 0) << Log();
 }
 
+// detector.sh takes a video file too, and facedetect runs without OpenCV's
+// missing-cascade errors.
+TEST_F(Pipelines, DetectorPriorOnAVideoFileWithAQuietLog) {
+  const std::string video = dir_ + "/sequence.mp4";
+  ASSERT_EQ(Script("make_synth_video.sh", Quote(png_) + " " + Quote(video)), 0)
+      << Log();
+  const int status = Script("detector.sh", Model() + " " + Quote(video));
+  if (status == kSkipped) GTEST_SKIP() << Log();
+  EXPECT_EQ(status, 0) << Log();
+  EXPECT_NE(Log().find("filesrc"), std::string::npos) << Log();
+  EXPECT_EQ(Log().find("Can't open file"), std::string::npos) << Log();
+  EXPECT_EQ(Log().find("ERROR"), std::string::npos) << Log();
+}
+
+// An unsupported image type ends the script with status 1 and one clear
+// message (it once ended only a subshell, then failed on an unset array).
+TEST_F(Pipelines, UnsupportedImageTypeEndsTheScript) {
+  cv::imwrite(dir_ + "/frame_00000.bmp", SequenceFrame(0).image);
+  for (const char* script : {"sequence.sh", "detector.sh", "throughput.sh"}) {
+    const int status =
+        Script(script, Model() + " " + Quote(dir_ + "/frame_%05d.bmp"));
+    if (status == kSkipped) continue;
+    EXPECT_EQ(status, 1) << script << ": " << Log();
+    EXPECT_EQ(Log().find("unbound variable"), std::string::npos) << Log();
+    EXPECT_NE(Log().find("unsupported image type"), std::string::npos)
+        << script << ": " << Log();
+    EXPECT_EQ(Log().find("+ gst-launch"), std::string::npos)
+        << script << " went on to run a pipeline: " << Log();
+  }
+  const int missing =
+      Script("detector.sh", Model() + " " + Quote(dir_ + "/none.mp4"));
+  if (missing != kSkipped) {
+    EXPECT_EQ(missing, 1) << Log();
+    EXPECT_NE(Log().find("none.mp4' not found"), std::string::npos) << Log();
+  }
+}
+
+// VIDEO_SINK may be a chain of elements.
+TEST_F(Pipelines, VideoSinkMayBeAChain) {
+  log_ = dir_ + "/chain.log";
+  EXPECT_EQ(RunCommand("VIDEO_SINK='videoscale ! video/x-raw,width=88 ! "
+                       "fakesink' bash " +
+                       Quote(scripts_ + "/sequence.sh") + " " + Model() + " " +
+                       Quote(png_) + " > " + Quote(log_) + " 2>&1"),
+            0)
+      << Log();
+  EXPECT_NE(Log().find("width=88"), std::string::npos) << Log();
+}
+
 TEST_F(Pipelines, MissingModelIsAClearError) {
   EXPECT_EQ(
       Script("sequence.sh", Quote(dir_ + "/none.aam") + " " + Quote(png_)), 1);
