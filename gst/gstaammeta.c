@@ -233,3 +233,159 @@ gst_aam_fit_state_get_name (GstAamFitState state)
   }
   return "unknown";
 }
+
+/* --- Function forms of the fields, for bindings (GObject-Introspection) --- */
+
+GstAamFitMeta *
+gst_aam_buffer_get_fit_meta (GstBuffer * buffer)
+{
+  g_return_val_if_fail (GST_IS_BUFFER (buffer), NULL);
+  return gst_buffer_get_aam_fit_meta (buffer);
+}
+
+const guint32 *
+gst_aam_fit_meta_get_triangle_indices (const GstAamFitMeta * meta,
+    guint * n_indices)
+{
+  guint n_triangles = 0;
+  const guint32 *data;
+
+  g_return_val_if_fail (meta != NULL, NULL);
+  data = gst_aam_fit_meta_get_triangles (meta, &n_triangles);
+  if (n_indices != NULL)
+    *n_indices = 3 * n_triangles;
+  return data;
+}
+
+guint
+gst_aam_fit_meta_get_width (const GstAamFitMeta * meta)
+{
+  g_return_val_if_fail (meta != NULL, 0);
+  return meta->width;
+}
+
+guint
+gst_aam_fit_meta_get_height (const GstAamFitMeta * meta)
+{
+  g_return_val_if_fail (meta != NULL, 0);
+  return meta->height;
+}
+
+guint
+gst_aam_fit_meta_get_n_objects (const GstAamFitMeta * meta)
+{
+  g_return_val_if_fail (meta != NULL, 0);
+  return meta->n_objects;
+}
+
+GstAamFitObject *
+gst_aam_fit_meta_get_object (GstAamFitMeta * meta, guint index)
+{
+  g_return_val_if_fail (meta != NULL, NULL);
+  if (index >= meta->n_objects)
+    return NULL;
+  return &meta->objects[index];
+}
+
+guint
+gst_aam_fit_meta_get_n_lost (const GstAamFitMeta * meta)
+{
+  guint i, n = 0;
+
+  g_return_val_if_fail (meta != NULL, 0);
+  for (i = 0; i < meta->n_objects; i++)
+    if (meta->objects[i].state == GST_AAM_FIT_STATE_LOST)
+      n++;
+  return n;
+}
+
+GstAamFitObject *
+gst_aam_fit_object_copy (const GstAamFitObject * object)
+{
+  GstAamFitObject *copy;
+
+  g_return_val_if_fail (object != NULL, NULL);
+  copy = g_new (GstAamFitObject, 1);
+  *copy = *object;
+  copy->points = g_new0 (gfloat, 2 * (gsize) object->n_points);
+  if (object->points != NULL)
+    memcpy (copy->points, object->points,
+        2 * (gsize) object->n_points * sizeof (gfloat));
+  copy->params = g_new0 (gdouble, object->n_params);
+  if (object->params != NULL)
+    memcpy (copy->params, object->params,
+        (gsize) object->n_params * sizeof (gdouble));
+  return copy;
+}
+
+void
+gst_aam_fit_object_free (GstAamFitObject * object)
+{
+  if (object == NULL)
+    return;
+  fit_object_clear (object);
+  g_free (object);
+}
+
+G_DEFINE_BOXED_TYPE (GstAamFitObject, gst_aam_fit_object,
+    (GBoxedCopyFunc) gst_aam_fit_object_copy,
+    (GBoxedFreeFunc) gst_aam_fit_object_free);
+
+guint
+gst_aam_fit_object_get_id (const GstAamFitObject * object)
+{
+  g_return_val_if_fail (object != NULL, 0);
+  return object->id;
+}
+
+GstAamFitState
+gst_aam_fit_object_get_state (const GstAamFitObject * object)
+{
+  g_return_val_if_fail (object != NULL, GST_AAM_FIT_STATE_LOST);
+  return object->state;
+}
+
+const gfloat *
+gst_aam_fit_object_get_points (const GstAamFitObject * object,
+    guint * n_coords)
+{
+  g_return_val_if_fail (object != NULL, NULL);
+  if (n_coords != NULL)
+    *n_coords = 2 * object->n_points;
+  return object->n_points > 0 ? object->points : NULL;
+}
+
+const gdouble *
+gst_aam_fit_object_get_params (const GstAamFitObject * object,
+    guint * n_params)
+{
+  g_return_val_if_fail (object != NULL, NULL);
+  if (n_params != NULL)
+    *n_params = object->n_params;
+  return object->n_params > 0 ? object->params : NULL;
+}
+
+void
+gst_aam_fit_object_get_pose (const GstAamFitObject * object, gdouble * scale,
+    gdouble * rotation, gdouble * tx, gdouble * ty)
+{
+  g_return_if_fail (object != NULL);
+  if (scale != NULL)
+    *scale = object->scale;
+  if (rotation != NULL)
+    *rotation = object->rotation;
+  if (tx != NULL)
+    *tx = object->tx;
+  if (ty != NULL)
+    *ty = object->ty;
+}
+
+gdouble
+gst_aam_fit_object_get_error (const GstAamFitObject * object,
+    gdouble * error_threshold)
+{
+  g_return_val_if_fail (object != NULL, 0.0);
+  if (error_threshold != NULL)
+    *error_threshold = object->error_threshold;
+  return object->error;
+}

@@ -40,19 +40,25 @@ typedef enum {
  * @id: track id, stable while the object is tracked
  * @state: see #GstAamFitState
  * @n_points: number of landmarks (the model's point count)
- * @points: 2 * @n_points floats: x0, y0, x1, y1, ... in frame pixels
+ * @points: (type gpointer): 2 * @n_points floats: x0, y0, x1, y1, ... in frame
+ *   pixels; from bindings use gst_aam_fit_object_get_points()
  * @scale: scale of the similarity image_from_model (model frame -> pixels)
  * @rotation: its rotation, radians (counter-clockwise in model axes)
  * @tx: its translation x, pixels
  * @ty: its translation y, pixels
  * @n_params: number of combined appearance parameters
- * @params: the combined parameters c (Eq. (5)-(8) of the paper)
+ * @params: (array length=n_params): the combined parameters c (Eq. (5)-(8) of the paper);
+ *   from bindings use gst_aam_fit_object_get_params()
  * @error: fit error E / m at the finest level fitted
  * @error_threshold: the quality threshold @error was tested against
  * @iterations: total search iterations over all pyramid levels
  * @converged: TRUE when the search stopped because E stopped decreasing
  *
- * One fitted object. Owned by its #GstAamFitMeta.
+ * One fitted object. Owned by its #GstAamFitMeta. It is also a boxed type
+ * (gst_aam_fit_object_get_type()): a boxed copy owns copies of @points and
+ * @params, so a binding that copies it (Python does, for a transfer-none
+ * return) keeps valid data after the buffer is gone; writing the fields of
+ * such a copy does not change the meta.
  */
 typedef struct {
   guint id;
@@ -77,12 +83,15 @@ typedef struct {
  * @width: width of the frame the coordinates refer to, pixels
  * @height: height of that frame
  * @n_objects: number of entries in @objects (0 = processed, nothing found)
- * @objects: the objects: tracked ones first, then those lost in this frame
+ * @objects: (type gpointer): the objects: tracked ones first, then those lost in this
+ *   frame; from bindings use gst_aam_fit_meta_get_object()
  * @triangles: (nullable): the model's triangulation as guint32 triples of
  *   point indices (native endian), shared by all buffers of a stream; see
  *   gst_aam_fit_meta_get_triangles()
  *
- * The fits of one frame.
+ * The fits of one frame. From bindings (GObject-Introspection namespace
+ * GstAam), get it with gst_aam_buffer_get_fit_meta() and read the objects
+ * with gst_aam_fit_meta_get_n_objects() and gst_aam_fit_meta_get_object().
  */
 typedef struct {
   GstMeta meta;
@@ -114,6 +123,17 @@ const GstMetaInfo *gst_aam_fit_meta_get_info (void);
   ((GstAamFitMeta *) gst_buffer_get_meta ((b), GST_AAM_FIT_META_API_TYPE))
 
 /**
+ * gst_aam_buffer_get_fit_meta:
+ * @buffer: a #GstBuffer
+ *
+ * The function form of gst_buffer_get_aam_fit_meta(), for bindings.
+ *
+ * Returns: (transfer none) (nullable): the buffer's #GstAamFitMeta, valid
+ *   while @buffer is, or %NULL when the buffer carries none
+ */
+GstAamFitMeta *gst_aam_buffer_get_fit_meta (GstBuffer * buffer);
+
+/**
  * gst_buffer_add_aam_fit_meta:
  * @buffer: a writable #GstBuffer
  * @width: frame width the coordinates will refer to
@@ -132,9 +152,11 @@ GstAamFitMeta *gst_buffer_add_aam_fit_meta (GstBuffer * buffer, guint width,
  * @id: track id
  * @state: object state
  * @n_points: landmark count
- * @points: (nullable): 2 * @n_points coordinates, copied; NULL leaves zeros
+ * @points: (nullable) (array): 2 * @n_points coordinates, copied; NULL
+ *   leaves zeros
  * @n_params: parameter count
- * @params: (nullable): @n_params values, copied; NULL leaves zeros
+ * @params: (nullable) (array length=n_params): @n_params values, copied;
+ *   NULL leaves zeros
  *
  * Appends an object; the other fields are zero and the caller fills them.
  *
@@ -146,14 +168,166 @@ GstAamFitObject *gst_aam_fit_meta_add_object (GstAamFitMeta * meta, guint id,
     guint n_params, const gdouble * params);
 
 /**
- * gst_aam_fit_meta_get_triangles:
+ * gst_aam_fit_meta_get_triangles: (skip)
  * @meta: a #GstAamFitMeta
  * @n_triangles: (out): number of triangles (0 when the meta carries none)
+ *
+ * From bindings use gst_aam_fit_meta_get_triangle_indices().
  *
  * Returns: (transfer none) (nullable): 3 * @n_triangles point indices
  */
 const guint32 *gst_aam_fit_meta_get_triangles (const GstAamFitMeta * meta,
     guint * n_triangles);
+
+/**
+ * gst_aam_fit_meta_get_triangle_indices:
+ * @meta: a #GstAamFitMeta
+ * @n_indices: (out): number of indices, 3 * the number of triangles (0
+ *   when the meta carries none)
+ *
+ * The model's triangulation as a flat array: triangle t is the points
+ * [3 t], [3 t + 1], [3 t + 2].
+ *
+ * Returns: (transfer none) (array length=n_indices) (nullable): the point
+ *   indices, owned by @meta
+ */
+const guint32 *gst_aam_fit_meta_get_triangle_indices (const GstAamFitMeta *
+    meta, guint * n_indices);
+
+/**
+ * gst_aam_fit_meta_get_width:
+ * @meta: a #GstAamFitMeta
+ *
+ * Returns: the width of the frame the coordinates refer to, pixels
+ */
+guint gst_aam_fit_meta_get_width (const GstAamFitMeta * meta);
+
+/**
+ * gst_aam_fit_meta_get_height:
+ * @meta: a #GstAamFitMeta
+ *
+ * Returns: the height of the frame the coordinates refer to, pixels
+ */
+guint gst_aam_fit_meta_get_height (const GstAamFitMeta * meta);
+
+/**
+ * gst_aam_fit_meta_get_n_objects:
+ * @meta: a #GstAamFitMeta
+ *
+ * Returns: the number of objects, lost ones included (0: the frame was
+ *   processed and nothing was found)
+ */
+guint gst_aam_fit_meta_get_n_objects (const GstAamFitMeta * meta);
+
+/**
+ * gst_aam_fit_meta_get_object:
+ * @meta: a #GstAamFitMeta
+ * @index: 0 to gst_aam_fit_meta_get_n_objects() - 1; tracked objects come
+ *   first, then those lost in this frame
+ *
+ * Returns: (transfer none) (nullable): the object, owned by @meta, or %NULL
+ *   when @index is out of range
+ */
+GstAamFitObject *gst_aam_fit_meta_get_object (GstAamFitMeta * meta,
+    guint index);
+
+/**
+ * gst_aam_fit_meta_get_n_lost:
+ * @meta: a #GstAamFitMeta
+ *
+ * Returns: the number of objects in state %GST_AAM_FIT_STATE_LOST (lost in
+ *   this frame; their fields hold the last fit)
+ */
+guint gst_aam_fit_meta_get_n_lost (const GstAamFitMeta * meta);
+
+/**
+ * gst_aam_fit_object_get_type:
+ *
+ * Returns: the boxed #GType of #GstAamFitObject (copy: deep, free: frees
+ *   the arrays too)
+ */
+GType gst_aam_fit_object_get_type (void);
+#define GST_AAM_TYPE_FIT_OBJECT (gst_aam_fit_object_get_type ())
+
+/**
+ * gst_aam_fit_object_copy:
+ * @object: a #GstAamFitObject
+ *
+ * Returns: (transfer full): a deep copy, freed with gst_aam_fit_object_free()
+ */
+GstAamFitObject *gst_aam_fit_object_copy (const GstAamFitObject * object);
+
+/**
+ * gst_aam_fit_object_free:
+ * @object: (transfer full) (nullable): a copy made by
+ *   gst_aam_fit_object_copy(); never an object owned by a #GstAamFitMeta
+ */
+void gst_aam_fit_object_free (GstAamFitObject * object);
+
+/**
+ * gst_aam_fit_object_get_id:
+ * @object: a #GstAamFitObject
+ *
+ * Returns: the track id
+ */
+guint gst_aam_fit_object_get_id (const GstAamFitObject * object);
+
+/**
+ * gst_aam_fit_object_get_state:
+ * @object: a #GstAamFitObject
+ *
+ * Returns: the state; gst_aam_fit_state_get_name() names it
+ */
+GstAamFitState gst_aam_fit_object_get_state (const GstAamFitObject * object);
+
+/**
+ * gst_aam_fit_object_get_points:
+ * @object: a #GstAamFitObject
+ * @n_coords: (out): number of values, 2 * the number of landmarks
+ *
+ * The landmarks in frame pixels, interleaved: x0, y0, x1, y1, ...
+ *
+ * Returns: (transfer none) (array length=n_coords) (nullable): the
+ *   coordinates, owned by @object
+ */
+const gfloat *gst_aam_fit_object_get_points (const GstAamFitObject * object,
+    guint * n_coords);
+
+/**
+ * gst_aam_fit_object_get_params:
+ * @object: a #GstAamFitObject
+ * @n_params: (out): number of combined appearance parameters
+ *
+ * Returns: (transfer none) (array length=n_params) (nullable): the combined
+ *   parameters c, owned by @object
+ */
+const gdouble *gst_aam_fit_object_get_params (const GstAamFitObject * object,
+    guint * n_params);
+
+/**
+ * gst_aam_fit_object_get_pose:
+ * @object: a #GstAamFitObject
+ * @scale: (out) (optional): scale of the similarity image_from_model
+ * @rotation: (out) (optional): its rotation, radians
+ * @tx: (out) (optional): its translation x, pixels
+ * @ty: (out) (optional): its translation y, pixels
+ *
+ * The pose: a model point (u, v) lands at x = tx + scale (cos(rotation) u -
+ * sin(rotation) v), y = ty + scale (sin(rotation) u + cos(rotation) v).
+ */
+void gst_aam_fit_object_get_pose (const GstAamFitObject * object,
+    gdouble * scale, gdouble * rotation, gdouble * tx, gdouble * ty);
+
+/**
+ * gst_aam_fit_object_get_error:
+ * @object: a #GstAamFitObject
+ * @error_threshold: (out) (optional): the threshold the error was tested
+ *   against
+ *
+ * Returns: the fit error E / m at the finest level fitted
+ */
+gdouble gst_aam_fit_object_get_error (const GstAamFitObject * object,
+    gdouble * error_threshold);
 
 /**
  * gst_aam_fit_state_get_name:
