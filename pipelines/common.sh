@@ -1,15 +1,24 @@
 # Sourced by the pipeline scripts: paths, defaults and helpers.
 # Environment knobs (all optional):
-#   AAM_BUILD_DIR  meson build dir holding gst/libgstaam.so (default <root>/build)
+#   AAM_BUILD_DIR  meson build dir holding gst/libgstaam.so (default <root>/build;
+#                  installed scripts use the installed plugin unless it is set)
 #   VIDEO_SINK     display sink (default autovideosink; fakesink = headless)
 #   GST_LAUNCH     gst-launch command (default "gst-launch-1.0 -e": Ctrl-C
 #                  sends EOS, so files are finalised)
 set -euo pipefail
 
-AAM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-AAM_BUILD_DIR="${AAM_BUILD_DIR:-$AAM_ROOT/build}"
-# The uninstalled plugin first; an installed one is still found after it.
-export GST_PLUGIN_PATH="$AAM_BUILD_DIR/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
+AAM_PIPELINES_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+AAM_ROOT="$(cd "$AAM_PIPELINES_DIR/.." && pwd)"
+if [ -f "$AAM_PIPELINES_DIR/installed_layout.sh" ]; then
+  # Installed by meson into <datadir>/aamtrack/pipelines: the plugin
+  # installed with it, then (when set) a build dir, then GStreamer's own.
+  source "$AAM_PIPELINES_DIR/installed_layout.sh"
+  export GST_PLUGIN_PATH="${AAM_BUILD_DIR:+$AAM_BUILD_DIR/gst:}$AAM_INSTALLED_PLUGIN_DIR${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
+else
+  AAM_BUILD_DIR="${AAM_BUILD_DIR:-$AAM_ROOT/build}"
+  # The uninstalled plugin first; an installed one is still found after it.
+  export GST_PLUGIN_PATH="$AAM_BUILD_DIR/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
+fi
 
 # The first of the given paths that exists (else the first).
 first_existing() {
@@ -22,7 +31,8 @@ first_existing() {
 # built from it with `aam-build --out cassette.aam out/synth/train` (the
 # project README), or what tools/demo.sh wrote into out/demo/.
 DEFAULT_MODEL="$(first_existing "$AAM_ROOT/cassette.aam" \
-    "$AAM_ROOT/out/cassette.aam" "$AAM_ROOT/out/demo/cassette.aam")"
+    "$AAM_ROOT/out/cassette.aam" "$AAM_ROOT/out/demo/cassette.aam" \
+    "$AAM_ROOT/models/cassette.aam")"
 DEFAULT_SYNTH="$(first_existing "$AAM_ROOT/out/synth" "$AAM_ROOT/out/demo/synth")"
 DEFAULT_SEQUENCE="$DEFAULT_SYNTH/sequence/frame_%05d.png"
 DEFAULT_VIDEO="$DEFAULT_SYNTH/sequence.mp4"
