@@ -24,11 +24,59 @@ gstapp_dep = dependency('gstreamer-app-1.0', version : '>= 1.20', required : get
 gstcheck_dep = dependency('gstreamer-check-1.0', version : '>= 1.20', required : false)
 gst_found = gst_dep.found() and gstbase_dep.found() and gstvideo_dep.found() and gstapp_dep.found()
 
+# Installed layout: <prefix>/<bindir> tools, <prefix>/<libdir> libgstaammeta,
+# <prefix>/<libdir>/gstreamer-1.0 the plugin (or plugins_install_dir),
+# <prefix>/<datadir>/aamtrack/{pipelines,models}. The rpaths are
+# $ORIGIN-relative, so the tree can be moved or staged with --destdir.
+prefix = get_option('prefix')
+libdir = get_option('libdir')
+bindir = get_option('bindir')
+# '$ORIGIN/<path to the libdir>' for a binary installed in `dir` (relative to
+# the prefix); an absolute dir or libdir gets the absolute libdir.
+if libdir.startswith('/') or bindir.startswith('/')
+  bin_install_rpath = prefix / libdir
+else
+  bin_install_rpath = '$ORIGIN'
+  foreach c : bindir.split('/')
+    if c != '' and c != '.'
+      bin_install_rpath += '/..'
+    endif
+  endforeach
+  bin_install_rpath += '/' + libdir
+endif
+plugins_install_dir = get_option('plugins_install_dir')
+if plugins_install_dir == ''
+  plugins_install_dir = libdir / 'gstreamer-1.0'
+endif
+if plugins_install_dir.startswith(prefix + '/')
+  plugins_install_dir = plugins_install_dir.substring(prefix.length() + 1)
+endif
+if plugins_install_dir == libdir / 'gstreamer-1.0'
+  plugin_install_rpath = '$ORIGIN/..'
+elif libdir.startswith('/') or plugins_install_dir.startswith('/')
+  plugin_install_rpath = prefix / libdir
+else
+  plugin_install_rpath = '$ORIGIN'
+  foreach c : plugins_install_dir.split('/')
+    if c != '' and c != '.'
+      plugin_install_rpath += '/..'
+    endif
+  endforeach
+  plugin_install_rpath += '/' + libdir
+endif
+aam_data_install_dir = get_option('datadir') / 'aamtrack'
+
 subdir('libaam')
 subdir('tools')
 if gst_found
   subdir('gst')
+  # `meson devenv -C build`: the uninstalled plugin (GI_TYPELIB_PATH for the
+  # built GstAam typelib comes from the gnome module).
+  devenv = environment()
+  devenv.prepend('GST_PLUGIN_PATH', gst_plugin_build_dir)
+  meson.add_devenv(devenv)
 endif
+subdir('pipelines')
 if get_option('tests').allowed()
   subdir('tests')
 endif

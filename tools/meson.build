@@ -16,5 +16,6 @@ foreach t : ['aam-synth', 'aam-build', 'aam-info', 'aam-modes', 'aam-fit', 'aam-
   if t in ['aam-synth', 'aam-eval']
     deps += libaam_synth_dep
   endif
-  tool_exes += {t : executable(t, t.underscorify() + '.cc', dependencies : deps, install : true)}
+  tool_exes += {t : executable(t, t.underscorify() + '.cc', dependencies : deps, install : true,
+    install_rpath : bin_install_rpath)}
 endforeach

@@ -9,6 +9,8 @@ pkgs=(
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
   gstreamer1.0-plugins-bad gstreamer1.0-plugins-ugly gstreamer1.0-libav
   gstreamer1.0-opencv opencv-data bc
+  gobject-introspection libgirepository1.0-dev gir1.2-gstreamer-1.0
+  gir1.2-gst-plugins-base-1.0 python3-gi python3-gst-1.0
 )
 missing=()
 for p in "${pkgs[@]}"; do
