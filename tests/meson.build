@@ -60,4 +60,6 @@ endforeach
 
 if gst_found
   subdir('gst')
+  subdir('python')
+  subdir('install')
 endif

@@ -1,0 +1,330 @@
+#!/usr/bin/python3
+"""The GstAam GObject-Introspection bindings, from Python, on a real pipeline.
+
+A synthetic cassette sequence in which the object leaves the frame and comes
+back (aam-synth --leaves-frame) runs through aamtrack; a pad probe after the
+element reads every GstAamFitMeta through GstAam (points, pose, parameters,
+triangles, lost objects) and the test checks, frame by frame, that
+
+  * the meta and the element's `aamtrack` bus message of the same timestamp
+    hold the same objects (id, state, error, iterations, converged, frame
+    size, every point);
+  * the points are where the ground truth (groundtruth.csv) puts the object,
+    inside the frame, and the object is reported lost when it leaves;
+  * the pose is the one the points imply (the centroid of the landmarks is
+    the translation; between two frames the points move by the similarity
+    the two poses differ by), the parameters are the model's count and move,
+    the triangles are the model's (aam-info) and index its points;
+  * the C getters behave on a buffer built here (no meta -> None, an object
+    added through GstAam reads back, an index out of range -> None).
+
+Environment (set by tests/python/meson.build, or by the install test for an
+installed tree): GST_PLUGIN_PATH, GI_TYPELIB_PATH, AAM_TOOLS_DIR (aam-synth,
+aam-build, aam-info), optionally AAM_FIXTURE_DIR (model + sequence to reuse).
+Exit status 0 pass, 1 fail, 77 skipped (no python3-gst-1.0 overrides).
+"""
+import csv
+import math
+import os
+import re
+import struct
+import subprocess
+import sys
+import tempfile
+
+import gi
+
+gi.require_version('Gst', '1.0')
+gi.require_version('GstAam', '1.0')
+from gi.repository import GLib, Gst, GstAam  # noqa: E402
+
+FRAMES = 60
+failures = []
+
+
+def check(cond, what):
+    if not cond:
+        failures.append(what)
+        print('FAIL:', what, file=sys.stderr)
+    return cond
+
+
+def tool(name):
+    return os.path.join(os.environ['AAM_TOOLS_DIR'], name)
+
+
+def make_fixture(root):
+    """The synthetic sequence (the object leaves over [0.4, 0.55) of it) and
+    a model built from its training views."""
+    synth = os.path.join(root, 'synth')
+    model = os.path.join(root, 'cassette.aam')
+    if not os.path.exists(model):
+        subprocess.run([tool('aam-synth'), '--out', synth, '--frames', str(FRAMES),
+                        '--leaves-frame'], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run([tool('aam-build'), '--out', model, os.path.join(synth, 'train')],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return model, os.path.join(synth, 'sequence')
+
+
+def read_truth(sequence_dir):
+    truth = {}
+    with open(os.path.join(sequence_dir, 'groundtruth.csv')) as f:
+        for row in csv.DictReader(f):
+            frame = int(row['frame'])
+            if row['present'] == '1':
+                n = (len(row) - 2) // 2
+                truth[frame] = [(float(row[f'x{i}']), float(row[f'y{i}'])) for i in range(n)]
+            else:
+                truth[frame] = None
+    return truth
+
+
+def model_triangles(model):
+    out = subprocess.run([tool('aam-info'), model], check=True, capture_output=True,
+                         text=True).stdout
+    m = re.search(r'(\d+)\s+triangles', out) or re.search(r'triangles\D*(\d+)', out)
+    return int(m.group(1)) if m else None
+
+
+def copy_meta(buffer):
+    meta = GstAam.buffer_get_fit_meta(buffer)
+    if meta is None:
+        return None
+    objects = []
+    for i in range(meta.get_n_objects()):
+        o = meta.get_object(i)
+        scale, rotation, tx, ty = o.get_pose()
+        error, threshold = o.get_error()
+        # The struct fields agree with the getters.
+        check((o.id, o.state, o.scale, o.rotation, o.tx, o.ty, o.error) ==
+              (o.get_id(), o.get_state(), scale, rotation, tx, ty, error),
+              'fields differ from getters')
+        objects.append({
+            'id': o.get_id(), 'state': o.get_state(),
+            'points': list(o.get_points() or []), 'n_points': o.n_points,
+            'pose': (scale, rotation, tx, ty),
+            'params': list(o.get_params() or []), 'n_params': o.n_params,
+            'error': error, 'threshold': threshold,
+            'iterations': o.iterations, 'converged': bool(o.converged)})
+    check(meta.get_object(meta.get_n_objects()) is None, 'object past the end is not None')
+    return {'width': meta.get_width(), 'height': meta.get_height(),
+            'n_lost': meta.get_n_lost(),
+            'triangles': list(meta.get_triangle_indices() or []), 'objects': objects}
+
+
+def run_pipeline(model, sequence_dir):
+    pipeline = Gst.parse_launch(
+        f'multifilesrc location="{sequence_dir}/frame_%05d.png" index=0 '
+        'caps=image/png,framerate=25/1 ! pngdec ! videoconvert '
+        f'! aamtrack name=track model="{model}" ! fakesink sync=false')
+    metas = {}
+
+    def probe(pad, info):
+        buf = info.get_buffer()
+        metas[buf.pts] = copy_meta(buf)
+        return Gst.PadProbeReturn.OK
+
+    pipeline.get_by_name('track').get_static_pad('src').add_probe(Gst.PadProbeType.BUFFER, probe)
+    bus = pipeline.get_bus()
+    pipeline.set_state(Gst.State.PLAYING)
+    messages = {}
+    while True:
+        msg = bus.timed_pop_filtered(
+            120 * Gst.SECOND,
+            Gst.MessageType.ELEMENT | Gst.MessageType.EOS | Gst.MessageType.ERROR)
+        if msg is None:
+            check(False, 'pipeline timed out')
+            break
+        if msg.type == Gst.MessageType.EOS:
+            break
+        if msg.type == Gst.MessageType.ERROR:
+            err, debug = msg.parse_error()
+            check(False, f'pipeline error: {err.message} ({debug})')
+            break
+        s = msg.get_structure()
+        if s is None or s.get_name() != 'aamtrack':
+            continue
+        objects = []
+        for o in s.get_value('objects'):
+            objects.append({k: o.get_value(k) for k in (
+                'id', 'state', 'error', 'converged', 'iterations', 'frame-width',
+                'frame-height')})
+            objects[-1]['points'] = list(o.get_value('points'))
+        messages[s.get_value('timestamp')] = objects
+    pipeline.set_state(Gst.State.NULL)
+    return metas, messages
+
+
+def close(a, b, tol):
+    return abs(a - b) <= tol
+
+
+def similarity(src, dst):
+    """Least-squares similarity dst ~ s R(theta) src + t: (s, theta)."""
+    n = len(src)
+    sx = sum(p[0] for p in src) / n
+    sy = sum(p[1] for p in src) / n
+    dx = sum(p[0] for p in dst) / n
+    dy = sum(p[1] for p in dst) / n
+    a = b = norm = 0.0
+    for (x, y), (u, v) in zip(src, dst):
+        x, y, u, v = x - sx, y - sy, u - dx, v - dy
+        a += x * u + y * v
+        b += x * v - y * u
+        norm += x * x + y * y
+    return math.hypot(a, b) / norm, math.atan2(b, a)
+
+
+def pairs(flat):
+    return list(zip(flat[0::2], flat[1::2]))
+
+
+def check_api_on_own_buffer():
+    buf = Gst.Buffer.new_allocate(None, 16, None)
+    check(GstAam.buffer_get_fit_meta(buf) is None, 'a buffer without meta gives a meta')
+    tri = GLib.Bytes.new(struct.pack('=3I', 0, 1, 2))   # native-endian guint32
+    meta = GstAam.buffer_add_aam_fit_meta(buf, 320, 240, tri)
+    meta.add_object(7, GstAam.FitState.LOST, 3, [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], [0.25, -1.0])
+    back = GstAam.buffer_get_fit_meta(buf)
+    check(back is not None and back.get_n_objects() == 1, 'added object not read back')
+    got = back.get_object(0)
+    check(got.get_id() == 7 and got.get_state() == GstAam.FitState.LOST, 'id/state not read back')
+    check(list(got.get_points()) == [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], 'points not read back')
+    check(list(got.get_params()) == [0.25, -1.0], 'params not read back')
+    check(list(back.get_triangle_indices()) == [0, 1, 2], 'triangles not read back')
+    check(back.get_n_lost() == 1, 'lost count')
+    check(GstAam.fit_state_get_name(GstAam.FitState.TRACKING) == 'tracking', 'state name')
+    check((back.get_width(), back.get_height()) == (320, 240), 'frame size')
+    check(tuple(got.get_pose()) == (1.0, 0.0, 0.0, 0.0), f'pose of a new object: {got.get_pose()}')
+    del back, meta, buf   # the Python object is a copy: it outlives the buffer
+    check(list(got.get_points()) == [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], 'copy lost its points')
+
+
+def main():
+    Gst.init(None)
+    try:
+        # GstValueList in a structure needs the python3-gst-1.0 overrides.
+        Gst.Structure.from_string('x, l={ 1, 2 }')[0].get_value('l')
+    except TypeError:
+        print('skipped: python3-gst-1.0 (Gst overrides) missing', file=sys.stderr)
+        return 77
+    if Gst.ElementFactory.find('aamtrack') is None:
+        print('FAIL: aamtrack not found (GST_PLUGIN_PATH)', file=sys.stderr)
+        return 1
+
+    check_api_on_own_buffer()
+
+    with tempfile.TemporaryDirectory(prefix='aam-gi-') as tmp:
+        fixture = os.environ.get('AAM_FIXTURE_DIR') or tmp
+        os.makedirs(fixture, exist_ok=True)
+        model, sequence_dir = make_fixture(fixture)
+        truth = read_truth(sequence_dir)
+        n_model_triangles = model_triangles(model)
+        metas, messages = run_pipeline(model, sequence_dir)
+
+    frame_pts = sorted(metas)
+    check(len(frame_pts) == FRAMES, f'{len(frame_pts)} buffers, expected {FRAMES}')
+    check(sorted(messages) == frame_pts, 'bus messages and buffers have different timestamps')
+
+    tracked_frames = lost_frames = compared_points = 0
+    reference = None   # (points, pose) of the first tracked frame
+    params_seen = set()
+    first_absent = int(math.ceil(0.4 * FRAMES))
+    for frame, pts in enumerate(frame_pts):
+        meta = metas[pts]
+        if not check(meta is not None, f'frame {frame}: no GstAamFitMeta'):
+            continue
+        where = f'frame {frame}'
+        msg = messages.get(pts, [])
+        # --- meta == bus message ------------------------------------------
+        check(len(meta['objects']) == len(msg),
+              f'{where}: {len(meta["objects"])} objects in the meta, {len(msg)} on the bus')
+        for o, m in zip(meta['objects'], msg):
+            check(o['id'] == m['id'], f'{where}: id {o["id"]} vs {m["id"]}')
+            check(GstAam.fit_state_get_name(o['state']) == m['state'],
+                  f'{where}: state {o["state"]} vs {m["state"]}')
+            check(o['error'] == m['error'], f'{where}: error {o["error"]} vs {m["error"]}')
+            check(o['iterations'] == m['iterations'] and o['converged'] == m['converged'],
+                  f'{where}: iterations/converged differ')
+            check((meta['width'], meta['height']) == (m['frame-width'], m['frame-height']),
+                  f'{where}: frame size differs')
+            check(len(o['points']) == 2 * o['n_points'] == len(m['points']),
+                  f'{where}: point counts differ')
+            for k, (a, b) in enumerate(zip(o['points'], m['points'])):
+                if not check(close(a, b, 1e-4 * max(1.0, abs(b))),
+                             f'{where}: coordinate {k}: meta {a}, bus {b}'):
+                    break
+                compared_points += 1
+        # --- triangles ------------------------------------------------------
+        tri = meta['triangles']
+        check(len(tri) > 0 and len(tri) % 3 == 0, f'{where}: {len(tri)} triangle indices')
+        if n_model_triangles is not None:
+            check(len(tri) == 3 * n_model_triangles,
+                  f'{where}: {len(tri) // 3} triangles, aam-info says {n_model_triangles}')
+        for o in meta['objects']:
+            check(all(0 <= t < o['n_points'] for t in tri), f'{where}: triangle index out of range')
+        # --- lost objects and the ground truth ------------------------------
+        lost = [o for o in meta['objects'] if o['state'] == GstAam.FitState.LOST]
+        live = [o for o in meta['objects'] if o['state'] != GstAam.FitState.LOST]
+        check(meta['n_lost'] == len(lost), f'{where}: get_n_lost {meta["n_lost"]} != {len(lost)}')
+        states = [o['state'] == GstAam.FitState.LOST for o in meta['objects']]
+        check(states == sorted(states), f'{where}: lost objects are not listed last')
+        lost_frames += bool(lost)
+        gt = truth[frame]
+        if gt is None:
+            check(not live, f'{where}: {len(live)} object(s) reported tracked while the '
+                  'cassette is out of the frame')
+            continue
+        inside = all(-0.5 <= x <= 175.5 and -0.5 <= y <= 143.5 for x, y in gt)
+        if not inside or not live:
+            continue
+        check(len(live) == 1, f'{where}: {len(live)} live objects, one cassette')
+        o = live[0]
+        tracked_frames += 1
+        pts_xy = pairs(o['points'])
+        err = sum(math.hypot(x - u, y - v) for (x, y), (u, v) in zip(pts_xy, gt)) / len(gt)
+        check(err < 2.0, f'{where}: mean point error {err:.2f} px against the ground truth')
+        check(all(-0.5 <= x <= meta['width'] - 0.5 and -0.5 <= y <= meta['height'] - 0.5
+                  for x, y in pts_xy), f'{where}: points outside the frame')
+        # --- pose vs points -------------------------------------------------
+        scale, rotation, tx, ty = o['pose']
+        cx = sum(p[0] for p in pts_xy) / len(pts_xy)
+        cy = sum(p[1] for p in pts_xy) / len(pts_xy)
+        check(math.hypot(cx - tx, cy - ty) < 0.5,
+              f'{where}: pose translation ({tx:.2f}, {ty:.2f}), points centroid ({cx:.2f}, {cy:.2f})')
+        check(scale > 0 and all(map(math.isfinite, o['pose'])), f'{where}: pose {o["pose"]}')
+        # Against the first tracked frame: the points moved by the similarity
+        # the poses differ by, up to the (small) change of shape parameters
+        # (measured: 0.2 % of scale, 2e-4 rad over the sequence).
+        if reference is None:
+            reference = (pts_xy, o['pose'])
+        s, theta = similarity(reference[0], pts_xy)
+        ds = scale / reference[1][0]
+        dtheta = math.remainder(rotation - reference[1][1], 2 * math.pi)
+        check(close(s, ds, 0.01 * ds), f'{where}: scale ratio {ds:.4f}, points say {s:.4f}')
+        check(close(theta, dtheta, 0.005),
+              f'{where}: rotation change {dtheta:.4f}, points say {theta:.4f}')
+        # --- parameters -----------------------------------------------------
+        check(len(o['params']) == o['n_params'] > 0 and all(map(math.isfinite, o['params'])),
+              f'{where}: {len(o["params"])} parameters')
+        params_seen.add(tuple(round(c, 6) for c in o['params']))
+
+    check(tracked_frames >= FRAMES // 2, f'only {tracked_frames} frames tracked against the truth')
+    check(lost_frames >= 1, 'no lost object although the cassette leaves the frame')
+    lost_at = [f for f, p in enumerate(frame_pts)
+               if metas[p] and any(o['state'] == GstAam.FitState.LOST for o in metas[p]['objects'])]
+    check(bool(lost_at) and first_absent - 3 <= lost_at[0] <= first_absent + 3,
+          f'lost at frames {lost_at}, the object leaves at frame {first_absent}')
+    check(len(params_seen) > FRAMES // 4, f'only {len(params_seen)} distinct parameter vectors')
+    check(compared_points > 0, 'no points compared')
+    print(f'{len(frame_pts)} frames, {tracked_frames} checked against the truth, '
+          f'lost in frames {lost_at}, {compared_points} coordinates compared with the bus',
+          file=sys.stderr)
+    if failures:
+        print(f'{len(failures)} failure(s)', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
