@@ -93,6 +93,20 @@ void AppendFitJson(std::string& out, const GstStructure* fit) {
   out += "]}";
 }
 
+template <typename T>
+void SetDoubleArray(GstStructure* s, const char* field, const T* values,
+                    guint n) {
+  GValue array = G_VALUE_INIT;
+  g_value_init(&array, GST_TYPE_ARRAY);
+  for (guint k = 0; k < n; k++) {
+    GValue v = G_VALUE_INIT;
+    g_value_init(&v, G_TYPE_DOUBLE);
+    g_value_set_double(&v, values[k]);
+    gst_value_array_append_and_take_value(&array, &v);
+  }
+  gst_structure_take_value(s, field, &array);
+}
+
 }  // namespace
 
 bool IsOwnRoi(GstVideoRegionOfInterestMeta* roi) {
@@ -165,16 +179,11 @@ GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
       gst_aam_fit_state_get_name(o.state), "error", G_TYPE_DOUBLE, o.error,
       "converged", G_TYPE_BOOLEAN, o.converged, "iterations", G_TYPE_UINT,
       o.iterations, "frame-width", G_TYPE_UINT, frame_width, "frame-height",
-      G_TYPE_UINT, frame_height, "parent-id", G_TYPE_INT, parent_id, nullptr);
-  GValue points = G_VALUE_INIT;
-  g_value_init(&points, GST_TYPE_ARRAY);
-  for (guint k = 0; k < 2 * o.n_points; k++) {
-    GValue v = G_VALUE_INIT;
-    g_value_init(&v, G_TYPE_DOUBLE);
-    g_value_set_double(&v, o.points[k]);
-    gst_value_array_append_and_take_value(&points, &v);
-  }
-  gst_structure_take_value(s, "points", &points);
+      G_TYPE_UINT, frame_height, "parent-id", G_TYPE_INT, parent_id, "scale",
+      G_TYPE_DOUBLE, o.scale, "rotation", G_TYPE_DOUBLE, o.rotation, "tx",
+      G_TYPE_DOUBLE, o.tx, "ty", G_TYPE_DOUBLE, o.ty, nullptr);
+  SetDoubleArray(s, "points", o.points, 2 * o.n_points);
+  SetDoubleArray(s, "params", o.params, o.n_params);
   return s;
 }
 
@@ -206,6 +215,17 @@ GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
       G_TYPE_UINT64, GST_BUFFER_DURATION(buffer), "class", G_TYPE_STRING,
       g_quark_to_string(labels.roi_type), nullptr);
   SetObjects(s, meta, &labels);
+  guint n_triangles = 0;
+  const guint32* triangles = gst_aam_fit_meta_get_triangles(&meta, &n_triangles);
+  GValue array = G_VALUE_INIT;
+  g_value_init(&array, GST_TYPE_ARRAY);
+  for (guint k = 0; k < 3 * n_triangles; k++) {
+    GValue v = G_VALUE_INIT;
+    g_value_init(&v, G_TYPE_UINT);
+    g_value_set_uint(&v, triangles[k]);
+    gst_value_array_append_and_take_value(&array, &v);
+  }
+  gst_structure_take_value(s, "triangles", &array);
   return s;
 }
 

@@ -64,8 +64,10 @@ GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
 
 // One object as an "aam/fit" structure: id, state, error, converged,
 // iterations, frame-width, frame-height, parent-id (the upstream ROI id
-// that started the track, -1 for none) and points (flat x0, y0, x1, y1, ...
-// array of doubles, frame pixels). Caller owns the result.
+// that started the track, -1 for none), the pose (scale, rotation, tx, ty
+// as in GstAamFitObject), points (flat x0, y0, x1, y1, ... array of
+// doubles, frame pixels) and params (the combined parameters c, doubles).
+// Caller owns the result.
 GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
                            guint frame_height, int parent_id);
 
@@ -76,7 +78,8 @@ void SetObjects(GstStructure* s, const GstAamFitMeta& meta,
                 const FitLabels* labels = nullptr);
 
 // The element message's structure: "aamtrack" with timestamp (the PTS),
-// class (the model's class name, `meta`'s ROI type),
+// class (the model's class name, `meta`'s ROI type), triangles (the
+// mesh: flat v0, v1, v2, ... array of point indices),
 // stream-time and running-time (of `segment`, a TIME segment), duration
 // and "objects" as SetObjects(). Caller owns the result.
 GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,

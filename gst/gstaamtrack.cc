@@ -20,14 +20,15 @@
  *   id; parent_id = the id of the upstream ROI that started the track with
  *   init=roi, else -1; the fit's bounding box) with an "aam/fit" parameter
  *   structure (id, state, error, converged, iterations, frame-width,
- *   frame-height, parent-id, points = flat x0, y0, x1, y1, ... array of
- *   doubles) for
+ *   frame-height, parent-id, scale, rotation, tx, ty, points = flat x0, y0,
+ *   x1, y1, ... array of doubles, params = the combined parameters) for
  *   consumers that do not know our header. The points of that structure
  *   are in the pixels of a frame-width x frame-height frame and are not
  *   rescaled by scalers (the box is);
  * - an element message "aamtrack" per frame (post-messages=true) laid out as
  *   facedetect's: timestamp, stream-time, running-time, duration, class
- *   (the model's class name) and a list "objects" of "aam/fit" structures.
+ *   (the model's class name), triangles (flat point indices) and a list
+ *   "objects" of "aam/fit" structures (lost objects included).
  *
  * GST_DEBUG=aamtrack:5 logs the objects found and lost, aamtrack:6 a line
  * per frame with the objects by state and the frame's processing time.

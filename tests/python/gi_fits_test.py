@@ -8,7 +8,7 @@ triangles, lost objects) and the test checks, frame by frame, that
 
   * the meta and the element's `aamtrack` bus message of the same timestamp
     hold the same objects (id, state, error, iterations, converged, frame
-    size, every point);
+    size, every point, pose, parameters) and triangles;
   * the points are where the ground truth (groundtruth.csv) puts the object,
     inside the frame, and the object is reported lost when it leaves;
   * the pose is the one the points imply (the centroid of the landmarks is
@@ -148,9 +148,11 @@ def run_pipeline(model, sequence_dir):
         for o in s.get_value('objects'):
             objects.append({k: o.get_value(k) for k in (
                 'id', 'state', 'error', 'converged', 'iterations', 'frame-width',
-                'frame-height')})
+                'frame-height', 'scale', 'rotation', 'tx', 'ty')})
             objects[-1]['points'] = list(o.get_value('points'))
-        messages[s.get_value('timestamp')] = objects
+            objects[-1]['params'] = list(o.get_value('params'))
+        messages[s.get_value('timestamp')] = {
+            'objects': objects, 'triangles': list(s.get_value('triangles'))}
     pipeline.set_state(Gst.State.NULL)
     return metas, messages
 
@@ -235,7 +237,8 @@ def main():
         if not check(meta is not None, f'frame {frame}: no GstAamFitMeta'):
             continue
         where = f'frame {frame}'
-        msg = messages.get(pts, [])
+        message = messages.get(pts, {'objects': [], 'triangles': []})
+        msg = message['objects']
         # --- meta == bus message ------------------------------------------
         check(len(meta['objects']) == len(msg),
               f'{where}: {len(meta["objects"])} objects in the meta, {len(msg)} on the bus')
@@ -255,9 +258,14 @@ def main():
                              f'{where}: coordinate {k}: meta {a}, bus {b}'):
                     break
                 compared_points += 1
+            check(o['pose'] == (m['scale'], m['rotation'], m['tx'], m['ty']),
+                  f'{where}: pose {o["pose"]} vs bus {(m["scale"], m["rotation"], m["tx"], m["ty"])}')
+            check(o['params'] == m['params'],
+                  f'{where}: {len(o["params"])} parameters differ from the bus message\'s')
         # --- triangles ------------------------------------------------------
         tri = meta['triangles']
         check(len(tri) > 0 and len(tri) % 3 == 0, f'{where}: {len(tri)} triangle indices')
+        check(tri == message['triangles'], f'{where}: triangles differ from the bus message\'s')
         if n_model_triangles is not None:
             check(len(tri) == 3 * n_model_triangles,
                   f'{where}: {len(tri) // 3} triangles, aam-info says {n_model_triangles}')
