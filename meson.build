@@ -77,6 +77,7 @@ if gst_found
   meson.add_devenv(devenv)
 endif
 subdir('pipelines')
+subdir('models')
 if get_option('tests').allowed()
   subdir('tests')
 endif

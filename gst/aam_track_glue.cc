@@ -54,8 +54,10 @@ void TrackerGlue::SetInfo(const GstVideoInfo& info) {
   reset_pending_ = true;
 }
 
-void TrackerGlue::LoadModel(const std::string& path, const Settings& s) {
-  if (path.empty()) throw Error("no model file set");
+void TrackerGlue::LoadModel(const std::string& name, const Settings& s) {
+  if (name.empty()) throw Error("no model file set");
+  // A short name ("face") is a shipped or $AAM_MODEL_PATH model.
+  const std::string path = ResolveModelPath(name);
   // stat before open: a directory would read as garbage and a FIFO would
   // block this (streaming) thread until someone writes to it.
   GStatBuf st;

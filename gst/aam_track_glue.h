@@ -86,7 +86,8 @@ class TrackerGlue {
   bool ModelChanged(const Settings& s) const {
     return !stream_ || stream_->model_generation != s.model_generation;
   }
-  // Replaces the model by the one at `path` (and the input plan, for its
+  // Replaces the model by the one at `path`, or the one a short name such
+  // as "face" stands for (aam::ResolveModelPath), (and the input plan, for its
   // channels), tracks restarting. Throws aam::Error (no such file, a
   // directory or other non-regular file, which is never opened, so a FIFO
   // cannot block the streaming thread; an unreadable model); the stream is

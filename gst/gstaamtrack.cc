@@ -528,7 +528,9 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
       gobject_class, PROP_MODEL,
       g_param_spec_string(
           "model", "Model",
-          "Model file written by aam-build. Loaded when the element starts "
+          "Model file written by aam-build, or the short name of a shipped "
+          "model (face: NAME.aam in $AAM_MODEL_PATH, then in the models "
+          "directory of the build tree or installation). Loaded when the element starts "
           "(READY->PAUSED): a missing or unreadable file is an element error "
           "naming the file and the state change fails. Set while PLAYING, "
           "the new model is loaded at the next frame and tracking restarts; "

@@ -13,6 +13,7 @@ libaam_sources = files(
   'src/model.cc',
   'src/model_builder.cc',
   'src/model_io.cc',
+  'src/model_path.cc',
   'src/update_predictor.cc',
   'src/project_out.cc',
   'src/fitter.cc',
@@ -26,7 +27,11 @@ libaam_private_inc = include_directories('src')
 libaam = static_library('aam', libaam_sources,
   include_directories : [libaam_inc, libaam_private_inc],
   dependencies : [eigen_dep, opencv_dep, thread_dep],
-  cpp_args : ['-DEIGEN_MPL2_ONLY'],
+  cpp_args : ['-DEIGEN_MPL2_ONLY',
+    '-DAAM_SOURCE_MODELS_DIR="@0@"'.format(meson.project_source_root() / 'models'),
+    '-DAAM_BUILD_ROOT="@0@"'.format(meson.project_build_root()),
+    '-DAAM_DATA_MODELS_SUBDIR="@0@"'.format(aam_data_install_dir / 'models'),
+    '-DAAM_INSTALLED_MODELS_DIR="@0@"'.format(prefix / aam_data_install_dir / 'models')],
   pic : true)
 # What applications, the tools and the plugin use: the public API only.
 libaam_dep = declare_dependency(link_with : libaam,

@@ -28,8 +28,3 @@ configure_file(input : 'installed_layout.sh.in', output : 'installed_layout.sh',
   configuration : layout_conf,
   install_dir : pipelines_install_dir)
 
-# A models/ directory of the source tree, when there is one.
-if import('fs').is_dir(meson.project_source_root() / 'models')
-  install_subdir(meson.project_source_root() / 'models',
-    install_dir : aam_data_install_dir)
-endif

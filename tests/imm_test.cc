@@ -101,5 +101,48 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
   EXPECT_GE(FractionBelow(auto_e, 0.10), kAutoFound);
 }
 
+// models/face.aam, found by its short name, on the persons it was built
+// without (25-30): Algorithm 1 narrowed to each +-10 % box.
+TEST(ImmFaces, ShippedFaceModelFitsUnseenFaces) {
+  AAM_REQUIRE_DATA("imm_face_db");
+  const std::string path = ResolveModelPath("face");
+  EXPECT_EQ(fs::path(path).filename(), "face.aam");
+  const Model model = Model::Load(path);
+  EXPECT_EQ(model.name(), "face");
+  EXPECT_EQ(model.num_points(), 58);
+  const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
+  std::vector<std::string> test;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() != ".jpg") continue;
+    const int person = std::stoi(e.path().filename().string().substr(0, 2));
+    if (person >= 25 && person <= 30) test.push_back(e.path().string());
+  }
+  std::sort(test.begin(), test.end());
+  ASSERT_EQ(test.size(), 36u);
+  const TrainingSet faces = LoadTrainingSet(test);
+  InitOptions io;
+  io.threads = 2;
+  const Initialiser initialiser(model, io);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-0.1, 0.1);
+  std::vector<double> errors;
+  ImagePyramid pyramid;
+  for (const TrainingSample& s : faces.samples) {
+    const Box gt = BoundingBox(s.points);
+    const double dx = u(rng), dy = u(rng), ds = u(rng);
+    const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
+    SearchArea narrowed;
+    narrowed.region = Box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w,
+                          gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w, h};
+    pyramid.Build(s.image, model.num_levels(), model.channels());
+    const std::vector<FitResult> fits = initialiser.Detect(pyramid, narrowed);
+    errors.push_back(fits.empty() ? 1e9 : NormalisedError(fits[0].shape_in_image, s.points));
+  }
+  std::cout << "models/face.aam on persons 25-30: mean " << Mean(errors) << ", < 0.10 "
+            << FractionBelow(errors, 0.10) << "\n";
+  EXPECT_LE(Mean(errors), 0.07);  // models/README.md: 0.065
+  EXPECT_GE(FractionBelow(errors, 0.10), 0.90);  // 94.4 %
+}
+
 }  // namespace
 }  // namespace aam

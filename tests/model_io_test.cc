@@ -580,6 +580,35 @@ TEST_F(ModelIoTest, ClassNamesThatCannotBeAnRoiTypeAreRefused) {
               HasSubstr("65 characters long"));
 }
 
+// Short names: $AAM_MODEL_PATH first, then the shipped models (this test
+// runs from the build tree: the source tree's models/); paths and names of
+// existing files are taken as they are; an unknown name lists where it was
+// looked for.
+TEST_F(ModelIoTest, ShortModelNamesResolveThroughTheModelPathThenTheShippedModels) {
+  EXPECT_EQ(ResolveModelPath(path_), path_);
+  EXPECT_EQ(ResolveModelPath("no/such/dir/face"), "no/such/dir/face");
+  EXPECT_EQ(ResolveModelPath("absent.aam"), "absent.aam");
+  ::unsetenv("AAM_MODEL_PATH");
+  const std::string shipped = ResolveModelPath("face");
+  EXPECT_EQ(fs::path(shipped).filename(), "face.aam");
+  EXPECT_EQ(fs::path(shipped).parent_path().filename(), "models");
+  EXPECT_EQ(Model::Load(shipped).name(), "face");
+
+  const std::string dir = test::TempDir();
+  fs::create_directories(dir + "/a");
+  fs::create_directories(dir + "/b");
+  WriteBytes(dir + "/b/mine.aam", bytes_);
+  WriteBytes(dir + "/b/face.aam", bytes_);
+  ::setenv("AAM_MODEL_PATH", (dir + "/a::" + dir + "/b").c_str(), 1);
+  EXPECT_EQ(ResolveModelPath("mine"), dir + "/b/mine.aam");
+  EXPECT_EQ(ResolveModelPath("face"), dir + "/b/face.aam") << "AAM_MODEL_PATH comes first";
+  const std::string error = ErrorOf([] { ResolveModelPath("nothing-here"); });
+  EXPECT_THAT(error, HasSubstr("model 'nothing-here'"));
+  EXPECT_THAT(error, HasSubstr(dir + "/a, " + dir + "/b, "));
+  EXPECT_THAT(error, HasSubstr("/models"));
+  ::unsetenv("AAM_MODEL_PATH");
+}
+
 TEST_F(ModelIoTest, SizeFieldsClaimingBillionsAreRejectedBeforeAllocating) {
   ASSERT_GE(layout_.size_fields.size(), 40u);  // 7 + 2 levels x 19
   AddressSpaceLimit limit(rlim_t{4} << 30);

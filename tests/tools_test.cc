@@ -198,6 +198,29 @@ TEST_F(Tools, BuildNameIsTheModelsClass) {
   }
 }
 
+// Short model names: the shipped face model from the source tree's models/
+// (the tools run from the build tree), a model of one's own through
+// AAM_MODEL_PATH, and a clear error for a name found nowhere.
+TEST_F(Tools, ModelsAreFoundByShortName) {
+  const Ran info = Run("aam-info", "face");
+  ASSERT_EQ(info.status, 0) << info.err;
+  EXPECT_NE(info.out.find("models/face.aam\n"), std::string::npos) << info.out;
+  EXPECT_NE(info.out.find("class face "), std::string::npos) << info.out;
+  const std::string dir = work_ + "/modelpath";
+  fs::create_directories(dir);
+  fs::copy_file(Model(), dir + "/mycassette.aam", fs::copy_options::overwrite_existing);
+  ::setenv("AAM_MODEL_PATH", dir.c_str(), 1);
+  const std::string out = work_ + "/short.pts";
+  const Ran fit = Run("aam-fit", "--model mycassette --out " + Quote(out) + " " + Quote(Frame("png")));
+  const Ran missing = Run("aam-fit", "--model nosuchmodel " + Quote(Frame("png")));
+  ::unsetenv("AAM_MODEL_PATH");
+  ASSERT_EQ(fit.status, 0) << fit.err;
+  EXPECT_LT((ReadPts(out).points - Truth()).colwise().norm().mean(), 1.0);
+  EXPECT_EQ(missing.status, 1);
+  EXPECT_NE(missing.err.find("model 'nosuchmodel'"), std::string::npos) << missing.err;
+  EXPECT_NE(missing.err.find(dir), std::string::npos) << missing.err;
+}
+
 TEST_F(Tools, BadInputIsAClearError) {
   struct Case {
     const char* tool;

@@ -275,7 +275,7 @@ std::ofstream OpenCsv(const std::string& path) {
 // (or loads the model given by --model instead).
 aam::Model BuildTimed(const aam::TrainingSet& training, const aam::BuildOptions& options, const Common& c) {
   if (!c.model_in.empty()) {
-    aam::Model model = aam::Model::Load(c.model_in);
+    aam::Model model = aam::Model::Load(aam::ResolveModelPath(c.model_in));
     std::printf("model: loaded %s (not built: the training options are ignored)\n",
                 c.model_in.c_str());
     std::fflush(stdout);

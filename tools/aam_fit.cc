@@ -28,7 +28,7 @@ constexpr char kUsage[] =
     "Fits MODEL to IMAGE coarse to fine and prints the fit error E/m, the quality\n"
     "threshold, the iterations per level and why the search stopped.\n"
     "\n"
-    "  --model MODEL         model file (aam-build)\n"
+    "  --model MODEL         model file (aam-build), or a shipped model's name (face)\n"
     "  --init auto           search the whole image with Algorithm 1 (default)\n"
     "  --init box:X,Y,W,H    start from the mean shape placed in this box (pixels)\n"
     "  --init shape:F.pts    start from the landmarks in F.pts (pixels)\n"
@@ -121,7 +121,7 @@ int Run(int argc, char** argv) {
   if (!overlay_path.empty()) aam::tools::CheckOutputDirectory("--overlay", overlay_path);
   fit_options.Validate();
 
-  const aam::Model model = aam::Model::Load(model_path);
+  const aam::Model model = aam::Model::Load(aam::ResolveModelPath(model_path));
   const cv::Mat image = aam::tools::ReadImage(image_path);
   aam::ImagePyramid pyramid;
   pyramid.Build(image, model.num_levels(), model.channels());

@@ -13,6 +13,8 @@ constexpr char kTool[] = "aam-info";
 constexpr char kUsage[] =
     "usage: aam-info MODEL\n"
     "\n"
+    "MODEL is a model file or a shipped model's short name (face; see models/README.md).\n"
+    "\n"
     "Prints what a model file holds: points, triangles, training samples, channels,\n"
     "predictor, Ws and the mean object size; the shape modes with the variance each\n"
     "explains; and per pyramid level the reference frame, texture and combined modes,\n"
@@ -36,8 +38,9 @@ int Run(int argc, char** argv) {
     }
   }
   if (path.empty()) throw aam::tools::UsageError("no MODEL given");
-  const aam::Model model = aam::Model::Load(path);
-  std::printf("%s\n", path.c_str());
+  const std::string file = aam::ResolveModelPath(path);
+  const aam::Model model = aam::Model::Load(file);
+  std::printf("%s\n", file.c_str());
   aam::tools::PrintModelSummary(stdout, model.Summary());
   return 0;
 }

@@ -157,7 +157,7 @@ int Run(int argc, char** argv) {
   if (model_path.empty()) throw UsageError("no MODEL given");
   if (out_dir.empty()) throw UsageError("--out DIR is required");
 
-  const aam::Model model = aam::Model::Load(model_path);
+  const aam::Model model = aam::Model::Load(aam::ResolveModelPath(model_path));
   if (level >= model.num_levels())
     throw UsageError("--level: " + std::to_string(level) + " is not a level of " + model_path + " (it has " +
                      std::to_string(model.num_levels()) + ")");

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
@@ -512,6 +513,24 @@ TEST_F(AamTrack, RoiTypeIsTheClassNameAndParentIdTheBoxThatStartedTheTrack) {
     EXPECT_EQ(parent, 7) << "frame " << i;
     for (GstMessage* m : messages) gst_message_unref(m);
   }
+}
+
+// model= takes a short name: NAME.aam in $AAM_MODEL_PATH (then the shipped
+// models), so model=face works without a path.
+TEST_F(AamTrack, ModelPropertyTakesAShortName) {
+  const std::string dir = aam::test::TempDir();
+  std::filesystem::copy_file(CassetteModelPath(), dir + "/mine.aam");
+  g_setenv("AAM_MODEL_PATH", dir.c_str(), TRUE);
+  h_ = TrackHarness("mine", CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth,
+                                    synth::kQcifHeight),
+                    &bus_);
+  g_unsetenv("AAM_MODEL_PATH");
+  ASSERT_NE(h_, nullptr);
+  Pulled p;
+  PushSequenceFrame(0, &p);
+  ASSERT_NE(p.object(), nullptr);
+  EXPECT_LT(MeanDistance(PointsOf(*p.object()), SequenceFrame(0).points),
+            kFirstFramePx);
 }
 
 // Our own ROIs (they carry "aam/fit") are never priors, whatever their

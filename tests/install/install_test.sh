@@ -4,7 +4,8 @@
 #   * the install rpaths are $ORIGIN-relative (readelf -d) and name no build dir;
 #   * gst-inspect-1.0 finds aamtrack in <prefix>/<libdir>/gstreamer-1.0 with
 #     no LD_LIBRARY_PATH (the plugin's rpath finds libgstaammeta-1.0);
-#   * installed tools run (aam-info, aam-track: the latter links libgstaammeta);
+#   * installed tools run (aam-info, aam-track: the latter links libgstaammeta),
+#     and find the installed face model by its short name;
 #   * a C program compiled against the installed gstaammeta-1.0.pc (plain and
 #     with --define-prefix) writes a meta and reads it back;
 #   * the Python test (tests/python/gi_fits_test.py) runs with the installed
@@ -67,6 +68,13 @@ GST_PLUGIN_PATH="$PLUGINS" gst-inspect-1.0 aamoverlay >/dev/null 2>&1 || fail "a
 # --- installed tools --------------------------------------------------------
 "$BIN/aam-info" --help >/dev/null || fail "installed aam-info --help"
 "$BIN/aam-track" --help >/dev/null || fail "installed aam-track --help"
+# The shipped face model by its short name: the installed tool finds the
+# installed <datadir>/aamtrack/models, relative to itself (staged by --destdir).
+[ -f "$SHARE/models/face.aam" ] || fail "not installed: models/face.aam"
+info="$("$BIN/aam-info" face 2>&1)" || fail "installed aam-info face: $info"
+[ "$(head -n 1 <<<"$info")" = "$SHARE/models/face.aam" ] \
+  || fail "installed aam-info face read '$(head -n 1 <<<"$info")', not $SHARE/models/face.aam"
+grep -q "class face " <<<"$info" || fail "installed face model has no class 'face': $info"
 
 # --- C against the installed .pc ---------------------------------------------
 export PKG_CONFIG_PATH="$LIB/pkgconfig"

@@ -54,6 +54,14 @@ struct ModelSummary {
   std::vector<Level> levels;                // level 0 = full resolution
 };
 
+// The model file a user names: a path is returned as is; a short name such
+// as "face" (no '/', no .aam, not an existing file) is looked up as
+// face.aam in the directories of $AAM_MODEL_PATH (':'-separated), then in
+// the shipped models: the source tree's models/ for a binary of the build
+// tree, else the installed <datadir>/aamtrack/models. Throws aam::Error
+// naming the directories searched when a short name is found nowhere.
+std::string ResolveModelPath(const std::string& name_or_path);
+
 // Thread safety: a Model never changes after construction; copies share the
 // data and may be used from any number of threads. Models come from Load()
 // or BuildModel() only.
