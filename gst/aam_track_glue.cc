@@ -50,6 +50,7 @@ void TrackerGlue::SetInfo(const GstVideoInfo& info) {
   // failed) there is nothing to plan for.
   if (stream_) input_ = FrameInput::Plan(info, model().channels());
   info_ = info;
+  PrepareInPlace(info, coverage_);
   // New caps, new stream geometry: the old tracks mean nothing here.
   reset_pending_ = true;
 }
@@ -124,7 +125,7 @@ GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
 }
 
 void TrackerGlue::Draw(const GstAamFitMeta& meta, GstVideoFrame* frame) {
-  DrawFitsInPlace(meta, edges_.For(meta), DrawStyle{}, frame);
+  DrawFitsInPlace(meta, edges_.For(meta), DrawStyle{}, frame, coverage_);
 }
 
 }  // namespace aam::gst

@@ -140,6 +140,7 @@ class TrackerGlue {
   FrameInput input_;
   std::atomic<bool> reset_pending_{true};
   MeshEdgeCache edges_;
+  cv::Mat coverage_;  // DrawFitsInPlace()'s scratch, sized in SetInfo()
 
   // Per-frame scratch, kept to avoid reallocations.
   std::vector<float> points_;

@@ -27,14 +27,23 @@ struct DrawStyle {
   int line_thickness = 1;  // pixels
 };
 
-// True for the formats DrawFitsInPlace() can draw into: GRAY8, the planar and
-// semi-planar 8-bit YUV formats (drawn into luma only) and packed 8-bit RGB
-// with 3 or 4 bytes per pixel.
+// True for the formats DrawFitsInPlace() can draw into: GRAY8, packed 8-bit
+// RGB with 3 or 4 bytes per pixel, and 8-bit YUV whose components are whole
+// bytes — planar, semi-planar (NV12/NV21) and packed (YUY2/UYVY/YVYU), any
+// chroma subsampling.
 bool CanDrawInPlace(GstVideoFormat format);
 
 // The drawing colour for `image` whose pixels are laid out as `finfo`
-// (packed RGB: per-byte components; YUV/grey: the colour's luma).
+// (packed RGB: per-byte components; YUV/grey: the colour's BT.601 luma).
 cv::Scalar ColourFor(const GstVideoFormatInfo* finfo, uint32_t argb);
+
+// The 0xAARRGGBB colour (alpha ignored) as 8-bit Y'CbCr under the colour
+// matrix and range of `info` (gst_video_color_matrix_get_Kr_Kb,
+// gst_video_color_range_offsets); BT.601 when the matrix is unknown or RGB.
+struct YuvColour {
+  uint8_t y = 0, u = 128, v = 128;
+};
+YuvColour YuvColourFor(const GstVideoInfo& info, uint32_t argb);
 
 // The unique edges of the triangles a meta carries, computed once per
 // triangle set: a stream's metas share one GBytes, so a steady stream finds
@@ -61,11 +70,23 @@ void DrawFits(const GstAamFitMeta& meta,
               std::span<const drawing::MeshEdge> edges, const DrawStyle& style,
               const cv::Scalar& colour, cv::Point2d origin, cv::Mat& image);
 
+// Sizes `coverage`, the scratch DrawFitsInPlace() needs for YUV frames of
+// `info` (one byte per luma pixel; released for other formats). Call when
+// the caps are set, so that drawing allocates nothing.
+void PrepareInPlace(const GstVideoInfo& info, cv::Mat& coverage);
+
 // Draws into a frame mapped for writing (precondition:
-// CanDrawInPlace(GST_VIDEO_FRAME_FORMAT(frame))).
+// CanDrawInPlace(GST_VIDEO_FRAME_FORMAT(frame))), opaque, anti-aliased.
+// Packed RGB and GRAY8 are drawn into directly. YUV: the drawing's coverage
+// (0..255) is rendered into `coverage` around the fits, then every component
+// is blended towards YuvColourFor(): luma per pixel, chroma per sample with
+// the largest coverage of the luma pixels it spans, so thin lines keep their
+// hue. `coverage` is (re)sized to the frame only if PrepareInPlace() did
+// not size it.
 void DrawFitsInPlace(const GstAamFitMeta& meta,
                      std::span<const drawing::MeshEdge> edges,
-                     const DrawStyle& style, GstVideoFrame* frame);
+                     const DrawStyle& style, GstVideoFrame* frame,
+                     cv::Mat& coverage);
 
 // Bounding box, in frame pixels, of everything DrawFits() would touch, or an
 // empty rect when there is nothing to draw.

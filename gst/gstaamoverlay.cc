@@ -15,7 +15,11 @@
  * ALLOCATION query (hardware sinks, compositors), the drawing is attached as
  * a GstVideoOverlayComposition (one premultiplied BGRA rectangle around the
  * fits) and the frame is not written; otherwise it is blended into the frame
- * in place (luma only for YUV).
+ * in place, in colour in every accepted format: packed RGB directly, YUV
+ * (planar, semi-planar and packed) as the colour's Y'CbCr under the stream's
+ * colour matrix and range (BT.601, BT.709, ...; limited or full), the chroma
+ * at its subsampled resolution (a chroma sample takes the largest coverage of
+ * the luma pixels it spans). GRAY8 gets the colour's luma.
  *
  * Objects in state "lost" are not drawn.
  *
@@ -75,6 +79,9 @@ struct _GstAamOverlay {
   gint query_downstream;
   bool attach_composition;  // streaming thread only
   aam::gst::MeshEdgeCache* edges;  // streaming thread only
+  // Coverage of the drawing, for blending into YUV frames; sized at
+  // set_info (streaming thread only).
+  cv::Mat* coverage;
 };
 
 #define gst_aam_overlay_parent_class parent_class
@@ -83,8 +90,8 @@ GST_ELEMENT_REGISTER_DEFINE(aamoverlay, "aamoverlay", GST_RANK_NONE,
                             GST_TYPE_AAM_OVERLAY);
 
 #define AAM_OVERLAY_FORMATS                                             \
-  "{ GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, RGB, BGR, RGBx, BGRx, " \
-  "xRGB, xBGR, RGBA, BGRA, ARGB, ABGR }"
+  "{ GRAY8, I420, YV12, NV12, NV21, YUY2, UYVY, YVYU, Y42B, Y444, RGB, " \
+  "BGR, RGBx, BGRx, xRGB, xBGR, RGBA, BGRA, ARGB, ABGR }"
 
 static GstStaticPadTemplate sink_template = GST_STATIC_PAD_TEMPLATE(
     "sink", GST_PAD_SINK, GST_PAD_ALWAYS,
@@ -176,10 +183,16 @@ static gboolean gst_aam_overlay_set_info(GstVideoFilter* filter,
                                          GstCaps* outcaps,
                                          GstVideoInfo* out_info) {
   (void)incaps;
-  (void)in_info;
   (void)outcaps;
   (void)out_info;
-  g_atomic_int_set(&GST_AAM_OVERLAY(filter)->query_downstream, TRUE);
+  GstAamOverlay* self = GST_AAM_OVERLAY(filter);
+  try {
+    aam::gst::PrepareInPlace(*in_info, *self->coverage);
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, RESOURCE, FAILED, (nullptr), ("%s", e.what()));
+    return FALSE;
+  }
+  g_atomic_int_set(&self->query_downstream, TRUE);
   return TRUE;
 }
 
@@ -226,7 +239,8 @@ static GstFlowReturn gst_aam_overlay_transform_ip(GstBaseTransform* trans,
     if (!frame.Map(&filter->in_info, buffer,
                    GST_MAP_READWRITE | GST_VIDEO_FRAME_MAP_FLAG_NO_REF))
       goto map_failed;
-    aam::gst::DrawFitsInPlace(*meta, edges, style, frame.get());
+    aam::gst::DrawFitsInPlace(*meta, edges, style, frame.get(),
+                              *self->coverage);
   } catch (const std::exception& e) {
     why = e.what();
     goto failed;
@@ -329,6 +343,7 @@ static void gst_aam_overlay_get_property(GObject* object, guint prop_id,
 static void gst_aam_overlay_finalize(GObject* object) {
   GstAamOverlay* self = GST_AAM_OVERLAY(object);
   delete self->edges;
+  delete self->coverage;
   G_OBJECT_CLASS(parent_class)->finalize(object);
 }
 
@@ -344,6 +359,7 @@ static void gst_aam_overlay_init(GstAamOverlay* self) {
   self->query_downstream = TRUE;
   self->attach_composition = false;
   self->edges = new aam::gst::MeshEdgeCache();
+  self->coverage = new cv::Mat();
   // Rendering a late frame costs little and dropping it would make the
   // overlay flicker; leave QoS to the sink.
   gst_base_transform_set_qos_enabled(GST_BASE_TRANSFORM(self), FALSE);
@@ -387,8 +403,11 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
   g_object_class_install_property(
       gobject_class, PROP_COLOR,
       g_param_spec_uint("color", "Color",
-                        "Drawing colour as 0xAARRGGBB. Alpha is used for "
-                        "overlay compositions; blending in place draws opaque.",
+                        "Drawing colour as 0xAARRGGBB, in every format: YUV "
+                        "gets its Y'CbCr under the stream's colour matrix and "
+                        "range (chroma included), GRAY8 its luma. Alpha is "
+                        "used for overlay compositions; blending in place "
+                        "draws opaque.",
                         0, G_MAXUINT32, kDefaultColor, rw));
   g_object_class_install_property(
       gobject_class, PROP_POINT_RADIUS,
@@ -407,7 +426,7 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
       "aamtrack): "
       "landmarks, mesh, box and id. Attaches a GstVideoOverlayComposition "
       "when downstream supports it, otherwise blends into the frame "
-      "(luma only for YUV).",
+      "in colour (RGB, YUV planar/semi-planar/packed; luma for GRAY8).",
       "aamtrack developers");
   gst_element_class_add_static_pad_template(element_class, &sink_template);
   gst_element_class_add_static_pad_template(element_class, &src_template);

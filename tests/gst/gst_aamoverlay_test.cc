@@ -6,6 +6,9 @@
 #include <cmath>
 #include <cstring>
 #include <set>
+#include <string>
+#include <tuple>
+#include <vector>
 #include <utility>
 
 #include "gst_test_util.h"
@@ -147,14 +150,6 @@ TEST_F(AamOverlay, DrawsEveryEdgeOfTheMesh) {
   EXPECT_EQ(At(out_, 85, 110), 0) << "inside triangle 3-2-4";
 }
 
-TEST_F(AamOverlay, BlendsIntoLumaOnlyForI420) {
-  Start(GST_VIDEO_FORMAT_I420);
-  Run(GST_AAM_FIT_STATE_INITIALISED);
-  EXPECT_NEAR(At(out_, 40, 40), kGreenLuma, kLumaTol);
-  EXPECT_TRUE(SameBytes(in_copy_, out_, 1));
-  EXPECT_TRUE(SameBytes(in_copy_, out_, 2));
-}
-
 TEST_F(AamOverlay, BlendsColourIntoBgrx) {
   Start(GST_VIDEO_FORMAT_BGRx);
   Run(GST_AAM_FIT_STATE_TRACKING);
@@ -251,6 +246,260 @@ TEST_F(AamOverlay, KeepsUpstreamCompositionRectangles) {
       gst_buffer_get_video_overlay_composition_meta(out_);
   ASSERT_NE(cm, nullptr);
   EXPECT_EQ(gst_video_overlay_composition_n_rectangles(cm->overlay), 2u);
+}
+
+// --- Colour in every accepted format ---------------------------------------
+//
+// A triangle whose edge 0-1 is the horizontal line y = kLineY, drawn alone
+// (no dots, no id, kThickLine wide) in a colour, into a frame of noise: on the line every
+// component must hold the colour (R, G, B bytes; for YUV the Y'CbCr of the
+// colour under the stream's matrix and range, chroma included; for GRAY8 its
+// luma), and every pixel well away from the triangle must be the input's.
+
+// Every format aamoverlay's pads accept.
+const std::vector<GstVideoFormat>& OverlayFormats() {
+  static const std::vector<GstVideoFormat> formats = {
+      GST_VIDEO_FORMAT_GRAY8, GST_VIDEO_FORMAT_I420, GST_VIDEO_FORMAT_YV12,
+      GST_VIDEO_FORMAT_NV12,  GST_VIDEO_FORMAT_NV21, GST_VIDEO_FORMAT_Y42B,
+      GST_VIDEO_FORMAT_Y444,  GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_UYVY,
+      GST_VIDEO_FORMAT_YVYU,  GST_VIDEO_FORMAT_RGB,  GST_VIDEO_FORMAT_BGR,
+      GST_VIDEO_FORMAT_RGBx,  GST_VIDEO_FORMAT_BGRx, GST_VIDEO_FORMAT_xRGB,
+      GST_VIDEO_FORMAT_xBGR,  GST_VIDEO_FORMAT_RGBA, GST_VIDEO_FORMAT_BGRA,
+      GST_VIDEO_FORMAT_ARGB,  GST_VIDEO_FORMAT_ABGR,
+  };
+  return formats;
+}
+
+// A colour and what it must become. The Y'CbCr triples are worked out by
+// hand from the standard's Kr, Kb (BT.601: 0.299, 0.114; BT.709: 0.2126,
+// 0.0722) and range (limited: Y 16 + 219 Y', C 128 + 224 C; full: 0 + 255 Y',
+// 128 + 255 C, clipped), not by the code under test.
+struct ColourCase {
+  const char* name;
+  guint32 argb;
+  // Added to YUV caps (range:matrix:transfer:primaries as in GstVideoColorimetry
+  // strings); nullptr: the default for the size (BT.601, limited range).
+  const char* colorimetry;
+  guint8 yuv[3];
+  guint8 grey;  // BT.601 full-range luma (GRAY8)
+};
+const ColourCase kColourCases[] = {
+    {"Red601", 0xffff0000, nullptr, {81, 90, 240}, 76},
+    {"Green601", 0xff00ff00, nullptr, {145, 54, 34}, 150},
+    {"Red709", 0xffff0000, "bt709", {63, 102, 240}, 76},
+    {"Green601Full", 0xff00ff00, "1:4:5:4", {150, 44, 21}, 150},
+    {"Blue709Full", 0xff0000ff, "1:3:5:1", {18, 255, 116}, 29},
+};
+
+constexpr int kLineY = 60;
+constexpr gfloat kTriangle[] = {20, kLineY, 150, kLineY, 85, 120};
+constexpr int kColourTol = 2;
+// Thick enough that the line's centre row is fully covered (an
+// anti-aliased 1-pixel line covers no pixel fully): the colour is exact
+// there, whatever the noise beneath.
+constexpr int kThickLine = 3;
+// Pixels further than this outside the triangle's bounding box are not
+// drawn (anti-aliasing, chroma blocks and the drawn area's margin included).
+constexpr int kUntouchedMargin = 8;
+
+std::string ColourCaps(GstVideoFormat format, const ColourCase& c, int width,
+                       int height) {
+  std::string caps = CapsFor(format, width, height);
+  const GstVideoFormatInfo* finfo = gst_video_format_get_info(format);
+  if (c.colorimetry != nullptr && GST_VIDEO_FORMAT_INFO_IS_YUV(finfo))
+    caps += std::string(",colorimetry=") + c.colorimetry;
+  return caps;
+}
+
+// Noise in every byte: a component the overlay must not touch shows.
+GstBuffer* NoiseFrame(const GstVideoInfo& info) {
+  GstBuffer* buffer = gst_buffer_new_allocate(nullptr, info.size, nullptr);
+  GstMapInfo map;
+  EXPECT_TRUE(gst_buffer_map(buffer, &map, GST_MAP_WRITE));
+  cv::Mat bytes(1, static_cast<int>(map.size), CV_8UC1, map.data);
+  cv::RNG rng(4242);
+  rng.fill(bytes, cv::RNG::UNIFORM, 0, 256);
+  gst_buffer_unmap(buffer, &map);
+  return buffer;
+}
+
+// Component `c` of the sample covering pixel (x, y).
+guint8 Comp(const GstVideoFrame* f, int c, int x, int y) {
+  const GstVideoFormatInfo* finfo = f->info.finfo;
+  const int cx = GST_VIDEO_FORMAT_INFO_SCALE_WIDTH(finfo, c, x + 1) - 1;
+  const int cy = GST_VIDEO_FORMAT_INFO_SCALE_HEIGHT(finfo, c, y + 1) - 1;
+  return GST_VIDEO_FRAME_COMP_DATA(f, c)[cy * GST_VIDEO_FRAME_COMP_STRIDE(f, c) +
+                                         cx * GST_VIDEO_FRAME_COMP_PSTRIDE(f, c)];
+}
+
+// Draws `points` (3, one triangle) in `c` into a noise frame of `format`;
+// returns the input (a deep copy) and output, mapped by `in`/`out`.
+class OverlayRun {
+ public:
+  OverlayRun(GstVideoFormat format, const ColourCase& c, int width, int height,
+             const gfloat* points) {
+    h_ = gst_harness_new("aamoverlay");
+    const std::string caps = ColourCaps(format, c, width, height);
+    gst_harness_set_src_caps_str(h_, caps.c_str());
+    g_object_set(h_->element, "points", FALSE, "id", FALSE, "color", c.argb,
+                 "line-thickness", kThickLine, nullptr);
+    GstCaps* parsed = gst_caps_from_string(caps.c_str());
+    EXPECT_TRUE(gst_video_info_from_caps(&info_, parsed));
+    gst_caps_unref(parsed);
+    GstBuffer* buffer = NoiseFrame(info_);
+    static const guint32 indices[] = {0, 1, 2};
+    GBytes* triangles = g_bytes_new_static(indices, sizeof(indices));
+    GstAamFitMeta* meta =
+        gst_buffer_add_aam_fit_meta(buffer, width, height, triangles);
+    g_bytes_unref(triangles);
+    gst_aam_fit_meta_add_object(meta, 1, GST_AAM_FIT_STATE_TRACKING, 3, points,
+                                0, nullptr);
+    in_buffer_ = gst_buffer_copy_deep(buffer);
+    flow_ = gst_harness_push(h_, buffer);
+    if (flow_ == GST_FLOW_OK) out_buffer_ = gst_harness_pull(h_);
+    if (out_buffer_ != nullptr) {
+      mapped_ = gst_video_frame_map(&in, &info_, in_buffer_, GST_MAP_READ) &&
+                gst_video_frame_map(&out, &info_, out_buffer_, GST_MAP_READ);
+    }
+  }
+  ~OverlayRun() {
+    if (mapped_) {
+      gst_video_frame_unmap(&in);
+      gst_video_frame_unmap(&out);
+    }
+    gst_clear_buffer(&in_buffer_);
+    gst_clear_buffer(&out_buffer_);
+    gst_harness_teardown(h_);
+  }
+  bool ok() const { return flow_ == GST_FLOW_OK && mapped_; }
+  GstFlowReturn flow() const { return flow_; }
+
+  GstVideoFrame in{}, out{};
+
+ private:
+  GstHarness* h_ = nullptr;
+  GstVideoInfo info_{};
+  GstBuffer* in_buffer_ = nullptr;
+  GstBuffer* out_buffer_ = nullptr;
+  GstFlowReturn flow_ = GST_FLOW_ERROR;
+  bool mapped_ = false;
+};
+
+// The colour at (x, y) of `out`, every component checked.
+void ExpectColourAt(const GstVideoFrame* out, const ColourCase& c, int x,
+                    int y) {
+  const GstVideoFormatInfo* finfo = out->info.finfo;
+  if (GST_VIDEO_FORMAT_INFO_IS_RGB(finfo)) {
+    EXPECT_NEAR(Comp(out, GST_VIDEO_COMP_R, x, y), (c.argb >> 16) & 0xff,
+                kColourTol)
+        << "R at (" << x << ", " << y << ")";
+    EXPECT_NEAR(Comp(out, GST_VIDEO_COMP_G, x, y), (c.argb >> 8) & 0xff,
+                kColourTol)
+        << "G at (" << x << ", " << y << ")";
+    EXPECT_NEAR(Comp(out, GST_VIDEO_COMP_B, x, y), c.argb & 0xff, kColourTol)
+        << "B at (" << x << ", " << y << ")";
+    if (GST_VIDEO_FORMAT_INFO_HAS_ALPHA(finfo))
+      EXPECT_EQ(Comp(out, GST_VIDEO_COMP_A, x, y), 255)
+          << "A at (" << x << ", " << y << ")";
+  } else if (GST_VIDEO_FORMAT_INFO_IS_GRAY(finfo)) {
+    EXPECT_NEAR(Comp(out, 0, x, y), c.grey, kColourTol)
+        << "grey at (" << x << ", " << y << ")";
+  } else {
+    static const char* kNames[] = {"Y", "U", "V"};
+    for (int k = 0; k < 3; k++)
+      EXPECT_NEAR(Comp(out, k, x, y), c.yuv[k], kColourTol)
+          << kNames[k] << " at (" << x << ", " << y << ")";
+  }
+}
+
+// Pixels outside `keep_out` (frame pixels) are unchanged in every component.
+void ExpectUntouchedOutside(const GstVideoFrame* in, const GstVideoFrame* out,
+                            cv::Rect keep_out) {
+  const int n = GST_VIDEO_FRAME_N_COMPONENTS(out);
+  int changed = 0;
+  for (int y = 0; y < GST_VIDEO_FRAME_HEIGHT(out); y++)
+    for (int x = 0; x < GST_VIDEO_FRAME_WIDTH(out); x++) {
+      if (keep_out.contains({x, y})) continue;
+      for (int c = 0; c < n; c++)
+        if (Comp(in, c, x, y) != Comp(out, c, x, y) && changed++ < 5)
+          ADD_FAILURE() << "component " << c << " at (" << x << ", " << y
+                        << ") changed";
+    }
+  EXPECT_EQ(changed, 0);
+}
+
+using ColourParam = std::tuple<GstVideoFormat, ColourCase>;
+
+class AamOverlayColour : public ::testing::TestWithParam<ColourParam> {};
+
+TEST_P(AamOverlayColour, LineHasTheColourAndTheRestIsUntouched) {
+  const auto& [format, c] = GetParam();
+  OverlayRun run(format, c, kWidth, kHeight, kTriangle);
+  ASSERT_EQ(run.flow(), GST_FLOW_OK)
+      << gst_video_format_to_string(format) << " refused";
+  ASSERT_TRUE(run.ok());
+  for (int x : {30, 31, 60, 85, 110, 139, 140})
+    ExpectColourAt(&run.out, c, x, kLineY);
+  // Well away: outside the box, and inside the triangle far from its edges.
+  ExpectUntouchedOutside(&run.in, &run.out,
+                         cv::Rect(20 - kUntouchedMargin, kLineY - kUntouchedMargin,
+                                  130 + 2 * kUntouchedMargin,
+                                  60 + 2 * kUntouchedMargin));
+  for (int y = 84; y < 96; y++)
+    for (int x = 78; x < 92; x++)
+      for (int k = 0; k < GST_VIDEO_FRAME_N_COMPONENTS(&run.out); k++)
+        ASSERT_EQ(Comp(&run.in, k, x, y), Comp(&run.out, k, x, y))
+            << "component " << k << " inside the triangle at (" << x << ", "
+            << y << ")";
+}
+
+// Odd sizes: the last column and row have chroma samples of their own (a
+// 1-pixel block); lines along them get the colour there too.
+TEST_P(AamOverlayColour, ColoursTheLastColumnAndRowOfAnOddFrame) {
+  const auto& [format, c] = GetParam();
+  const GstVideoFormatInfo* finfo = gst_video_format_get_info(format);
+  constexpr int kOddW = 75, kOddH = 51;
+  const int w = GST_VIDEO_FORMAT_INFO_W_SUB(finfo, 1) > 0 &&
+                        GST_VIDEO_FORMAT_INFO_N_PLANES(finfo) == 1
+                    ? kOddW + 1  // packed 4:2:2 needs an even width
+                    : kOddW;
+  const gfloat corner[] = {0, static_cast<gfloat>(kOddH - 1),
+                           static_cast<gfloat>(w - 1),
+                           static_cast<gfloat>(kOddH - 1),
+                           static_cast<gfloat>(w - 1), 0};
+  OverlayRun run(format, c, w, kOddH, corner);
+  ASSERT_EQ(run.flow(), GST_FLOW_OK);
+  ASSERT_TRUE(run.ok());
+  ExpectColourAt(&run.out, c, w - 1, kOddH - 1);
+  ExpectColourAt(&run.out, c, w / 2, kOddH - 1);
+  ExpectColourAt(&run.out, c, w - 1, kOddH / 2);
+}
+
+std::string ColourParamName(const ::testing::TestParamInfo<ColourParam>& p) {
+  return std::string(gst_video_format_to_string(std::get<0>(p.param))) + "_" +
+         std::get<1>(p.param).name;
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryFormat, AamOverlayColour,
+                         ::testing::Combine(::testing::ValuesIn(OverlayFormats()),
+                                            ::testing::ValuesIn(kColourCases)),
+                         ColourParamName);
+
+// The pad templates list every format above (decoders' YUV included), so
+// `decodebin ! aamoverlay` negotiates without a converter.
+TEST(AamOverlayCaps, AcceptsEveryFormatDirectly) {
+  GstElementFactory* factory = gst_element_factory_find("aamoverlay");
+  ASSERT_NE(factory, nullptr);
+  for (GstVideoFormat format : OverlayFormats()) {
+    GstCaps* caps =
+        gst_caps_from_string(CapsFor(format, kWidth, kHeight).c_str());
+    EXPECT_TRUE(gst_element_factory_can_sink_all_caps(factory, caps))
+        << gst_video_format_to_string(format);
+    EXPECT_TRUE(gst_element_factory_can_src_all_caps(factory, caps))
+        << gst_video_format_to_string(format);
+    gst_caps_unref(caps);
+  }
+  gst_object_unref(factory);
 }
 
 }  // namespace
