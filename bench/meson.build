@@ -5,3 +5,8 @@ endif
 foreach b : ['bench_tracking', 'bench_build', 'bench_facemark']
   executable(b, b + '.cc', dependencies : [libaam_internal_dep, libaam_synth_dep, benchmark_dep])
 endforeach
+# aamoverlay per format, through the plugin on GST_PLUGIN_PATH.
+if gstcheck_dep.found() and is_variable('gstaammeta_dep')
+  executable('bench_overlay', 'bench_overlay.cc',
+    dependencies : [gstaammeta_dep, gstcheck_dep, gstvideo_dep, benchmark_dep])
+endif
