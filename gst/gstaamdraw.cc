@@ -194,14 +194,17 @@ namespace {
 // p + (value - p) * a / 255, rounded: exact for a = 0 (p unchanged) and
 // a = 255 (value), branch-free. The sum is at most 255 * 255 + 127, where
 // (x + 1 + (x >> 8)) >> 8 is x / 255.
-inline guint8 Blend(unsigned p, unsigned value, unsigned a) {
-  const unsigned x = p * (255 - a) + value * a + 127;
-  return static_cast<guint8>((x + 1 + (x >> 8)) >> 8);
+// Computed in 16 bits (8 lanes per SSE2 vector once vectorised).
+inline guint8 Blend(guint8 p, guint8 value, guint8 a) {
+  const auto x = static_cast<uint16_t>(
+      static_cast<uint16_t>(p * static_cast<uint16_t>(255 - a)) +
+      static_cast<uint16_t>(value * a) + 127);
+  return static_cast<guint8>(static_cast<uint16_t>(x + 1 + (x >> 8)) >> 8);
 }
 
 // Component `comp` (full resolution) of `frame` blended towards `value` by
 // `coverage` (one byte per pixel, frame coordinates) over `area`.
-void BlendFull(GstVideoFrame* frame, int comp, unsigned value,
+void BlendFull(GstVideoFrame* frame, int comp, guint8 value,
                const cv::Mat& coverage, const cv::Rect& area) {
   guint8* data = GST_VIDEO_FRAME_COMP_DATA(frame, comp);
   const int stride = GST_VIDEO_FRAME_COMP_STRIDE(frame, comp);
@@ -221,12 +224,25 @@ void BlendFull(GstVideoFrame* frame, int comp, unsigned value,
   }
 }
 
-// The U and V samples (subsampled by 2^WS x 2^HS, WS, HS <= 1) blended
-// towards (u, v), each by the largest coverage of the luma pixels it spans
-// (a block cut by the frame's right or bottom edge spans fewer).
-template <int WS, int HS>
-void BlendChroma(GstVideoFrame* frame, unsigned u, unsigned v,
+// Samples of one chroma row blended towards `value` by `alpha`, n of them
+// from `row` (pixel stride `ps`).
+void BlendRow(guint8* row, int ps, guint8 value, const uchar* alpha, int n) {
+  if (ps == 1) {  // planar: contiguous, vectorised
+    for (int i = 0; i < n; i++) row[i] = Blend(row[i], value, alpha[i]);
+  } else {
+    for (int i = 0; i < n; i++) row[i * ps] = Blend(row[i * ps], value, alpha[i]);
+  }
+}
+
+// The U and V samples (subsampled by 2 horizontally and 2^HS vertically,
+// HS <= 1) blended towards (u, v), each by the largest coverage of the luma
+// pixels it spans (a block cut by the frame's right or bottom edge spans
+// fewer). A row's coverage is reduced once, in chunks on the stack, for U
+// and V.
+template <int HS>
+void BlendChroma(GstVideoFrame* frame, guint8 u, guint8 v,
                  const cv::Mat& coverage, const cv::Rect& area) {
+  constexpr int kChunk = 256;
   guint8* du = GST_VIDEO_FRAME_COMP_DATA(frame, GST_VIDEO_COMP_U);
   guint8* dv = GST_VIDEO_FRAME_COMP_DATA(frame, GST_VIDEO_COMP_V);
   const int su = GST_VIDEO_FRAME_COMP_STRIDE(frame, GST_VIDEO_COMP_U);
@@ -234,36 +250,37 @@ void BlendChroma(GstVideoFrame* frame, unsigned u, unsigned v,
   const int pu = GST_VIDEO_FRAME_COMP_PSTRIDE(frame, GST_VIDEO_COMP_U);
   const int pv = GST_VIDEO_FRAME_COMP_PSTRIDE(frame, GST_VIDEO_COMP_V);
   const int x_end = area.x + area.width, y_end = area.y + area.height;
-  const int cx0 = area.x >> WS, cy0 = area.y >> HS;
-  const int cx_full = x_end >> WS;  // samples whose block is whole
-  const int cx1 = (x_end + (1 << WS) - 1) >> WS;
+  const int cx0 = area.x >> 1, cy0 = area.y >> HS;
+  const int cx_full = x_end >> 1;  // samples whose block is whole
+  const int cx1 = (x_end + 1) >> 1;
   const int cy1 = (y_end + (1 << HS) - 1) >> HS;
+  uchar alpha[kChunk];
   for (int cy = cy0; cy < cy1; cy++) {
     const int ly = cy << HS;
     const uchar* m0 = coverage.ptr<uchar>(ly);
-    const uchar* m1 = HS != 0 && ly + 1 < y_end ? coverage.ptr<uchar>(ly + 1) : m0;
+    const uchar* m1 =
+        HS != 0 && ly + 1 < y_end ? coverage.ptr<uchar>(ly + 1) : m0;
     guint8* ru = du + static_cast<ptrdiff_t>(cy) * su;
     guint8* rv = dv + static_cast<ptrdiff_t>(cy) * sv;
-    const auto at = [&](int cx, int a) {
-      ru[cx * pu] = Blend(ru[cx * pu], u, a);
-      rv[cx * pv] = Blend(rv[cx * pv], v, a);
-    };
-    for (int cx = cx0; cx < cx_full; cx++) {
-      const int lx = cx << WS;
-      int a = std::max(m0[lx], m1[lx]);
-      if (WS != 0) a = std::max<int>(a, std::max(m0[lx + 1], m1[lx + 1]));
-      at(cx, a);
-    }
-    if (cx_full < cx1) {  // the last, cut block: one luma column
-      const int lx = cx_full << WS;
-      at(cx_full, std::max(m0[lx], m1[lx]));
+    for (int c = cx0; c < cx1; c += kChunk) {
+      const int n = std::min(kChunk, cx1 - c);
+      const int full = std::clamp(cx_full - c, 0, n);
+      const uchar* a0 = m0 + 2 * c;
+      const uchar* a1 = m1 + 2 * c;
+      for (int i = 0; i < full; i++)
+        alpha[i] = std::max(std::max(a0[2 * i], a0[2 * i + 1]),
+                            std::max(a1[2 * i], a1[2 * i + 1]));
+      if (full < n)  // the last, cut block: one luma column
+        alpha[full] = std::max(a0[2 * full], a1[2 * full]);
+      BlendRow(ru + static_cast<ptrdiff_t>(c) * pu, pu, u, alpha, n);
+      BlendRow(rv + static_cast<ptrdiff_t>(c) * pv, pv, v, alpha, n);
     }
   }
 }
 
 // Any subsampling (e.g. Y41B, YUV9): component `comp` blended sample by
 // sample, each by the largest coverage of the luma pixels it spans.
-void BlendComponentAnySub(GstVideoFrame* frame, int comp, unsigned value,
+void BlendComponentAnySub(GstVideoFrame* frame, int comp, guint8 value,
                           const cv::Mat& coverage, const cv::Rect& area) {
   const GstVideoFormatInfo* finfo = frame->info.finfo;
   const int ws = GST_VIDEO_FORMAT_INFO_W_SUB(finfo, comp);
@@ -284,7 +301,7 @@ void BlendComponentAnySub(GstVideoFrame* frame, int comp, unsigned value,
         const uchar* m = coverage.ptr<uchar>(ly);
         for (int lx = lx0; lx < lx1; lx++) a = std::max<int>(a, m[lx]);
       }
-      row[cx * ps] = Blend(row[cx * ps], value, a);
+      row[cx * ps] = Blend(row[cx * ps], value, static_cast<guint8>(a));
     }
   }
 }
@@ -303,9 +320,9 @@ void BlendYuv(GstVideoFrame* frame, const YuvColour& colour,
     BlendFull(frame, GST_VIDEO_COMP_U, colour.u, coverage, area);
     BlendFull(frame, GST_VIDEO_COMP_V, colour.v, coverage, area);
   } else if (same && ws == 1 && hs == 1) {  // 4:2:0
-    BlendChroma<1, 1>(frame, colour.u, colour.v, coverage, area);
+    BlendChroma<1>(frame, colour.u, colour.v, coverage, area);
   } else if (same && ws == 1 && hs == 0) {  // 4:2:2
-    BlendChroma<1, 0>(frame, colour.u, colour.v, coverage, area);
+    BlendChroma<0>(frame, colour.u, colour.v, coverage, area);
   } else {
     BlendComponentAnySub(frame, GST_VIDEO_COMP_U, colour.u, coverage, area);
     BlendComponentAnySub(frame, GST_VIDEO_COMP_V, colour.v, coverage, area);
