@@ -10,7 +10,10 @@ need_file "$FILE" "video" "make one with pipelines/make_synth_video.sh"
 need_aamtrack
 need_element x264enc "gstreamer1.0-plugins-ugly"
 mkdir -p "$(dirname "$OUT")"
+# Converted to I420 before aamoverlay, so that it draws the chroma itself
+# (in colour, whatever the decoder gave) and x264enc takes its output as is.
 run filesrc location="$FILE" ! decodebin ! videoconvert \
-    ! aamtrack model="$MODEL" ! aamoverlay box=true ! videoconvert \
+    ! aamtrack model="$MODEL" ! videoconvert ! video/x-raw,format=I420 \
+    ! aamoverlay box=true \
     ! x264enc speed-preset=veryfast ! mp4mux ! filesink location="$OUT"
 echo "wrote $OUT" >&2

@@ -258,7 +258,7 @@ struct App {
   GstElement* track = nullptr;
   GstElement* convert = nullptr;  // first element after the source
   GstElement* video_sink = nullptr;  // filesink of --video, or nullptr
-  std::vector<GstElement*> video_branch;  // overlay ... filesink of --video
+  std::vector<GstElement*> video_branch;  // videoconvert ... filesink of --video
   GstElement* source = nullptr;   // the appsrc of an image sequence
   GMainLoop* loop = nullptr;
   int out_fd = -1;     // the fits; opened by Start() once the model loaded
@@ -684,8 +684,16 @@ void BuildPipeline(App& app) {
     if (!gst_element_link(track, sink))
       throw aam::Error("cannot link aamtrack ! fakesink");
   } else {
-    GstElement* overlay = Make("aamoverlay");
+    // Converted to I420 before the overlay, not after: a grey input (GRAY8
+    // through the tracker) would otherwise be drawn in grey, and the
+    // overlay draws I420's chroma itself (in colour), which x264enc takes
+    // as is.
     GstElement* convert = Make("videoconvert");
+    GstElement* i420 = Make("capsfilter");
+    GstCaps* i420_caps = gst_caps_from_string("video/x-raw,format=I420");
+    g_object_set(i420, "caps", i420_caps, nullptr);
+    gst_caps_unref(i420_caps);
+    GstElement* overlay = Make("aamoverlay");
     GstElement* encoder = Make("x264enc");
     GstElement* mux = MakeMuxer(app.options.video);
     GstElement* sink = Make("filesink");
@@ -696,10 +704,10 @@ void BuildPipeline(App& app) {
     // Each buffer reaches the disk as the muxer pushes it: a fragment in
     // filesink's buffer would be lost to a SIGKILL.
     gst_util_set_object_arg(G_OBJECT(sink), "buffer-mode", "unbuffered");
-    app.video_branch = {overlay, convert, encoder, mux, sink};
-    gst_bin_add_many(bin, overlay, convert, encoder, mux, sink, nullptr);
-    if (!gst_element_link_many(track, overlay, convert, encoder, mux, sink,
-                               nullptr))
+    app.video_branch = {convert, i420, overlay, encoder, mux, sink};
+    gst_bin_add_many(bin, convert, i420, overlay, encoder, mux, sink, nullptr);
+    if (!gst_element_link_many(track, convert, i420, overlay, encoder, mux,
+                               sink, nullptr))
       throw aam::Error("cannot link the video output (x264enc ! " +
                        std::string(GST_OBJECT_NAME(gst_element_get_factory(mux))) +
                        ")");

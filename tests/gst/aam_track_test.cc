@@ -243,6 +243,44 @@ TEST_F(AamTrackTool, StartNumberAndVideoOutput) {
   EXPECT_EQ(CountLines(again), kSyntheticFrames - kStart);
 }
 
+// The annotated video is drawn in aamoverlay's colour (green by default),
+// not grey, even though the synthetic frames are grey (GRAY8 through the
+// tracker) and H.264 stores I420: green in the decoded video surrounds
+// each frame's fit and appears nowhere far from it.
+TEST_F(AamTrackTool, VideoOutputDrawsTheFitInColour) {
+  constexpr int kCheckedFrames = 5;
+  constexpr int kMinGreen = 100;  // mesh lines and dots, well above noise
+  constexpr int kNear = 12;       // px around the fit (dots, AA, chroma)
+  constexpr int kIdAbove = 24;    // the id is written above the fit
+  const std::string pattern = SyntheticPattern();
+  const std::string out = dir_ + "/fits.jsonl", video = dir_ + "/out.mp4";
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(out) + " --video " + Quote(video) +
+                " --max-iterations 5 " + Quote(pattern)),
+            0)
+      << Stderr();
+  const std::vector<Json> lines = ReadFits(out, synth::kCassettePoints);
+  const std::vector<cv::Mat> frames = DecodeBgrFrames(video, kCheckedFrames);
+  ASSERT_EQ(static_cast<int>(frames.size()), kCheckedFrames);
+  ASSERT_GE(static_cast<int>(lines.size()), kCheckedFrames);
+  for (int i = 0; i < kCheckedFrames; i++) {
+    ASSERT_EQ(lines[i].at("objects").arr().size(), 1u) << "frame " << i;
+    const Json& object = lines[i].at("objects").arr()[0];
+    ASSERT_NE(object.at("state").str(), "lost") << "frame " << i;
+    const Shape points = PointsOf(object);
+    const int x0 = static_cast<int>(points.row(0).minCoeff()) - kNear;
+    const int y0 = static_cast<int>(points.row(1).minCoeff()) - kNear - kIdAbove;
+    const int x1 = static_cast<int>(points.row(0).maxCoeff()) + kNear;
+    const int y1 = static_cast<int>(points.row(1).maxCoeff()) + kNear;
+    const cv::Rect near(x0, y0, x1 - x0, y1 - y0);
+    const cv::Mat& frame = frames[i];
+    const int inside = CountGreenPixels(frame, near);
+    const int all = CountGreenPixels(frame, {0, 0, frame.cols, frame.rows});
+    EXPECT_GE(inside, kMinGreen) << "frame " << i << ": the fit is not green";
+    EXPECT_EQ(all - inside, 0) << "frame " << i << ": green far from the fit";
+  }
+}
+
 TEST_F(AamTrackTool, FramesWithoutObjectsStillGetALine) {
   // Blank frames: nothing to find, one line each with no objects.
   fs::create_directories(dir_ + "/blank");

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
+#include <vector>
 
 #include "gst_test_util.h"
 #include "test_util.h"
@@ -81,6 +82,11 @@ TEST_F(Pipelines, FileAndAnnotatedMp4) {
   ASSERT_EQ(Script("make_synth_video.sh", Quote(png_) + " " + Quote(video)), 0)
       << Log();
   ASSERT_TRUE(fs::exists(video));
+  const std::vector<cv::Mat> plain = DecodeBgrFrames(video, 1);
+  ASSERT_EQ(plain.size(), 1u);
+  ASSERT_EQ(CountGreenPixels(plain[0], {0, 0, plain[0].cols, plain[0].rows}),
+            0)
+      << "the synthetic video itself has green";
   EXPECT_EQ(Script("file.sh", Model() + " " + Quote(video)), 0) << Log();
   EXPECT_EQ(Script("annotate_mp4.sh",
                    Model() + " " + Quote(video) + " " + Quote(annotated)),
@@ -88,6 +94,14 @@ TEST_F(Pipelines, FileAndAnnotatedMp4) {
       << Log();
   ASSERT_TRUE(fs::exists(annotated));
   EXPECT_GT(fs::file_size(annotated), 1000u);
+  // Drawn in colour (aamoverlay's default green) on the decoded I420, not
+  // grey: the synthetic content itself has no green at all.
+  constexpr int kMinGreen = 100;
+  const std::vector<cv::Mat> frames = DecodeBgrFrames(annotated, 3);
+  ASSERT_EQ(frames.size(), 3u);
+  for (const cv::Mat& frame : frames)
+    EXPECT_GE(CountGreenPixels(frame, {0, 0, frame.cols, frame.rows}),
+              kMinGreen);
 }
 
 TEST_F(Pipelines, Throughput) {

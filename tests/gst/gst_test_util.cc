@@ -1,5 +1,6 @@
 #include "gst_test_util.h"
 
+#include <gst/app/gstappsink.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -292,6 +293,62 @@ std::vector<Json> ReadJsonLines(const std::string& path) {
     }
   }
   return lines;
+}
+
+std::vector<cv::Mat> DecodeBgrFrames(const std::string& path,
+                                     int max_frames) {
+  std::vector<cv::Mat> frames;
+  GError* error = nullptr;
+  GstElement* pipeline = gst_parse_launch(
+      "filesrc name=src ! decodebin ! videoconvert ! "
+      "video/x-raw,format=BGR ! appsink name=sink sync=false",
+      &error);
+  if (pipeline == nullptr) {
+    ADD_FAILURE() << "decoding pipeline: "
+                  << (error != nullptr ? error->message : "?");
+    g_clear_error(&error);
+    return frames;
+  }
+  g_clear_error(&error);
+  GstElement* src = gst_bin_get_by_name(GST_BIN(pipeline), "src");
+  g_object_set(src, "location", path.c_str(), nullptr);
+  gst_object_unref(src);
+  GstElement* sink = gst_bin_get_by_name(GST_BIN(pipeline), "sink");
+  gst_element_set_state(pipeline, GST_STATE_PLAYING);
+  while (static_cast<int>(frames.size()) < max_frames) {
+    GstSample* sample =
+        gst_app_sink_try_pull_sample(GST_APP_SINK(sink), 30 * GST_SECOND);
+    if (sample == nullptr) break;  // EOS, error or time-out
+    GstVideoInfo info;
+    GstVideoFrame frame;
+    if (gst_video_info_from_caps(&info, gst_sample_get_caps(sample)) &&
+        gst_video_frame_map(&frame, &info, gst_sample_get_buffer(sample),
+                            GST_MAP_READ)) {
+      frames.push_back(
+          cv::Mat(GST_VIDEO_FRAME_HEIGHT(&frame), GST_VIDEO_FRAME_WIDTH(&frame),
+                  CV_8UC3, GST_VIDEO_FRAME_PLANE_DATA(&frame, 0),
+                  GST_VIDEO_FRAME_PLANE_STRIDE(&frame, 0))
+              .clone());
+      gst_video_frame_unmap(&frame);
+    }
+    gst_sample_unref(sample);
+  }
+  gst_object_unref(sink);
+  gst_element_set_state(pipeline, GST_STATE_NULL);
+  gst_object_unref(pipeline);
+  return frames;
+}
+
+int CountGreenPixels(const cv::Mat& bgr, cv::Rect region) {
+  constexpr int kMargin = 60;  // green over red and blue
+  region &= cv::Rect(0, 0, bgr.cols, bgr.rows);
+  int n = 0;
+  for (int y = region.y; y < region.y + region.height; y++)
+    for (int x = region.x; x < region.x + region.width; x++) {
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(y, x);
+      if (p[1] > p[0] + kMargin && p[1] > p[2] + kMargin) n++;
+    }
+  return n;
 }
 
 }  // namespace aam::gsttest

@@ -68,6 +68,11 @@ int RunCommand(const std::string& command);
 // EOS or the first error (a truncated file counts what precedes the cut);
 // 0 when nothing plays ("no playable streams").
 int DecodedFrames(const std::string& path);
+// The first `max_frames` video frames of `path` (decodebin), as BGR.
+std::vector<cv::Mat> DecodeBgrFrames(const std::string& path, int max_frames);
+// Pixels of `region` (clipped to `bgr`) that are clearly green: G above R
+// and B by more than 60 (aamoverlay's default colour; grey has none).
+int CountGreenPixels(const cv::Mat& bgr, cv::Rect region);
 // Every line of a JSON lines file, parsed. A line that is not valid JSON, or
 // a last line without its '\n' (a write cut short), is a test failure
 // naming the file and line.
