@@ -11,6 +11,7 @@
 #include <vector>
 #include <utility>
 
+#include "alloc_counter.h"
 #include "gst_test_util.h"
 
 namespace aam::gsttest {
@@ -501,6 +502,74 @@ TEST(AamOverlayCaps, AcceptsEveryFormatDirectly) {
   }
   gst_object_unref(factory);
 }
+
+// Drawing in place allocates nothing per frame once the caps are set: the
+// coverage mask of the YUV blend is the element's, sized in set_info. A
+// frame with a fit costs as many heap allocations as one without (the
+// harness's own queueing), counted over steady-state frames. Mesh lines
+// only: OpenCV's anti-aliased dots and text allocate inside OpenCV.
+class AamOverlayAllocations
+    : public ::testing::TestWithParam<GstVideoFormat> {};
+
+TEST_P(AamOverlayAllocations, DrawingAllocatesNothingPerFrame) {
+  if (!aam::test::AllocationCountingWorks())
+    GTEST_SKIP() << "allocation counting is off under sanitizers";
+  constexpr int kFrames = 10;
+  const GstVideoFormat format = GetParam();
+  GstHarness* h = gst_harness_new("aamoverlay");
+  g_object_set(h->element, "points", FALSE, "id", FALSE, nullptr);
+  gst_harness_set_src_caps_str(h, CapsFor(format, kWidth, kHeight).c_str());
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, format, kWidth, kHeight);
+  GstBuffer* drawn = NoiseFrame(info);
+  static const guint32 indices[] = {0, 1, 2, 0, 2, 3};
+  GBytes* triangles = g_bytes_new_static(indices, sizeof(indices));
+  GstAamFitMeta* meta =
+      gst_buffer_add_aam_fit_meta(drawn, kWidth, kHeight, triangles);
+  g_bytes_unref(triangles);
+  gst_aam_fit_meta_add_object(meta, 3, GST_AAM_FIT_STATE_TRACKING, 4, kPoints,
+                              0, nullptr);
+  GstBuffer* plain = NoiseFrame(info);
+  // Pushes `*buffer` kFrames times (getting it back each time); returns the
+  // allocations counted.
+  const auto count = [&](GstBuffer** buffer) {
+    for (int i = 0; i < 3; i++) {  // warm-up: caps, queues, edge cache
+      EXPECT_EQ(gst_harness_push(h, *buffer), GST_FLOW_OK);
+      *buffer = gst_harness_pull(h);
+    }
+    aam::test::g_allocations = 0;
+    aam::test::g_counting = true;
+    for (int i = 0; i < kFrames; i++) {
+      gst_harness_push(h, *buffer);
+      *buffer = gst_harness_pull(h);
+    }
+    aam::test::g_counting = false;
+    return aam::test::g_allocations.load();
+  };
+  const long without_fit = count(&plain);
+  const long with_fit = count(&drawn);
+  EXPECT_EQ(with_fit, without_fit)
+      << "allocations over " << kFrames << " frames with a fit drawn";
+  // It was drawn.
+  GstVideoFrame in, out;
+  ASSERT_TRUE(gst_video_frame_map(&in, &info, plain, GST_MAP_READ));
+  ASSERT_TRUE(gst_video_frame_map(&out, &info, drawn, GST_MAP_READ));
+  EXPECT_NE(Comp(&in, 0, 70, 41), Comp(&out, 0, 70, 41)) << "edge 0-1";
+  gst_video_frame_unmap(&in);
+  gst_video_frame_unmap(&out);
+  gst_buffer_unref(plain);
+  gst_buffer_unref(drawn);
+  gst_harness_teardown(h);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Formats, AamOverlayAllocations,
+    ::testing::Values(GST_VIDEO_FORMAT_I420, GST_VIDEO_FORMAT_NV12,
+                      GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_Y444,
+                      GST_VIDEO_FORMAT_RGB, GST_VIDEO_FORMAT_GRAY8),
+    [](const ::testing::TestParamInfo<GstVideoFormat>& p) {
+      return std::string(gst_video_format_to_string(p.param));
+    });
 
 }  // namespace
 }  // namespace aam::gsttest

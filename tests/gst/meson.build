@@ -32,7 +32,11 @@ gst_tests = {
   'gst_reliability_test' : 300,
 }
 foreach name, timeout : gst_tests
-  exe = executable(name, name + '.cc', dependencies : gst_test_util_dep)
+  srcs = [name + '.cc']
+  if name == 'gst_aamoverlay_test'
+    srcs += '../alloc_counter.cc'
+  endif
+  exe = executable(name, srcs, dependencies : gst_test_util_dep)
   test(name, exe, env : test_env, timeout : timeout, suite : 'gst',
        depends : [gstaam_plugin, aam_track_exe], is_parallel : true)
 endforeach
