@@ -560,8 +560,9 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
       gobject_class, PROP_DRAW,
       g_param_spec_boolean(
           "draw", "Draw",
-          "Draw the landmarks and mesh into the frame in place (luma only "
-          "for YUV). Off, the frame is mapped read-only and left untouched; "
+          "Draw the landmarks and mesh into the frame in place, in green "
+          "(as aamoverlay: chroma too for YUV, luma for GRAY8). Off, the "
+          "frame is mapped read-only and left untouched; "
           "prefer aamoverlay downstream. Applies from the next frame.",
           kDefaultDraw, rw));
   g_object_class_install_property(

@@ -389,6 +389,39 @@ TEST_F(AamTrack, DrawWritesIntoTheFrameOnlyWhenOn) {
   EXPECT_GT(changed_pixels(p.buffer), 0);
 }
 
+// draw=true shares aamoverlay's drawing: on I420 the fit is drawn in colour
+// (default green: U 54, V 34 under the default BT.601 limited range), not
+// only into luma.
+TEST_F(AamTrack, DrawIsInColourOnYuv) {
+  constexpr int kGreenU = 54, kGreenV = 34;
+  constexpr int kTol = 2;
+  Start(CapsFor(GST_VIDEO_FORMAT_I420, synth::kQcifWidth, synth::kQcifHeight));
+  g_object_set(h_->element, "draw", TRUE, nullptr);
+  Pulled p;
+  PushPull(Timestamped(MakeFrame(SequenceFrame(0).image, GST_VIDEO_FORMAT_I420,
+                                 0, /*neutral=*/true),
+                       0),
+           &p);
+  ASSERT_NE(p.object(), nullptr);
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_I420, synth::kQcifWidth,
+                            synth::kQcifHeight);
+  GstVideoFrame frame;
+  ASSERT_TRUE(gst_video_frame_map(&frame, &info, p.buffer, GST_MAP_READ));
+  int green = 0;
+  for (int y = 0; y < GST_VIDEO_FRAME_COMP_HEIGHT(&frame, 1); y++) {
+    const guint8* u = GST_VIDEO_FRAME_COMP_DATA(&frame, 1) +
+                      y * GST_VIDEO_FRAME_COMP_STRIDE(&frame, 1);
+    const guint8* v = GST_VIDEO_FRAME_COMP_DATA(&frame, 2) +
+                      y * GST_VIDEO_FRAME_COMP_STRIDE(&frame, 2);
+    for (int x = 0; x < GST_VIDEO_FRAME_COMP_WIDTH(&frame, 1); x++)
+      green += std::abs(u[x] - kGreenU) <= kTol &&
+               std::abs(v[x] - kGreenV) <= kTol;
+  }
+  gst_video_frame_unmap(&frame);
+  EXPECT_GE(green, 20) << "chroma samples holding the drawing's green";
+}
+
 TEST_F(AamTrack, InitRoiSearchesOnlyInsideUpstreamBoxes) {
   Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
   gst_util_set_object_arg(G_OBJECT(h_->element), "init", "roi");
