@@ -54,6 +54,6 @@ gstaam_plugin = shared_module('gstaam', 'plugin.cc',
 gst_plugin_build_dir = meson.current_build_dir()
 
 # --- aam-track: the elements embedded in a pipeline built in code ----------
-aam_track_exe = executable('aam-track', '../tools/aam_track.cc',
+aam_track_exe = executable('aam-track', '../tools/aam_track.cc', '../tools/aam_track_batch.cc',
   dependencies : [gstaam_elements_dep, tool_common_dep, gstapp_dep],
   install : true)

@@ -3,8 +3,9 @@
 // the aamtrack element (registered statically: no plugin path needed).
 //
 //   aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|OUT.mkv]
-//             [--start-number N] [--max-iterations N] [--init auto|none]
-//             INPUT
+//             [OPTIONS] INPUT
+//   aam-track --model MODEL --out-dir DIR [--jobs N] [--resume] INPUT...
+// (batch mode: aam_track_batch.cc runs one child aam-track per input).
 #include <glib-unix.h>
 #include <gst/app/gstappsrc.h>
 #include <gst/gst.h>
@@ -25,6 +26,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -34,6 +36,7 @@
 #include "aam/error.h"
 #include "aam/image_io.h"
 #include "aam_fit_serialise.h"
+#include "aam_track_batch.h"
 #include "gstaamoverlay.h"
 #include "gstaamtrack.h"
 #include "tool_common.h"
@@ -59,10 +62,13 @@ constexpr size_t kMaxShownBytes = 256;
 // of the video (plus the encoder's delay).
 constexpr guint kVideoFragmentMs = 1000;
 
+constexpr int kMaxJobs = 1024;
+
 constexpr char kUsage[] =
     "Usage: aam-track --model MODEL --out FITS.jsonl [--video OUT.mp4|.mkv]\n"
-    "                 [--start-number N] [--max-iterations N]\n"
-    "                 [--init auto|none] INPUT\n"
+    "                 [OPTIONS] INPUT\n"
+    "       aam-track --model MODEL --out-dir DIR [--video mp4|mkv] [--jobs N]\n"
+    "                 [--resume] [--list FILE] [OPTIONS] [INPUT...]\n"
     "\n"
     "Tracks an Active Appearance Model through INPUT and writes one JSON line\n"
     "per frame, also for frames without objects:\n"
@@ -91,15 +97,42 @@ constexpr char kUsage[] =
     "\n"
     "Options:\n"
     "  --model MODEL        model file written by aam-build (required)\n"
-    "  --out FITS.jsonl     where the fits go (required; '-' = stdout)\n"
+    "  --out FITS.jsonl     where the fits go (required for one INPUT; '-' =\n"
+    "                       stdout)\n"
     "  --video OUT          also write the annotated video, H.264 in\n"
     "                       Matroska for OUT.mkv, else in fragmented MP4\n"
     "                       (one fragment a second); both play when cut\n"
     "  --start-number N     first index of an image pattern (default 0)\n"
-    "  --max-iterations N   search iterations per level and frame (default 3;\n"
-    "                       the range of aamtrack's max-iterations)\n"
-    "  --init auto|none     auto: search the frame (Algorithm 1); none: start\n"
-    "                       from the mean shape at the frame centre\n"
+    "  --                   every later argument is an INPUT\n";
+
+constexpr char kUsageBatch[] =
+    "\n"
+    "Many inputs (batch mode: several INPUTs, --list or --out-dir):\n"
+    "  --out-dir DIR        required: each input's fits go to DIR/NAME.json (and\n"
+    "                       its video to DIR/NAME.mp4|.mkv with --video mp4|mkv),\n"
+    "                       NAME being the input's file name without extension;\n"
+    "                       for an image pattern D/P%05d.png it is D's name, plus\n"
+    "                       \"_P\" when P (trimmed of _-. ) is not empty. Two\n"
+    "                       inputs with one NAME are refused. DIR is created.\n"
+    "  --list FILE          more inputs, one a line ('-' = stdin); blank lines\n"
+    "                       and lines starting with # are ignored\n"
+    "  --jobs N             inputs run at once, each in its own aam-track\n"
+    "                       process (default 1; 0 = one per CPU)\n"
+    "  --resume             skip the inputs whose complete output is in DIR\n"
+    "Each input runs as in single mode, but its outputs are written under a\n"
+    "temporary name (DIR/.NAME.json.aam-track-PID) and renamed only when the\n"
+    "input ended cleanly: a file DIR/NAME.json is always complete, which is\n"
+    "what --resume relies on. An input that fails or is interrupted keeps\n"
+    "DIR's older output, if any; a rerun without --resume replaces outputs.\n"
+    "stderr gets the children's messages prefixed with their input, a status\n"
+    "line per input (OK or FAILED and why, frames, objects found and lost,\n"
+    "seconds), a progress line and a summary. Exit status: 0 when every\n"
+    "input is OK (or skipped as complete), 1 when any failed. A signal stops\n"
+    "launching inputs and is passed on to the running ones, which finish\n"
+    "cleanly (their outputs stay temporary, so they are redone by --resume);\n"
+    "a second signal aborts them.\n";
+
+constexpr char kUsageEnd[] =
     "\n"
     "Ctrl-C (SIGINT), SIGTERM and SIGHUP stop cleanly: the pipeline\n"
     "drains, every processed frame is written and the video is finalised.\n"
@@ -113,6 +146,21 @@ struct Options {
   int start_number = 0;
   int max_iterations = 3;
   std::string init = "auto";
+  std::string detector;  // "" or "facedetect" (--detector)
+  // aamtrack properties set from options other than --init and
+  // --max-iterations: (property, value for gst_util_set_object_arg).
+  std::vector<std::pair<std::string, std::string>> properties;
+  // The element settings given on the command line, as they were given
+  // (option, value...): a batch passes them on to every child.
+  std::vector<std::string> element_args;
+  // Batch mode (several inputs, --list or --out-dir; see aam_track_batch.h).
+  std::vector<std::string> inputs;  // INPUT arguments, then --list lines
+  std::vector<std::string> lists;   // --list files, in order
+  std::string out_dir;
+  std::string video_kind;  // --video mp4|mkv with --out-dir
+  int jobs = 1;
+  bool resume = false;
+  bool batch_child = false;  // internal: a child run by a batch
 };
 
 // At most kMaxShownBytes of `s`, for a message.
@@ -122,32 +170,119 @@ std::string Shown(const std::string& s) {
          " bytes)";
 }
 
+// aamtrack's GParamSpec of `property`. Precondition: aamtrack is registered.
+GParamSpec* TrackProperty(const char* property) {
+  gpointer klass = g_type_class_ref(GST_TYPE_AAM_TRACK);
+  GParamSpec* spec =
+      g_object_class_find_property(G_OBJECT_CLASS(klass), property);
+  g_type_class_unref(klass);  // the class is static: the spec stays valid
+  g_assert(spec != nullptr);
+  return spec;
+}
+
 // The value of an integer option that sets the aamtrack property `property`:
 // the range is the property's own (its GParamSpec), so the tool and the
 // element cannot disagree. Throws UsageError. Precondition: aamtrack is
 // registered.
 int ParsePropertyInt(const std::string& option, const std::string& text,
                      const char* property) {
-  gpointer klass = g_type_class_ref(GST_TYPE_AAM_TRACK);
-  GParamSpec* spec =
-      g_object_class_find_property(G_OBJECT_CLASS(klass), property);
-  g_assert(spec != nullptr && G_IS_PARAM_SPEC_INT(spec));
+  GParamSpec* spec = TrackProperty(property);
+  g_assert(G_IS_PARAM_SPEC_INT(spec));
   const int lo = G_PARAM_SPEC_INT(spec)->minimum;
   const int hi = G_PARAM_SPEC_INT(spec)->maximum;
-  g_type_class_unref(klass);
   // ParseInt quotes the text: keep a huge one out of the message.
   if (text.size() > kMaxShownBytes)
     throw UsageError(option + ": '" + Shown(text) + "' is not an integer");
   return aam::tools::ParseInt(option, text, lo, hi);
 }
 
+// Same for a double property.
+double ParsePropertyDouble(const std::string& option, const std::string& text,
+                           const char* property) {
+  GParamSpec* spec = TrackProperty(property);
+  g_assert(G_IS_PARAM_SPEC_DOUBLE(spec));
+  if (text.size() > kMaxShownBytes)
+    throw UsageError(option + ": '" + Shown(text) + "' is not a number");
+  return aam::tools::ParseDouble(option, text, G_PARAM_SPEC_DOUBLE(spec)->minimum,
+                                 G_PARAM_SPEC_DOUBLE(spec)->maximum);
+}
+
+// The nicks of aamtrack's "init" enum ("auto|roi|none").
+std::string InitNicks() {
+  GParamSpec* spec = TrackProperty("init");
+  GEnumClass* e = G_PARAM_SPEC_ENUM(spec)->enum_class;
+  std::string nicks;
+  for (guint i = 0; i < e->n_values; i++)
+    nicks += (i > 0 ? "|" : "") + std::string(e->values[i].value_nick);
+  return nicks;
+}
+
+// One help line per element option, with the range and default read from
+// aamtrack's GParamSpecs.
+std::string ElementOptionsHelp() {
+  auto int_range = [](const char* property) {
+    GParamSpec* spec = TrackProperty(property);
+    const GParamSpecInt* i = G_PARAM_SPEC_INT(spec);
+    const std::string hi = i->maximum == G_MAXINT ? std::string("any") : std::to_string(i->maximum);
+    return "default " + std::to_string(i->default_value) + ", " + std::to_string(i->minimum) + ".." + hi;
+  };
+  auto bool_default = [](const char* property) {
+    return std::string(G_PARAM_SPEC_BOOLEAN(TrackProperty(property))->default_value ? "on" : "off");
+  };
+  const GParamSpecDouble* q = G_PARAM_SPEC_DOUBLE(TrackProperty("quality"));
+  GParamSpecEnum* init = G_PARAM_SPEC_ENUM(TrackProperty("init"));
+  const GEnumValue* init_default = g_enum_get_value(init->enum_class, init->default_value);
+  char quality[160];
+  std::snprintf(quality, sizeof quality, "default %g, %g..%g", q->default_value, q->minimum, q->maximum);
+  std::string h;
+  h += "  --max-iterations N   search iterations per level and frame (" + int_range("max-iterations") + ")\n";
+  h += "  --init " + InitNicks() + "  how new objects are found (default " +
+       init_default->value_nick + "): auto searches the\n"
+       "                       frame (Algorithm 1); none starts from the mean shape at\n"
+       "                       the frame centre; roi searches only inside detector\n"
+       "                       boxes, so it needs --detector\n";
+  h += "  --detector facedetect  run OpenCV's face detector (gstreamer1.0-opencv,\n"
+       "                       cascade from opencv-data) before aamtrack; its \"face\"\n"
+       "                       boxes are what --init roi searches\n";
+  h += "  --max-objects N      most objects tracked at once (" + int_range("max-objects") + ")\n";
+  h += "  --redetect-interval N  with --max-objects > 1: frames between searches for\n"
+       "                       more objects; 0 = only when nothing is tracked (" + int_range("redetect-interval") + ")\n";
+  h += "  --quality F          factor on the model's fit-error threshold above which\n"
+       "                       an object is lost; < 1 stricter (" + std::string(quality) + ")\n";
+  h += "  --robust             Huber error norm instead of least squares (default " + bool_default("robust") + ")\n";
+  h += "  --temporal-filter    constant-velocity Kalman prediction of each pose\n"
+       "                       (default " + bool_default("temporal-filter") + ")\n";
+  h += "  --max-search-configurations N  most whole-frame search configurations per\n"
+       "                       frame; 0 = no limit (" + int_range("max-search-configurations") + ")\n";
+  return h;
+}
+
+void PrintUsage() {
+  std::fputs(kUsage, stdout);
+  std::fputs("\nTracker options (aamtrack's properties; ranges and defaults are the\n"
+             "element's):\n", stdout);
+  std::fputs(ElementOptionsHelp().c_str(), stdout);
+  std::fputs(kUsageBatch, stdout);
+  std::fputs(kUsageEnd, stdout);
+}
+
 // Parses the command line; throws UsageError. --help prints the usage and
 // exits. Precondition: aamtrack is registered (for the ranges).
 Options ParseArgs(int argc, char** argv) {
   Options o;
+  bool options_end = false;
   for (aam::tools::ArgList args(argc, argv); args.Next();) {
-    if (args.Is("-h") || args.Is("--help")) {
-      std::fputs(kUsage, stdout);
+    // An element setting: checked here, passed on as given to batch children.
+    auto element = [&](const std::string& value) {
+      o.element_args.push_back(args.arg());
+      o.element_args.push_back(value);
+    };
+    if (options_end || !args.IsOption()) {
+      o.inputs.push_back(args.arg());
+    } else if (args.Is("--")) {
+      options_end = true;
+    } else if (args.Is("-h") || args.Is("--help")) {
+      PrintUsage();
       std::exit(kExitOk);
     } else if (args.Is("--model")) {
       o.model = args.Value();
@@ -161,26 +296,81 @@ Options ParseArgs(int argc, char** argv) {
         throw UsageError(args.arg() + ": '" + Shown(text) +
                          "' is not an integer");
       o.start_number = aam::tools::ParseInt(args.arg(), text, 0, 1000000000);
+      element(text);
     } else if (args.Is("--max-iterations")) {
-      o.max_iterations =
-          ParsePropertyInt(args.arg(), args.Value(), "max-iterations");
+      const std::string text = args.Value();
+      o.max_iterations = ParsePropertyInt(args.arg(), text, "max-iterations");
+      element(text);
+    } else if (args.Is("--max-objects") || args.Is("--redetect-interval") ||
+               args.Is("--max-search-configurations")) {
+      const std::string text = args.Value();
+      const int v = ParsePropertyInt(args.arg(), text, args.arg().c_str() + 2);
+      o.properties.push_back({args.arg().substr(2), std::to_string(v)});
+      element(text);
+    } else if (args.Is("--quality")) {
+      const std::string text = args.Value();
+      const double v = ParsePropertyDouble(args.arg(), text, "quality");
+      gchar buf[G_ASCII_DTOSTR_BUF_SIZE];
+      o.properties.push_back({"quality", g_ascii_dtostr(buf, sizeof buf, v)});
+      element(text);
+    } else if (args.Is("--robust") || args.Is("--temporal-filter")) {
+      o.properties.push_back({args.arg().substr(2), "true"});
+      o.element_args.push_back(args.arg());
     } else if (args.Is("--init")) {
       o.init = args.Value();
-      if (o.init != "auto" && o.init != "none")
-        throw UsageError("--init must be auto or none, not '" + Shown(o.init) +
-                         "'");
-    } else if (args.IsOption()) {
-      throw UsageError("unknown option " + Shown(args.arg()));
-    } else if (o.input.empty()) {
-      o.input = args.arg();
+      GEnumClass* e = G_PARAM_SPEC_ENUM(TrackProperty("init"))->enum_class;
+      if (g_enum_get_value_by_nick(e, o.init.c_str()) == nullptr)
+        throw UsageError("--init must be " + InitNicks() + ", not '" + Shown(o.init) + "'");
+      element(o.init);
+    } else if (args.Is("--detector")) {
+      o.detector = args.Value();
+      if (o.detector != "facedetect")
+        throw UsageError("--detector must be facedetect, not '" + Shown(o.detector) + "'");
+      element(o.detector);
+    } else if (args.Is("--list")) {
+      o.lists.push_back(args.Value());
+    } else if (args.Is("--out-dir")) {
+      o.out_dir = args.Value();
+      if (o.out_dir.empty()) throw UsageError("--out-dir needs a directory, not ''");
+    } else if (args.Is("--jobs")) {
+      const std::string text = args.Value();
+      if (text.size() > kMaxShownBytes)
+        throw UsageError(args.arg() + ": '" + Shown(text) + "' is not an integer");
+      o.jobs = aam::tools::ParseInt(args.arg(), text, 0, kMaxJobs);
+    } else if (args.Is("--resume")) {
+      o.resume = true;
+    } else if (args.Is("--batch-child")) {
+      o.batch_child = true;
     } else {
-      throw UsageError("more than one INPUT: '" + Shown(o.input) + "' and '" +
-                       Shown(args.arg()) + "'");
+      throw UsageError("unknown option " + Shown(args.arg()));
     }
   }
   if (o.model.empty()) throw UsageError("--model is required");
-  if (o.out.empty()) throw UsageError("--out is required");
-  if (o.input.empty()) throw UsageError("INPUT is required");
+  if (o.init == "roi" && o.detector.empty())
+    throw UsageError("--init roi searches only inside the boxes of an upstream detector, and "
+                     "INPUT carries none: add --detector facedetect (or use --init auto)");
+  const bool batch = !o.out_dir.empty() || !o.lists.empty() || o.inputs.size() > 1;
+  if (!batch) {
+    if (o.resume) throw UsageError("--resume needs --out-dir DIR");
+    if (o.jobs != 1) throw UsageError("--jobs needs --out-dir DIR");
+    if (o.out.empty()) throw UsageError("--out is required");
+    if (o.inputs.empty()) throw UsageError("INPUT is required");
+    o.input = o.inputs[0];
+    return o;
+  }
+  if (o.batch_child) throw UsageError("--batch-child takes one INPUT and --out");
+  if (o.out_dir.empty())
+    throw UsageError("several inputs (or --list) need --out-dir DIR: one output per input");
+  if (!o.out.empty())
+    throw UsageError("--out names one output: with --out-dir the outputs are "
+                     "DIR/<input name>.json");
+  if (!o.video.empty()) {
+    if (o.video != "mp4" && o.video != "mkv")
+      throw UsageError("with --out-dir, --video is the kind of video to write beside each "
+                       "JSON file, mp4 or mkv, not '" + Shown(o.video) + "'");
+    o.video_kind = o.video;
+    o.video.clear();
+  }
   return o;
 }
 
@@ -273,6 +463,8 @@ struct App {
   bool write_failed = false;
   // Frames written; read by the main thread only after EOS or for progress.
   std::atomic<guint64> frames{0};
+  // Objects initialised (found by a search) and lost, over all frames.
+  guint64 found = 0, lost = 0;
   bool tty = false;
   std::chrono::steady_clock::time_point started, last_progress;
 };
@@ -289,7 +481,8 @@ GstClockTime SequencePts(const App& app, guint64 index) {
 void CommitOutputs(App& app);
 
 void FinishLine(App& app) {
-  if (!app.committed) CommitOutputs(app);
+  // A batch child keeps its temporary names to the end (see FinishBatchChild).
+  if (!app.committed && !app.options.batch_child) CommitOutputs(app);
   const char* data = app.line.data();
   size_t left = app.line.size();
   while (left > 0 && !app.write_failed) {
@@ -339,8 +532,13 @@ void WriteFrame(App& app, GstBuffer* buffer) {
               : std::string("null");
   // The objects as in the element's bus message: one serialiser for both.
   GstStructure* fits = gst_structure_new_empty(aam::gst::kMessageName);
-  if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer))
+  if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer)) {
     aam::gst::SetObjects(fits, *meta);
+    for (guint i = 0; i < meta->n_objects; i++) {
+      if (meta->objects[i].state == GST_AAM_FIT_STATE_INITIALISED) app.found++;
+      if (meta->objects[i].state == GST_AAM_FIT_STATE_LOST) app.lost++;
+    }
+  }
   line += ", \"objects\": ";
   line += aam::gst::ObjectsJson(fits);
   line += "}\n";
@@ -575,6 +773,9 @@ void OnNeedData(GstAppSrc* src, guint length, gpointer user_data) {
   }
 }
 
+std::string NotRegular(const std::string& path);
+std::string NotRegularPath(const char* path) { return NotRegular(path); }
+
 GstElement* Make(const char* factory) {
   GstElement* e = gst_element_factory_make(factory, nullptr);
   if (e == nullptr)
@@ -662,6 +863,29 @@ GstElement* MakeMuxer(const std::string& path) {
   return mux;
 }
 
+// Debian's opencv-data: the cascade --detector facedetect uses.
+constexpr char kFaceCascade[] =
+    "/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml";
+
+// facedetect (gst-plugins-bad's OpenCV plugin) drawing nothing. Its nose,
+// mouth and eye cascades are not in opencv-data: it finds faces only.
+GstElement* MakeFaceDetector() {
+  if (NotRegularPath(kFaceCascade) != "")
+    throw aam::Error(std::string("--detector facedetect: the face cascade '") + kFaceCascade + "' " +
+                     NotRegularPath(kFaceCascade) + " (Debian package opencv-data)");
+  // Its defaults name cascades opencv-data lacks: keep OpenCV's complaints
+  // about them off stderr while the element is made and set up.
+  const auto level = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+  GstElement* detector = gst_element_factory_make("facedetect", nullptr);
+  if (detector != nullptr)
+    g_object_set(detector, "display", FALSE, "profile", kFaceCascade, nullptr);
+  cv::utils::logging::setLogLevel(level);
+  if (detector == nullptr)
+    throw aam::Error("--detector facedetect: GStreamer element 'facedetect' is not installed "
+                     "(Debian package gstreamer1.0-opencv)");
+  return detector;
+}
+
 void BuildPipeline(App& app) {
   app.pipeline = gst_pipeline_new("aam-track");
   GstBin* bin = GST_BIN(app.pipeline);
@@ -673,9 +897,21 @@ void BuildPipeline(App& app) {
   gst_util_set_object_arg(G_OBJECT(track), "init", app.options.init.c_str());
   g_object_set(track, "model", app.options.model.c_str(), "max-iterations",
                app.options.max_iterations, "post-messages", FALSE, nullptr);
+  for (const auto& [property, value] : app.options.properties)
+    gst_util_set_object_arg(G_OBJECT(track), property.c_str(), value.c_str());
   gst_bin_add_many(bin, app.convert, track, nullptr);
-  if (!gst_element_link(app.convert, track))
-    throw aam::Error("cannot link videoconvert ! aamtrack");
+  if (app.options.detector.empty()) {
+    if (!gst_element_link(app.convert, track))
+      throw aam::Error("cannot link videoconvert ! aamtrack");
+  } else {
+    // facedetect wants RGB: convert ! facedetect ! convert ! aamtrack. Its
+    // "face" ROI metas are the boxes init=roi searches.
+    GstElement* detector = MakeFaceDetector();
+    GstElement* back = Make("videoconvert");
+    gst_bin_add_many(bin, detector, back, nullptr);
+    if (!gst_element_link_many(app.convert, detector, back, track, nullptr))
+      throw aam::Error("cannot link videoconvert ! facedetect ! videoconvert ! aamtrack");
+  }
 
   if (app.options.video.empty()) {
     GstElement* sink = Make("fakesink");
@@ -976,8 +1212,11 @@ int Run(App& app) {
   gst_element_set_state(app.pipeline, GST_STATE_NULL);
   // No frame written: a failed run leaves the existing outputs as they
   // were; a run that ended cleanly (a signal, an empty input) writes them.
-  if (app.exit_code == kExitOk) CommitOutputs(app);
-  else DiscardOutputs(app);
+  // A batch child decides at the very end (FinishBatchChild).
+  if (!app.options.batch_child) {
+    if (app.exit_code == kExitOk) CommitOutputs(app);
+    else DiscardOutputs(app);
+  }
   // Undecodable files after the last frame (not after an abort or an
   // error: frames between may not have been written).
   if (app.exit_code == kExitOk && !app.aborted && app.out_fd >= 0)
@@ -1009,6 +1248,116 @@ int Run(App& app) {
   return app.exit_code;
 }
 
+// The output name (no extension) of a batch input: see kUsageBatch.
+std::string OutputName(const std::string& input) {
+  const fs::path path(input);
+  std::string name;
+  InputKind kind = InputKind::kFile;
+  try {
+    kind = KindOf(input);
+  } catch (const UsageError&) {
+    // Named as a file; its child says what is wrong with it.
+  }
+  if (kind == InputKind::kSequence) {
+    // D/P%05dS.ext -> "D_PS" (or "D" when PS, trimmed, is empty).
+    const std::string stem = path.stem().string();
+    std::string literal;
+    for (size_t i = 0; i < stem.size(); i++) {
+      if (stem[i] != '%') {
+        literal += stem[i];
+      } else if (i + 1 < stem.size() && stem[i + 1] == '%') {
+        literal += '%';
+        i++;
+      } else {
+        while (i < stem.size() && std::strchr("diu", stem[i]) == nullptr) i++;
+      }
+    }
+    const size_t a = literal.find_first_not_of("_-. ");
+    const size_t b = literal.find_last_not_of("_-. ");
+    literal = a == std::string::npos ? "" : literal.substr(a, b - a + 1);
+    std::error_code ec;
+    const fs::path dir = fs::weakly_canonical(
+        path.parent_path().empty() ? fs::path(".") : path.parent_path(), ec);
+    name = ec ? std::string() : dir.filename().string();
+    if (name.empty() || name == "/") name = literal;
+    else if (!literal.empty()) name += "_" + literal;
+  } else if (kind == InputKind::kCamera || kind == InputKind::kUri) {
+    std::string rest = input.substr(input.find("://") + 3);
+    rest = rest.substr(0, rest.find_first_of("?#"));
+    while (!rest.empty() && rest.back() == '/') rest.pop_back();
+    name = fs::path(rest).stem().string();
+  } else {
+    name = path.stem().string();
+  }
+  if (name.empty() || name == "." || name == "..") name = "input";
+  return name;
+}
+
+aam::track::BatchJob BatchOf(const Options& o) {
+  aam::track::BatchJob job;
+  // The running executable itself, even if its file was replaced since.
+  job.self = "/proc/self/exe";
+  job.model = o.model;
+  job.child_args = o.element_args;
+  job.inputs = o.inputs;
+  job.lists = o.lists;
+  job.out_dir = o.out_dir;
+  job.video_kind = o.video_kind;
+  job.jobs = o.jobs;
+  job.resume = o.resume;
+  job.output_name = OutputName;
+  return job;
+}
+
+// fsync(2) of the file at `path`; false on failure.
+bool SyncPath(const std::string& path) {
+  const int fd = open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool ok = fsync(fd) == 0;
+  close(fd);
+  return ok;
+}
+
+// A batch child's end: only a run that ended cleanly (status 0: the whole
+// input, no signal, no error) gives its outputs their real names, the video
+// first and the fits last, each on disk (fsync) before its rename, so a
+// DIR/NAME.json is always a complete output. Anything else removes them and
+// leaves what DIR held. Then the status for the parent, one line on stdout.
+int FinishBatchChild(App& app, int code) {
+  if (code == kExitOk) {
+    const bool synced = app.out_fd >= 0 && fsync(app.out_fd) == 0 &&
+                        (app.video_temp.empty() || SyncPath(app.video_temp));
+    if (!synced) {
+      std::fprintf(stderr, "aam-track: error: writing '%s' failed: %s\n",
+                   Shown(app.options.out).c_str(), std::strerror(errno));
+      code = kExitFailure;
+    } else if (!app.video_temp.empty() &&
+               rename(app.video_temp.c_str(), app.options.video.c_str()) != 0) {
+      std::fprintf(stderr, "aam-track: error: cannot rename '%s' to '%s': %s\n",
+                   Shown(app.video_temp).c_str(), Shown(app.options.video).c_str(),
+                   std::strerror(errno));
+      code = kExitFailure;
+    } else {
+      app.video_temp.clear();
+      if (!app.out_temp.empty() && rename(app.out_temp.c_str(), app.options.out.c_str()) != 0) {
+        std::fprintf(stderr, "aam-track: error: cannot rename '%s' to '%s': %s\n",
+                     Shown(app.out_temp).c_str(), Shown(app.options.out).c_str(),
+                     std::strerror(errno));
+        code = kExitFailure;
+      } else {
+        app.out_temp.clear();
+      }
+    }
+  }
+  app.committed = false;  // DiscardOutputs removes what is still temporary
+  DiscardOutputs(app);
+  std::printf("aam-track-status frames=%" G_GUINT64_FORMAT " found=%" G_GUINT64_FORMAT
+              " lost=%" G_GUINT64_FORMAT "\n",
+              app.frames.load(), app.found, app.lost);
+  std::fflush(stdout);
+  return code;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -1022,6 +1371,7 @@ int main(int argc, char** argv) {
   App app;
   try {
     app.options = ParseArgs(argc, argv);
+    if (app.options.input.empty()) return aam::track::RunBatch(BatchOf(app.options));
     app.kind = KindOf(app.options.input);
     CheckInputs(app);
     CheckOutputs(app);
@@ -1037,6 +1387,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "aam-track: error: %s\n", e.what());
     code = kExitFailure;
   }
+  if (app.options.batch_child) code = FinishBatchChild(app, code);
   if (app.out_fd >= 0 && app.out_fd != STDOUT_FILENO && close(app.out_fd) != 0)
     code = kExitFailure;
   return code;

@@ -29,6 +29,7 @@ gst_tests = {
   'gst_aamtrack_test' : 1200,
   'gst_pipelines_test' : 1200,
   'aam_track_test' : 1800,
+  'aam_track_batch_test' : 1200,
   'gst_reliability_test' : 300,
 }
 foreach name, timeout : gst_tests
@@ -36,3 +37,12 @@ foreach name, timeout : gst_tests
   test(name, exe, env : test_env, timeout : timeout, suite : 'gst',
        depends : [gstaam_plugin, aam_track_exe], is_parallel : true)
 endforeach
+
+# GNU parallel over ssh to a private sshd on this machine
+# (pipelines/batch_parallel.sh); exit 77 = skipped when sshd cannot start.
+parallel_env = test_env
+parallel_env.set('AAM_SYNTH', tool_exes['aam-synth'].full_path())
+parallel_env.set('AAM_BUILD', tool_exes['aam-build'].full_path())
+test('batch_parallel_test', find_program('../batch_parallel_test.sh'),
+     env : parallel_env, timeout : 600, suite : 'gst',
+     depends : [aam_track_exe, tool_exes['aam-synth'], tool_exes['aam-build']])
