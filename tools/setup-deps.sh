@@ -8,7 +8,7 @@ pkgs=(
   libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
   gstreamer1.0-plugins-bad gstreamer1.0-plugins-ugly gstreamer1.0-libav
-  gstreamer1.0-opencv opencv-data bc
+  gstreamer1.0-opencv opencv-data bc parallel openssh-server openssh-client rsync
 )
 missing=()
 for p in "${pkgs[@]}"; do
