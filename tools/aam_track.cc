@@ -212,8 +212,10 @@ std::string InitNicks() {
   GParamSpec* spec = TrackProperty("init");
   GEnumClass* e = G_PARAM_SPEC_ENUM(spec)->enum_class;
   std::string nicks;
-  for (guint i = 0; i < e->n_values; i++)
-    nicks += (i > 0 ? "|" : "") + std::string(e->values[i].value_nick);
+  for (guint i = 0; i < e->n_values; i++) {
+    if (i > 0) nicks += '|';
+    nicks += e->values[i].value_nick;
+  }
   return nicks;
 }
 

@@ -232,7 +232,13 @@ void Batch::Launch(size_t index) {
     if (getppid() != parent) _exit(128 + SIGTERM);
     struct sigaction dfl = {};
     dfl.sa_handler = SIG_DFL;
-    for (int s : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) sigaction(s, &dfl, nullptr);
+    for (int s : {SIGINT, SIGTERM, SIGHUP}) sigaction(s, &dfl, nullptr);
+    // Its stderr and stdout are pipes to the parent: when the parent is
+    // gone, writing them must fail (EPIPE), not kill the child before it
+    // removed its temporary outputs. (Ignored stays ignored across exec.)
+    struct sigaction ign = {};
+    ign.sa_handler = SIG_IGN;
+    sigaction(SIGPIPE, &ign, nullptr);
     const int null_fd = open("/dev/null", O_RDONLY);
     if (null_fd >= 0) dup2(null_fd, STDIN_FILENO);
     dup2(out_pipe[1], STDOUT_FILENO);

@@ -202,6 +202,10 @@ TEST_F(AamTrackBatch, ResumeAfterSigkillRedoesOnlyTheUnfinishedInputs) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   while ((!fs::exists(out) || JsonFiles(out) < 4) && std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  // Children mid-run, with temporary outputs.
+  while (Temporaries(out).empty() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  ASSERT_FALSE(Temporaries(out).empty());
   kill(pid, SIGKILL);
   int status = 0;
   waitpid(pid, &status, 0);
@@ -281,7 +285,9 @@ TEST_F(AamTrackBatch, SigtermStopsLaunchingAndKeepsNoPartialOutput) {
   // What is there is complete; a resume finishes the rest.
   for (int k = 0; k < 10; k++) {
     const std::string json = out + "/clip_" + std::to_string(k) + ".json";
-    if (fs::exists(json)) EXPECT_EQ(CountLines(json), 60) << json;
+    if (fs::exists(json)) {
+      EXPECT_EQ(CountLines(json), 60) << json;
+    }
   }
   ASSERT_EQ(Run("--resume --jobs 2 --out-dir " + Quote(out) + " --list " +
                 Quote(dir_ + "/inputs.txt")),
@@ -360,6 +366,30 @@ TEST_F(AamTrackBatch, CollisionsAndBadBatchArgumentsAreRefused) {
   EXPECT_EQ(JsonFiles(dir_ + "/out"), 2);
   EXPECT_TRUE(fs::exists(dir_ + "/out/same.json"));
   EXPECT_TRUE(fs::exists(dir_ + "/out/b.json"));
+}
+
+TEST_F(AamTrackBatch, VideoBesideEachOutputAndResumeNeedsBoth) {
+  const std::vector<std::string> clips = Clips(2);
+  const std::string out = dir_ + "/out";
+  ASSERT_EQ(Run("--video mp4 --out-dir " + Quote(out) + " " + Quote(clips[0]) + " " +
+                Quote(clips[1])),
+            0)
+      << Stderr();
+  for (int k = 0; k < 2; k++) {
+    const std::string name = out + "/clip_" + std::to_string(k);
+    EXPECT_EQ(ReadText(name + ".json"), Serial(clips[k]));
+    EXPECT_EQ(DecodedFrames(name + ".mp4"), kClipFrames) << name;
+  }
+  // An input whose video is missing is not complete: --resume redoes it.
+  fs::remove(out + "/clip_1.mp4");
+  ASSERT_EQ(Run("--resume --video mp4 --out-dir " + Quote(out) + " " + Quote(clips[0]) + " " +
+                Quote(clips[1])),
+            0)
+      << Stderr();
+  EXPECT_NE(Stderr().find("SKIPPED " + clips[0] + ":"), std::string::npos) << Stderr();
+  EXPECT_NE(Stderr().find("OK " + clips[1] + ":"), std::string::npos) << Stderr();
+  EXPECT_EQ(DecodedFrames(out + "/clip_1.mp4"), kClipFrames);
+  EXPECT_TRUE(Temporaries(out).empty());
 }
 
 // The object ids and states of every frame of a JSON lines file.
