@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -23,6 +24,8 @@
 #include <thread>
 #include <vector>
 
+#include "aam/annotation_io.h"
+#include "aam/model_builder.h"
 #include "gst_test_util.h"
 #include "json_reader.h"
 #include "test_util.h"
@@ -508,6 +511,68 @@ TEST_F(AamTrackBatch, FaceDetectorFeedsInitRoi) {
   const auto lines = ReadJsonLines(out);
   EXPECT_EQ(static_cast<int>(lines.size()), kSourceFrames);
   for (const Json& l : lines) EXPECT_TRUE(l.at("objects").arr().empty());
+}
+
+// A real face: facedetect's box starts the track with --init roi, and the
+// fits follow the annotated landmarks.
+TEST_F(AamTrackBatch, InitRoiTracksARealFaceFromFacedetectsBox) {
+  AAM_REQUIRE_DATA("talking_face");
+  const std::string data = aam::test::DataDir() + "/talking_face";
+  if (!fs::is_directory(data + "/images"))
+    GTEST_SKIP() << data << "/images is absent: real-data test skipped";
+  if (RunCommand("gst-inspect-1.0 facedetect > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "facedetect is not installed (gstreamer1.0-opencv)";
+  TrainingSet training;
+  for (int i = 0; i < 100; i += 10) {
+    char image[64], points[64];
+    std::snprintf(image, sizeof image, "/images/franck_%05d.jpg", i);
+    std::snprintf(points, sizeof points, "/points/franck_%05d.pts", i);
+    training.samples.push_back({data + image, cv::imread(data + image, cv::IMREAD_GRAYSCALE),
+                                ReadPts(data + points).points});
+  }
+  model_ = dir_ + "/franck.aam";
+  BuildModel(training, BuildOptions{}).Save(model_);
+  const std::string out = dir_ + "/roi.json";
+  // 20 frames: the first 20 files of the sequence, through a clip of links.
+  const std::string clip = dir_ + "/face";
+  fs::create_directories(clip);
+  constexpr int kFrames = 20;
+  for (int i = 0; i < kFrames; i++) {
+    char from[64], to[32];
+    std::snprintf(from, sizeof from, "/images/franck_%05d.jpg", i);
+    std::snprintf(to, sizeof to, "/%05d.jpg", i);
+    fs::create_symlink(data + from, clip + to);
+  }
+  ASSERT_EQ(Run("--init roi --detector facedetect --out " + Quote(out) + " " +
+                Quote(clip + "/%05d.jpg")),
+            0)
+      << Stderr();
+  const std::vector<Json> lines = ReadJsonLines(out);
+  ASSERT_EQ(static_cast<int>(lines.size()), kFrames);
+  int fitted = 0;
+  double error = 0;
+  for (int i = 0; i < kFrames; i++) {
+    for (const Json& o : lines[i].at("objects").arr()) {
+      if (o.at("state").str() == "lost") continue;
+      char points[64];
+      std::snprintf(points, sizeof points, "/points/franck_%05d.pts", i);
+      const Shape truth = ReadPts(data + points).points;
+      const std::vector<Json>& p = o.at("points").arr();
+      ASSERT_EQ(static_cast<Eigen::Index>(p.size()), truth.cols());
+      double e = 0;
+      for (size_t k = 0; k < p.size(); k++)
+        e += std::hypot(p[k].arr()[0].num() - truth(0, static_cast<Eigen::Index>(k)),
+                        p[k].arr()[1].num() - truth(1, static_cast<Eigen::Index>(k)));
+      error += e / static_cast<double>(p.size());
+      fitted++;
+    }
+  }
+  EXPECT_GE(fitted, kFrames / 2) << "few frames with a face";
+  if (fitted > 0) {
+    EXPECT_LT(error / fitted, 10.0) << "mean landmark error, px";
+  }
+  std::printf("init roi: %d of %d frames fitted, mean landmark error %.2f px\n", fitted, kFrames,
+              fitted > 0 ? error / fitted : 0.0);
 }
 
 }  // namespace
