@@ -11,6 +11,7 @@ pkgs=(
   gstreamer1.0-opencv opencv-data bc
   gobject-introspection libgirepository1.0-dev gir1.2-gstreamer-1.0
   gir1.2-gst-plugins-base-1.0 python3-gi python3-gst-1.0
+  parallel openssh-server openssh-client rsync
 )
 missing=()
 for p in "${pkgs[@]}"; do
