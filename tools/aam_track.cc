@@ -34,6 +34,7 @@
 #include <vector>
 
 #include "aam/error.h"
+#include "aam/model.h"
 #include "aam/image_io.h"
 #include "aam_fit_serialise.h"
 #include "aam_track_batch.h"
@@ -96,7 +97,8 @@ constexpr char kUsage[] =
     "  v4l2:///dev/videoN       a camera\n"
     "\n"
     "Options:\n"
-    "  --model MODEL        model file written by aam-build (required)\n"
+    "  --model MODEL        model file written by aam-build, or a shipped model's\n"
+    "                       short name (face; see models/README.md) (required)\n"
     "  --out FITS.jsonl     where the fits go (required for one INPUT; '-' =\n"
     "                       stdout)\n"
     "  --video OUT          also write the annotated video, H.264 in\n"
@@ -348,6 +350,8 @@ Options ParseArgs(int argc, char** argv) {
     }
   }
   if (o.model.empty()) throw UsageError("--model is required");
+  // A short name ("face") is a shipped or $AAM_MODEL_PATH model.
+  o.model = aam::ResolveModelPath(o.model);
   if (o.init == "roi" && o.detector.empty())
     throw UsageError("--init roi searches only inside the boxes of an upstream detector, and "
                      "INPUT carries none: add --detector facedetect (or use --init auto)");

@@ -364,6 +364,24 @@ TEST_F(AamTrackTool, SigkillLeavesWholeLinesAndAPlayableVideo) {
   }
 }
 
+// --model takes a short name: NAME.aam in $AAM_MODEL_PATH (then the shipped
+// models); one found nowhere is named with the places searched.
+TEST_F(AamTrackTool, ModelByShortName) {
+  const std::string pattern = SyntheticPattern();
+  fs::create_directories(dir_ + "/models");
+  fs::copy_file(CassetteModelPath(), dir_ + "/models/mine.aam");
+  const std::string out = dir_ + "/fits.jsonl";
+  EXPECT_EQ(RunCommand("AAM_MODEL_PATH=" + Quote(dir_ + "/models") + " " + Quote(Tool()) +
+                       " --model mine --out " + Quote(out) + " " + Quote(pattern) + " 2> " +
+                       Quote(dir_ + "/stderr.txt")),
+            0)
+      << Stderr();
+  EXPECT_EQ(static_cast<int>(ReadFits(out, synth::kCassettePoints).size()), kSyntheticFrames);
+  EXPECT_EQ(Run("--model nosuchmodel --out " + Quote(dir_ + "/none.jsonl") + " " + Quote(pattern)), 1);
+  EXPECT_NE(Stderr().find("model 'nosuchmodel'"), std::string::npos) << Stderr();
+  EXPECT_FALSE(fs::exists(dir_ + "/none.jsonl"));
+}
+
 TEST_F(AamTrackTool, CorruptModelIsAClearError) {
   const std::string pattern = SyntheticPattern();
   const std::string model = dir_ + "/corrupt.aam";
