@@ -12,7 +12,7 @@ ninja -C "$builddir" >/dev/null
 out=out/demo
 mkdir -p "$out"
 "$builddir/tools/aam-synth" --out "$out/synth"
-"$builddir/tools/aam-build" --out "$out/cassette.aam" "$out/synth/train"
+"$builddir/tools/aam-build" --name cassette --out "$out/cassette.aam" "$out/synth/train"
 export GST_PLUGIN_PATH="$PWD/$builddir/gst"
 start=$(date +%s.%N)
 "$builddir/gst/aam-track" --model "$out/cassette.aam" --out "$out/fits.jsonl" \
