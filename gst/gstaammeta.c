@@ -204,6 +204,17 @@ gst_aam_fit_meta_add_object (GstAamFitMeta * meta, guint id,
   return object;
 }
 
+GstAamFitObject *
+gst_aam_fit_meta_append_object (GstAamFitMeta * meta, guint id,
+    GstAamFitState state, const gfloat * coords, guint n_coords,
+    const gdouble * params, guint n_params)
+{
+  g_return_val_if_fail (meta != NULL, NULL);
+  g_return_val_if_fail (n_coords % 2 == 0, NULL);
+  return gst_aam_fit_meta_add_object (meta, id, state, n_coords / 2, coords,
+      n_params, params);
+}
+
 const guint32 *
 gst_aam_fit_meta_get_triangles (const GstAamFitMeta * meta,
     guint * n_triangles)

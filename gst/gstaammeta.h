@@ -40,8 +40,10 @@ typedef enum {
  * @id: track id, stable while the object is tracked
  * @state: see #GstAamFitState
  * @n_points: number of landmarks (the model's point count)
- * @points: (type gpointer): 2 * @n_points floats: x0, y0, x1, y1, ... in frame
- *   pixels; from bindings use gst_aam_fit_object_get_points()
+ * @points: (array length=n_points): 2 * @n_points floats: x0, y0, x1, y1, ...
+ *   in frame pixels; from bindings use gst_aam_fit_object_get_points() (the
+ *   array annotation, half the length, only keeps bindings from writing the
+ *   pointer)
  * @scale: scale of the similarity image_from_model (model frame -> pixels)
  * @rotation: its rotation, radians (counter-clockwise in model axes)
  * @tx: its translation x, pixels
@@ -54,7 +56,10 @@ typedef enum {
  * @iterations: total search iterations over all pyramid levels
  * @converged: TRUE when the search stopped because E stopped decreasing
  *
- * One fitted object. Owned by its #GstAamFitMeta. It is also a boxed type
+ * One fitted object. Owned by its #GstAamFitMeta. C reads every field;
+ * the counts and arrays (@n_points, @points, @n_params, @params) are in
+ * private sections for bindings, which read them through the getters as
+ * arrays and so can neither misread nor resize them. It is also a boxed type
  * (gst_aam_fit_object_get_type()): a boxed copy owns copies of @points and
  * @params, so a binding that copies it (Python does, for a transfer-none
  * return) keeps valid data after the buffer is gone; writing the fields of
@@ -63,14 +68,18 @@ typedef enum {
 typedef struct {
   guint id;
   GstAamFitState state;
+  /*< private >*/
   guint n_points;
   gfloat *points;
+  /*< public >*/
   gdouble scale;
   gdouble rotation;
   gdouble tx;
   gdouble ty;
+  /*< private >*/
   guint n_params;
   gdouble *params;
+  /*< public >*/
   gdouble error;
   gdouble error_threshold;
   guint iterations;
@@ -83,13 +92,14 @@ typedef struct {
  * @width: width of the frame the coordinates refer to, pixels
  * @height: height of that frame
  * @n_objects: number of entries in @objects (0 = processed, nothing found)
- * @objects: (type gpointer): the objects: tracked ones first, then those lost in this
- *   frame; from bindings use gst_aam_fit_meta_get_object()
+ * @objects: (array length=n_objects): the objects: tracked ones first, then
+ *   those lost in this frame; from bindings use gst_aam_fit_meta_get_object()
  * @triangles: (nullable): the model's triangulation as guint32 triples of
  *   point indices (native endian), shared by all buffers of a stream; see
  *   gst_aam_fit_meta_get_triangles()
  *
- * The fits of one frame. From bindings (GObject-Introspection namespace
+ * The fits of one frame. C reads the fields; @n_objects, @objects and
+ * @triangles are private to bindings. From bindings (GObject-Introspection namespace
  * GstAam), get it with gst_aam_buffer_get_fit_meta() and read the objects
  * with gst_aam_fit_meta_get_n_objects() and gst_aam_fit_meta_get_object().
  */
@@ -98,6 +108,7 @@ typedef struct {
 
   guint width;
   guint height;
+  /*< private >*/
   guint n_objects;
   GstAamFitObject *objects;
   GBytes *triangles;
@@ -147,7 +158,7 @@ GstAamFitMeta *gst_buffer_add_aam_fit_meta (GstBuffer * buffer, guint width,
     guint height, GBytes * triangles);
 
 /**
- * gst_aam_fit_meta_add_object:
+ * gst_aam_fit_meta_add_object: (skip)
  * @meta: a #GstAamFitMeta
  * @id: track id
  * @state: object state
@@ -166,6 +177,27 @@ GstAamFitMeta *gst_buffer_add_aam_fit_meta (GstBuffer * buffer, guint width,
 GstAamFitObject *gst_aam_fit_meta_add_object (GstAamFitMeta * meta, guint id,
     GstAamFitState state, guint n_points, const gfloat * points,
     guint n_params, const gdouble * params);
+
+/**
+ * gst_aam_fit_meta_append_object:
+ * @meta: a #GstAamFitMeta
+ * @id: track id
+ * @state: object state
+ * @coords: (nullable) (array length=n_coords): x0, y0, x1, y1, ... copied
+ * @n_coords: number of values in @coords: twice the landmark count
+ * @params: (nullable) (array length=n_params): the parameters, copied
+ * @n_params: number of values in @params
+ *
+ * gst_aam_fit_meta_add_object() for bindings: the counts are the arrays'
+ * own lengths, so a binding cannot make it read past them.
+ *
+ * Returns: (transfer none) (nullable): the new object, valid until the next
+ *   object is added to @meta or the meta is freed; %NULL when @n_coords is
+ *   odd
+ */
+GstAamFitObject *gst_aam_fit_meta_append_object (GstAamFitMeta * meta,
+    guint id, GstAamFitState state, const gfloat * coords, guint n_coords,
+    const gdouble * params, guint n_params);
 
 /**
  * gst_aam_fit_meta_get_triangles: (skip)

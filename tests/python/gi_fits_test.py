@@ -101,9 +101,9 @@ def copy_meta(buffer):
               'fields differ from getters')
         objects.append({
             'id': o.get_id(), 'state': o.get_state(),
-            'points': list(o.get_points() or []), 'n_points': o.n_points,
+            'points': list(o.get_points() or []), 'n_points': len(o.get_points() or []) // 2,
             'pose': (scale, rotation, tx, ty),
-            'params': list(o.get_params() or []), 'n_params': o.n_params,
+            'params': list(o.get_params() or []), 'n_params': len(o.get_params() or []),
             'error': error, 'threshold': threshold,
             'iterations': o.iterations, 'converged': bool(o.converged)})
     check(meta.get_object(meta.get_n_objects()) is None, 'object past the end is not None')
@@ -186,7 +186,10 @@ def check_api_on_own_buffer():
     check(GstAam.buffer_get_fit_meta(buf) is None, 'a buffer without meta gives a meta')
     tri = GLib.Bytes.new(struct.pack('=3I', 0, 1, 2))   # native-endian guint32
     meta = GstAam.buffer_add_aam_fit_meta(buf, 320, 240, tri)
-    meta.add_object(7, GstAam.FitState.LOST, 3, [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], [0.25, -1.0])
+    # The counts are the arrays' own lengths (add_object, which takes them
+    # apart, is C only): a binding cannot make the meta read past a list.
+    check(not hasattr(meta, 'add_object'), 'add_object (separate counts) is visible to bindings')
+    meta.append_object(7, GstAam.FitState.LOST, [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], [0.25, -1.0])
     back = GstAam.buffer_get_fit_meta(buf)
     check(back is not None and back.get_n_objects() == 1, 'added object not read back')
     got = back.get_object(0)
@@ -198,6 +201,20 @@ def check_api_on_own_buffer():
     check(GstAam.fit_state_get_name(GstAam.FitState.TRACKING) == 'tracking', 'state name')
     check((back.get_width(), back.get_height()) == (320, 240), 'frame size')
     check(tuple(got.get_pose()) == (1.0, 0.0, 0.0, 0.0), f'pose of a new object: {got.get_pose()}')
+    # The counts and arrays cannot be written from Python (a larger count
+    # would make the getters read past the arrays).
+    for field, value in (('n_points', 100000000), ('n_params', 100000000), ('points', 0)):
+        try:
+            setattr(got, field, value)
+            check(False, f'{field} is writable from Python')
+        except (RuntimeError, TypeError, AttributeError):
+            pass
+    try:
+        back.n_objects = 1000
+        check(False, 'n_objects is writable from Python')
+    except (RuntimeError, TypeError, AttributeError):
+        pass
+    check(back.get_n_objects() == 1, 'object count changed')
     del back, meta, buf   # the Python object is a copy: it outlives the buffer
     check(list(got.get_points()) == [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], 'copy lost its points')
 
