@@ -49,7 +49,8 @@ if plugins_install_dir == ''
   plugins_install_dir = libdir / 'gstreamer-1.0'
 endif
 if plugins_install_dir.startswith(prefix + '/')
-  plugins_install_dir = plugins_install_dir.substring(prefix.length() + 1)
+  # (meson strings have no length(): the guard makes this strip the prefix)
+  plugins_install_dir = plugins_install_dir.replace(prefix + '/', '')
 endif
 if plugins_install_dir == libdir / 'gstreamer-1.0'
   plugin_install_rpath = '$ORIGIN/..'

@@ -45,7 +45,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 [ -n "$MODEL" ] || die "--model is required"
-[ -f "$MODEL" ] || die "model file '$MODEL' not found"
+[ -f "$MODEL" ] || die "model file '$MODEL' not found (the model is sent to the hosts as a file: give its path, e.g. models/face.aam for the shipped face model)"
 [ -n "$OUT_DIR" ] || die "--out-dir is required"
 [ ${#LOGINS[@]} -gt 0 ] || die "no host: give --sshlogin or --sshloginfile"
 [ ${#INPUTS[@]} -gt 0 ] || die "no INPUT given"

@@ -48,7 +48,12 @@ die() { echo "$(basename "$0"): $*" >&2; exit 1; }
 skip() { echo "$(basename "$0"): skipped: $*" >&2; exit 77; }
 
 need_file() { [ -f "$1" ] || die "$2 '$1' not found${3:+ ($3)}"; }
+# A model file, or the short name of a shipped one (face): aamtrack
+# resolves names itself (AAM_MODEL_PATH, then the models directory).
 need_model() {
+  if [[ "$1" != */* && "$1" != *.aam && ! -e "$1" && "$1" =~ ^[A-Za-z][A-Za-z0-9_.-]*$ ]]; then
+    return 0
+  fi
   need_file "$1" "model" "build one with aam-build, see pipelines/README.md"
 }
 need_element() {
@@ -89,6 +94,8 @@ source_chain() {
             caps="${DECODE[0]}" "${DECODE[@]:1}")
   elif [ -f "$input" ]; then
     SOURCE=(filesrc location="$input" ! decodebin)
+  elif [ -d "$input" ]; then
+    die "input '$input' is a directory (give an image pattern such as '$input/frame_%05d.png', or a video file)"
   else
     die "input '$input' not found (an image pattern such as frame_%05d.png, or a video file)"
   fi

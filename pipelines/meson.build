@@ -7,7 +7,7 @@ install_data(
   install_dir : pipelines_install_dir)
 install_data(
   'annotate_mp4.sh', 'detector.sh', 'file.sh', 'make_synth_video.sh',
-  'sequence.sh', 'throughput.sh', 'webcam.sh', 'read_fits.py',
+  'sequence.sh', 'throughput.sh', 'webcam.sh', 'read_fits.py', 'batch_parallel.sh',
   install_dir : pipelines_install_dir,
   install_mode : 'rwxr-xr-x')
 

@@ -193,7 +193,7 @@ TEST_F(Tools, BuildNameIsTheModelsClass) {
     const Ran r = Run("aam-build", std::string("--name ") + bad + " --out " + Quote(out) + " " +
                                        Quote(work_ + "/synth/train"));
     EXPECT_EQ(r.status, 1) << bad;
-    EXPECT_NE(r.err.find("BuildOptions.name"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--name: "), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(out)) << bad;
   }
 }

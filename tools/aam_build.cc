@@ -86,6 +86,8 @@ int Run(int argc, char** argv) {
       out_path = args.Value();
     } else if (args.Is("--name")) {
       options.name = args.Value();
+      if (const std::string problem = aam::ModelNameProblem(options.name); !problem.empty())
+        throw UsageError("--name: '" + options.name + "' " + problem);
     } else if (args.Is("--levels")) {
       options.levels = ParseInt(a, args.Value(), 1, 6);
     } else if (args.Is("--shape-variance")) {

@@ -9,6 +9,7 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -194,6 +195,17 @@ void Batch::Prepare() {
   reasons_.assign(inputs_.size(), "");
   jobs_ = job_.jobs > 0 ? static_cast<size_t>(job_.jobs)
                         : static_cast<size_t>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN)));
+  // Each running child holds two pipe ends here (four while it starts): more
+  // jobs than the open-file limit allows would fail mid-batch.
+  struct rlimit files {};
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur != RLIM_INFINITY) {
+    const size_t fit = files.rlim_cur > 40 ? static_cast<size_t>((files.rlim_cur - 32) / 2) : 1;
+    if (jobs_ > fit) {
+      std::fprintf(stderr, "aam-track: --jobs %zu: %zu at a time, the most the open-file limit (%llu) allows\n",
+                   jobs_, fit, static_cast<unsigned long long>(files.rlim_cur));
+      jobs_ = fit;
+    }
+  }
   RemoveStaleTemporaries(job_.out_dir, inputs_);
 }
 
@@ -420,7 +432,20 @@ int Batch::Run() {
         Report(index, Outcome::kSkipped, "complete output '" + Shown(in.json) + "' exists");
         continue;
       }
-      Launch(index);
+      try {
+        Launch(index);
+      } catch (const aam::Error& e) {
+        // Out of processes or file descriptors: wait for a running child
+        // to end and retry with fewer at a time; with none running, this
+        // input fails and the batch goes on.
+        if (!running_.empty()) {
+          --next;
+          jobs_ = running_.size();
+          std::fprintf(stderr, "aam-track: %s; %zu at a time from now on\n", e.what(), jobs_);
+          break;
+        }
+        Report(index, Outcome::kFailed, e.what());
+      }
     }
     if (running_.empty()) break;
     std::vector<pollfd> polls = {{signal_read_, POLLIN, 0}};

@@ -38,6 +38,9 @@ Model Freeze(const ModelData& data) { return Freeze(ModelData(data)); }
 
 const ModelData& DataOf(const Model& model) { return ModelAccess::Data(model); }
 
+
+}  // namespace internal
+
 std::string ModelNameProblem(const std::string& name) {
   if (name.empty()) return "is empty";
   if (name.size() > 64) return "is " + std::to_string(name.size()) + " characters long (at most 64)";
@@ -48,8 +51,6 @@ std::string ModelNameProblem(const std::string& name) {
       return "may hold only letters, digits, '_', '.' and '-'";
   return "";
 }
-
-}  // namespace internal
 
 const std::string& Model::name() const { return data_->name; }
 int Model::num_points() const { return data_->num_points; }

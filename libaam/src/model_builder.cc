@@ -36,7 +36,7 @@ void BuildOptions::Validate() const {
   if (!(reference_scale >= 0.05 && reference_scale <= 8))
     throw Error("BuildOptions.reference_scale must be in [0.05, 8], got " + std::to_string(reference_scale));
   if (threads < 0 || threads > 256) throw Error("BuildOptions.threads must be in [0, 256]");
-  if (const std::string problem = internal::ModelNameProblem(name); !problem.empty())
+  if (const std::string problem = ModelNameProblem(name); !problem.empty())
     throw Error("BuildOptions.name '" + name + "' " + problem);
 }
 

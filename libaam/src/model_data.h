@@ -80,11 +80,6 @@ struct LevelModel {
   double convergence_rotation = 0.1;     // radians
 };
 
-// Why `name` cannot be a model's class name, or "" when it can: 1 to 64
-// characters of [A-Za-z0-9_.-] starting with a letter (it becomes a GQuark,
-// a caps-safe ROI type and a JSON string without escaping).
-std::string ModelNameProblem(const std::string& name);
-
 struct ModelData {
   int num_points = 0;
   int channels = 1;

@@ -503,7 +503,7 @@ void Validate(const std::string& path, const ModelData& d) {
            std::to_string(kMaxPoints) + "]");
   if (d.channels != 1 && d.channels != 3) v.Fail("channels " + std::to_string(d.channels) + " is not 1 or 3");
   if (d.num_samples < 0) v.Fail("num_samples " + std::to_string(d.num_samples) + " is negative");
-  if (const std::string problem = internal::ModelNameProblem(d.name); !problem.empty())
+  if (const std::string problem = ModelNameProblem(d.name); !problem.empty())
     v.Fail("the class name " + problem);
   if (!d.topology.empty()) {
     v.Size("topology", d.topology.size(), n);

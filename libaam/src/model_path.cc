@@ -73,7 +73,7 @@ std::vector<std::string> ModelDirectories() {
 }  // namespace
 
 std::string ResolveModelPath(const std::string& name_or_path) {
-  if (name_or_path.empty() || IsRegularFile(name_or_path) || !internal::ModelNameProblem(name_or_path).empty() ||
+  if (name_or_path.empty() || IsRegularFile(name_or_path) || !ModelNameProblem(name_or_path).empty() ||
       name_or_path.size() > 4 && name_or_path.compare(name_or_path.size() - 4, 4, ".aam") == 0)
     return name_or_path;
   const std::vector<std::string> dirs = ModelDirectories();

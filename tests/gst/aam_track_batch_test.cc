@@ -327,6 +327,22 @@ TEST_F(AamTrackBatch, AFailingInputIsNamedAndTheOthersComplete) {
   EXPECT_TRUE(Temporaries(out).empty());
 }
 
+// More --jobs than the open-file limit allows (two pipes per child): the
+// batch runs as many as fit and every input completes (it once ended with
+// "pipe: Too many open files" and no summary; found by an adversarial test).
+TEST_F(AamTrackBatch, JobsBeyondTheOpenFileLimitAreCappedNotFatal) {
+  const std::vector<std::string> clips = Clips(24, 2);
+  const std::string out = dir_ + "/out";
+  ASSERT_EQ(RunCommand("ulimit -n 64 && " + Quote(Tool()) + " --model " + Quote(model_) +
+                       " --jobs 1024 --out-dir " + Quote(out) + " --list " + Quote(ListFile(clips)) +
+                       " 2> " + Quote(dir_ + "/stderr.txt")),
+            0)
+      << Stderr();
+  EXPECT_NE(Stderr().find("--jobs 1024: 16 at a time"), std::string::npos) << Stderr();
+  EXPECT_NE(Stderr().find("summary: 24 inputs: 24 OK"), std::string::npos) << Stderr();
+  EXPECT_EQ(JsonFiles(out), 24);
+}
+
 TEST_F(AamTrackBatch, CollisionsAndBadBatchArgumentsAreRefused) {
   const std::string a = Clip("same", 0);
   fs::create_directories(dir_ + "/other");

@@ -171,6 +171,25 @@ TEST_F(Pipelines, VideoSinkMayBeAChain) {
   EXPECT_NE(Log().find("width=88"), std::string::npos) << Log();
 }
 
+// The scripts take a shipped or AAM_MODEL_PATH model by its short name, as
+// aamtrack does; a directory as the input is named as such.
+TEST_F(Pipelines, ShortModelNamesAndDirectoryInputs) {
+  fs::create_directories(dir_ + "/models");
+  fs::copy_file(CassetteModelPath(), dir_ + "/models/mine.aam");
+  EXPECT_EQ(Script("sequence.sh", "mine " + Quote(png_),
+                   "AAM_MODEL_PATH=" + Quote(dir_ + "/models")),
+            0)
+      << Log();
+  // Resolved by the element: gst-launch's own failure status.
+  EXPECT_NE(Script("sequence.sh", "nosuchmodel " + Quote(png_)), 0) << Log();
+  EXPECT_NE(Log().find("model 'nosuchmodel'"), std::string::npos) << Log();
+  const int status = Script("detector.sh", Model() + " " + Quote(dir_));
+  if (status != kSkipped) {
+    EXPECT_EQ(status, 1) << Log();
+    EXPECT_NE(Log().find("is a directory"), std::string::npos) << Log();
+  }
+}
+
 TEST_F(Pipelines, MissingModelIsAClearError) {
   EXPECT_EQ(
       Script("sequence.sh", Quote(dir_ + "/none.aam") + " " + Quote(png_)), 1);

@@ -29,6 +29,10 @@ const char* PredictorName(Predictor p);
 // The class name of a model built without one (BuildOptions::name), and of
 // model files older than format version 3.
 inline constexpr const char* kDefaultModelName = "aam";
+// Why `name` cannot be a model's class name, or "" when it can: 1 to 64
+// characters of [A-Za-z0-9_.-] starting with a letter (it becomes a GQuark,
+// a caps-safe ROI type and a JSON string without escaping).
+std::string ModelNameProblem(const std::string& name);
 
 // What `aam-info` prints: sizes and the variance kept by each PCA.
 struct ModelSummary {
