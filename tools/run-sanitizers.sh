@@ -13,7 +13,7 @@ if [ ! -f "$dir/build.ninja" ]; then
     -Dgstreamer=disabled -Dbenchmarks=disabled >/dev/null
 fi
 # The core tests run under the sanitizers, with the tools tools_test runs.
-targets=(tools/aam-synth tools/aam-build tools/aam-fit tools/aam-score tools/aam-modes)
+targets=(tools/aam-synth tools/aam-build tools/aam-fit tools/aam-score tools/aam-modes tools/aam-info)
 for f in tests/*_test.cc; do
   name=$(basename "$f" .cc)
   case "$name" in imm_test|talking_face_test) continue ;; esac
