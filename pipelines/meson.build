@@ -8,6 +8,7 @@ install_data(
 install_data(
   'annotate_mp4.sh', 'detector.sh', 'file.sh', 'make_synth_video.sh',
   'sequence.sh', 'throughput.sh', 'webcam.sh', 'read_fits.py', 'batch_parallel.sh',
+  'capture.sh',
   install_dir : pipelines_install_dir,
   install_mode : 'rwxr-xr-x')
 

@@ -190,6 +190,29 @@ TEST_F(Pipelines, ShortModelNamesAndDirectoryInputs) {
   }
 }
 
+// capture.sh keeps RATE frames per second as numbered PNGs (2 s of a 30 fps
+// source at 5 fps: 10 frames); a second capture numbers on after them.
+TEST_F(Pipelines, CaptureKeepsRateFramesPerSecondAsPngs) {
+  const std::string out = dir_ + "/capture";
+  const std::string src =
+      "WEBCAM_SRC='videotestsrc num-buffers=60 ! video/x-raw,width=160,height=120,framerate=30/1'";
+  ASSERT_EQ(Script("capture.sh", Quote(out) + " 5", src), 0) << Log();
+  auto count = [&] {
+    int n = 0;
+    for (const auto& e : fs::directory_iterator(out)) n += e.path().extension() == ".png";
+    return n;
+  };
+  EXPECT_EQ(count(), 10);
+  const cv::Mat first = cv::imread(out + "/frame_00000.png");
+  EXPECT_EQ(first.cols, 160);
+  EXPECT_EQ(first.rows, 120);
+  ASSERT_EQ(Script("capture.sh", Quote(out) + " 5", src), 0) << Log();
+  EXPECT_EQ(count(), 20);
+  EXPECT_TRUE(fs::exists(out + "/frame_00019.png"));
+  EXPECT_EQ(Script("capture.sh", Quote(out) + " fast", src), 1);
+  EXPECT_NE(Log().find("RATE 'fast'"), std::string::npos) << Log();
+}
+
 TEST_F(Pipelines, MissingModelIsAClearError) {
   EXPECT_EQ(
       Script("sequence.sh", Quote(dir_ + "/none.aam") + " " + Quote(png_)), 1);
