@@ -31,19 +31,6 @@ gst_found = gst_dep.found() and gstbase_dep.found() and gstvideo_dep.found() and
 prefix = get_option('prefix')
 libdir = get_option('libdir')
 bindir = get_option('bindir')
-# '$ORIGIN/<path to the libdir>' for a binary installed in `dir` (relative to
-# the prefix); an absolute dir or libdir gets the absolute libdir.
-if libdir.startswith('/') or bindir.startswith('/')
-  bin_install_rpath = prefix / libdir
-else
-  bin_install_rpath = '$ORIGIN'
-  foreach c : bindir.split('/')
-    if c != '' and c != '.'
-      bin_install_rpath += '/..'
-    endif
-  endforeach
-  bin_install_rpath += '/' + libdir
-endif
 plugins_install_dir = get_option('plugins_install_dir')
 if plugins_install_dir == ''
   plugins_install_dir = libdir / 'gstreamer-1.0'
@@ -52,20 +39,33 @@ if plugins_install_dir.startswith(prefix + '/')
   # (meson strings have no length(): the guard makes this strip the prefix)
   plugins_install_dir = plugins_install_dir.replace(prefix + '/', '')
 endif
+aam_data_install_dir = get_option('datadir') / 'aamtrack'
+# Per installed directory (relative to the prefix), the '..' path from it
+# back up to the prefix ('' for an absolute one: no relative path exists).
+up_to_prefix = {}
+foreach name, dir : {'bin' : bindir, 'plugins' : plugins_install_dir,
+                     'pipelines' : aam_data_install_dir / 'pipelines'}
+  up = ''
+  if not dir.startswith('/')
+    foreach c : dir.split('/')
+      if c != '' and c != '.'
+        up += up == '' ? '..' : '/..'
+      endif
+    endforeach
+  endif
+  up_to_prefix += {name : up}
+endforeach
+# '$ORIGIN/<path to the libdir>' for a binary installed in a relative dir;
+# an absolute dir or libdir gets the absolute libdir.
+relocatable = not libdir.startswith('/')
+bin_install_rpath = relocatable and up_to_prefix['bin'] != '' \
+  ? '$ORIGIN' / up_to_prefix['bin'] / libdir : prefix / libdir
 if plugins_install_dir == libdir / 'gstreamer-1.0'
   plugin_install_rpath = '$ORIGIN/..'
-elif libdir.startswith('/') or plugins_install_dir.startswith('/')
-  plugin_install_rpath = prefix / libdir
 else
-  plugin_install_rpath = '$ORIGIN'
-  foreach c : plugins_install_dir.split('/')
-    if c != '' and c != '.'
-      plugin_install_rpath += '/..'
-    endif
-  endforeach
-  plugin_install_rpath += '/' + libdir
+  plugin_install_rpath = relocatable and up_to_prefix['plugins'] != '' \
+    ? '$ORIGIN' / up_to_prefix['plugins'] / libdir : prefix / libdir
 endif
-aam_data_install_dir = get_option('datadir') / 'aamtrack'
 
 subdir('libaam')
 subdir('tools')

@@ -13,12 +13,7 @@ install_data(
   install_mode : 'rwxr-xr-x')
 
 # From <prefix>/<datadir>/aamtrack/pipelines back up to the prefix.
-to_prefix = '..'
-foreach c : aam_data_install_dir.split('/')
-  if c != '' and c != '.'
-    to_prefix += '/..'
-  endif
-endforeach
+to_prefix = up_to_prefix['pipelines']
 layout_conf = configuration_data()
 if aam_data_install_dir.startswith('/') or plugins_install_dir.startswith('/')
   layout_conf.set('PLUGIN_DIR', plugins_install_dir.startswith('/') ? plugins_install_dir : prefix / plugins_install_dir)
