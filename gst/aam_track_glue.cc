@@ -129,7 +129,6 @@ GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
 
   MappedFrame scratch;
   const cv::Mat image = input_.Image(frame, scratch);
-  prior_ids_.clear();
   const std::vector<TrackedObject>& objects =
       s.track.init == GST_AAM_TRACK_INIT_ROI
           ? stream.tracker.Process(image, CollectPriors(buffer))

@@ -39,24 +39,6 @@ constexpr int kSourceFrames = 30;  // the synthetic sequence on disk
 constexpr int kClipFrames = 6;     // frames of each batch input
 constexpr int kBatchInputs = 20;
 
-std::string Quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-std::string Tool() {
-  const char* tool = std::getenv("AAM_TRACK");
-  return tool != nullptr ? tool : "";
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 void WriteText(const std::string& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
 }
@@ -87,7 +69,7 @@ std::vector<std::string> Temporaries(const std::string& dir) {
 class AamTrackBatch : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (Tool().empty()) GTEST_SKIP() << "AAM_TRACK is not set (run via meson test)";
+    if (AamTrackPath().empty()) GTEST_SKIP() << "AAM_TRACK is not set (run via meson test)";
     dir_ = aam::test::TempDir();
     synth::CassetteOptions options;
     options.frames = kSourceFrames;
@@ -116,7 +98,7 @@ class AamTrackBatch : public ::testing::Test {
   }
   // Runs aam-track; stderr to dir_/stderr.txt.
   int Run(const std::string& args) {
-    return RunCommand(Quote(Tool()) + " --model " + Quote(model_) + " " + args + " 2> " +
+    return RunCommand(Quote(AamTrackPath()) + " --model " + Quote(model_) + " " + args + " 2> " +
                       Quote(dir_ + "/stderr.txt"));
   }
   std::string Stderr() { return ReadText(dir_ + "/stderr.txt"); }
@@ -135,7 +117,7 @@ class AamTrackBatch : public ::testing::Test {
   }
   pid_t Spawn(const std::vector<std::string>& args) {
     const std::string err = dir_ + "/stderr.txt";
-    const std::string tool = Tool();
+    const std::string tool = AamTrackPath();
     const pid_t pid = fork();
     if (pid == 0) {
       const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -333,7 +315,7 @@ TEST_F(AamTrackBatch, AFailingInputIsNamedAndTheOthersComplete) {
 TEST_F(AamTrackBatch, JobsBeyondTheOpenFileLimitAreCappedNotFatal) {
   const std::vector<std::string> clips = Clips(24, 2);
   const std::string out = dir_ + "/out";
-  ASSERT_EQ(RunCommand("ulimit -n 64 && " + Quote(Tool()) + " --model " + Quote(model_) +
+  ASSERT_EQ(RunCommand("ulimit -n 64 && " + Quote(AamTrackPath()) + " --model " + Quote(model_) +
                        " --jobs 1024 --out-dir " + Quote(out) + " --list " + Quote(ListFile(clips)) +
                        " 2> " + Quote(dir_ + "/stderr.txt")),
             0)
@@ -377,7 +359,7 @@ TEST_F(AamTrackBatch, CollisionsAndBadBatchArgumentsAreRefused) {
   // The list: comments, blank lines, CRLF; '-' is stdin.
   const std::string b = Clip("b", 3);
   WriteText(dir_ + "/crlf.txt", "# two\r\n\r\n  # indented comment\r\n" + a + "\r\n" + b + "\r\n");
-  ASSERT_EQ(RunCommand(Quote(Tool()) + " --model " + Quote(model_) + " --out-dir " + out +
+  ASSERT_EQ(RunCommand(Quote(AamTrackPath()) + " --model " + Quote(model_) + " --out-dir " + out +
                        " --list - < " + Quote(dir_ + "/crlf.txt") + " 2> " +
                        Quote(dir_ + "/stderr.txt")),
             0)

@@ -73,24 +73,6 @@ std::vector<Json> ReadFits(const std::string& path, int num_points) {
   return lines;
 }
 
-std::string Quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-std::string Tool() {
-  const char* tool = std::getenv("AAM_TRACK");
-  return tool != nullptr ? tool : "";
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 int CountLines(const std::string& path) {
   std::ifstream in(path);
   std::string line;
@@ -143,7 +125,7 @@ Model DenseCassetteModel(int num_points) {
 class AamTrackTool : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (Tool().empty())
+    if (AamTrackPath().empty())
       GTEST_SKIP() << "AAM_TRACK is not set (run via meson test)";
     dir_ = aam::test::TempDir();
   }
@@ -155,7 +137,7 @@ class AamTrackTool : public ::testing::Test {
     return dir_ + "/synth/sequence/frame_%05d.png";
   }
   int Run(const std::string& args) {
-    return RunCommand(Quote(Tool()) + " " + args + " 2> " +
+    return RunCommand(Quote(AamTrackPath()) + " " + args + " 2> " +
                       Quote(dir_ + "/stderr.txt"));
   }
   std::string Stderr() { return ReadText(dir_ + "/stderr.txt"); }
@@ -175,7 +157,7 @@ class AamTrackTool : public ::testing::Test {
   // Starts aam-track with `args` (stderr to stderr.txt); returns its pid.
   pid_t Spawn(const std::vector<std::string>& args) {
     const std::string err = dir_ + "/stderr.txt";
-    const std::string tool = Tool();
+    const std::string tool = AamTrackPath();
     const pid_t pid = fork();
     if (pid == 0) {
       const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -371,7 +353,7 @@ TEST_F(AamTrackTool, ModelByShortName) {
   fs::create_directories(dir_ + "/models");
   fs::copy_file(CassetteModelPath(), dir_ + "/models/mine.aam");
   const std::string out = dir_ + "/fits.jsonl";
-  EXPECT_EQ(RunCommand("AAM_MODEL_PATH=" + Quote(dir_ + "/models") + " " + Quote(Tool()) +
+  EXPECT_EQ(RunCommand("AAM_MODEL_PATH=" + Quote(dir_ + "/models") + " " + Quote(AamTrackPath()) +
                        " --model mine --out " + Quote(out) + " " + Quote(pattern) + " 2> " +
                        Quote(dir_ + "/stderr.txt")),
             0)
@@ -679,7 +661,7 @@ TEST_F(AamTrackTool, DirectoryOrFifoInputsAreNamedAsSuch) {
   };
   for (const Case& c : cases) {
     // timeout: a FIFO opened by mistake would block forever.
-    EXPECT_EQ(RunCommand("timeout 30 " + Quote(Tool()) + " " + c.args +
+    EXPECT_EQ(RunCommand("timeout 30 " + Quote(AamTrackPath()) + " " + c.args +
                          " 2> " + Quote(dir_ + "/stderr.txt")),
               1)
         << c.args;

@@ -257,17 +257,13 @@ TEST_F(AamOverlay, KeepsUpstreamCompositionRectangles) {
 // colour under the stream's matrix and range, chroma included; for GRAY8 its
 // luma), and every pixel well away from the triangle must be the input's.
 
-// Every format aamoverlay's pads accept.
+// Every format aamoverlay's pads accept: aamtrack's plus packed 4:2:2 YUV.
 const std::vector<GstVideoFormat>& OverlayFormats() {
-  static const std::vector<GstVideoFormat> formats = {
-      GST_VIDEO_FORMAT_GRAY8, GST_VIDEO_FORMAT_I420, GST_VIDEO_FORMAT_YV12,
-      GST_VIDEO_FORMAT_NV12,  GST_VIDEO_FORMAT_NV21, GST_VIDEO_FORMAT_Y42B,
-      GST_VIDEO_FORMAT_Y444,  GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_UYVY,
-      GST_VIDEO_FORMAT_YVYU,  GST_VIDEO_FORMAT_RGB,  GST_VIDEO_FORMAT_BGR,
-      GST_VIDEO_FORMAT_RGBx,  GST_VIDEO_FORMAT_BGRx, GST_VIDEO_FORMAT_xRGB,
-      GST_VIDEO_FORMAT_xBGR,  GST_VIDEO_FORMAT_RGBA, GST_VIDEO_FORMAT_BGRA,
-      GST_VIDEO_FORMAT_ARGB,  GST_VIDEO_FORMAT_ABGR,
-  };
+  static const std::vector<GstVideoFormat> formats = [] {
+    std::vector<GstVideoFormat> f = AllFormats();
+    f.insert(f.end(), {GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_UYVY, GST_VIDEO_FORMAT_YVYU});
+    return f;
+  }();
   return formats;
 }
 

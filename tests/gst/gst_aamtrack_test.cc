@@ -464,17 +464,10 @@ TEST_F(AamTrack, InitRoiSearchesOnlyInsideUpstreamBoxes) {
 // that started it (parent_id = that box's id) for as long as it lives, also
 // when the detector's boxes have the same roi-type as ours.
 TEST_F(AamTrack, RoiTypeIsTheClassNameAndParentIdTheBoxThatStartedTheTrack) {
-  TrainingSet training;
-  const std::vector<synth::SyntheticImage> views =
-      synth::RenderCassetteTrainingSet({});
-  for (size_t i = 0; i < views.size(); i++)
-    training.samples.push_back(
-        {"view" + std::to_string(i), views[i].image, views[i].points});
-  training.topology = synth::CassetteTopology();
   BuildOptions options;
   options.name = "cassette";
   const std::string path = aam::test::TempDir() + "/named.aam";
-  BuildModel(training, options).Save(path);
+  BuildModel(CassetteTrainingSet(), options).Save(path);
   h_ = TrackHarness(path, CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth,
                                   synth::kQcifHeight),
                     &bus_);

@@ -20,12 +20,6 @@ namespace fs = std::filesystem;
 constexpr int kFrames = 20;
 constexpr int kSkipped = 77;  // the scripts' "skipped" status
 
-std::string Quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
 class Pipelines : public ::testing::Test {
  protected:
   void SetUp() override {

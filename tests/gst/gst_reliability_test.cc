@@ -836,19 +836,6 @@ void ExpectConsecutive(const std::vector<Json>& lines) {
   }
 }
 
-std::string Quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // Runs `launch` to EOS in this process; returns the error text, if any.
 std::optional<std::string> RunPipeline(const std::string& launch) {
   GError* error = nullptr;

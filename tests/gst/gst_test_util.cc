@@ -53,16 +53,41 @@ const std::vector<GstVideoFormat>& AllFormats() {
   return formats;
 }
 
-TrainingSet ColourCassetteTrainingSet() {
+TrainingSet CassetteTrainingSet() {
   TrainingSet training;
   const std::vector<synth::SyntheticImage> views = synth::RenderCassetteTrainingSet({});
-  for (size_t i = 0; i < views.size(); i++) {
-    cv::Mat bgr;
-    cv::cvtColor(views[i].image, bgr, cv::COLOR_GRAY2BGR);
-    training.samples.push_back({"view" + std::to_string(i), bgr, views[i].points});
-  }
+  for (size_t i = 0; i < views.size(); i++)
+    training.samples.push_back({"view" + std::to_string(i), views[i].image, views[i].points});
   training.topology = synth::CassetteTopology();
   return training;
+}
+
+TrainingSet ColourCassetteTrainingSet() {
+  TrainingSet training = CassetteTrainingSet();
+  for (TrainingSample& sample : training.samples) {
+    cv::Mat bgr;
+    cv::cvtColor(sample.image, bgr, cv::COLOR_GRAY2BGR);
+    sample.image = bgr;
+  }
+  return training;
+}
+
+std::string Quote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string AamTrackPath() {
+  const char* tool = std::getenv("AAM_TRACK");
+  return tool != nullptr ? tool : "";
 }
 
 const std::string& CassetteModelPath() {

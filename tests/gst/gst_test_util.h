@@ -19,7 +19,7 @@
 
 namespace aam::gsttest {
 
-// Every format aamtrack and aamoverlay accept.
+// Every format aamtrack accepts (aamoverlay also takes packed 4:2:2 YUV).
 const std::vector<GstVideoFormat>& AllFormats();
 
 // aam::test::CassetteModel() saved once per process; its path.
@@ -63,6 +63,15 @@ double MeanDistance(const Shape& a, const Shape& b);
 
 // Runs `command` through /bin/sh; returns its exit status (-1 on a signal).
 int RunCommand(const std::string& command);
+// `s` in single quotes for /bin/sh.
+std::string Quote(const std::string& s);
+// The whole file (binary), "" when it cannot be read.
+std::string ReadText(const std::string& path);
+// The aam-track under test ($AAM_TRACK, set by meson test; "" unset).
+std::string AamTrackPath();
+
+// The cassette training views (grey), as aam::test::CassetteModel() uses.
+TrainingSet CassetteTrainingSet();
 
 // Video frames `filesrc ! decodebin ! fakesink` gets out of `path` before
 // EOS or the first error (a truncated file counts what precedes the cut);
