@@ -17,6 +17,7 @@ libaam_sources = files(
   'src/update_predictor.cc',
   'src/project_out.cc',
   'src/fitter.cc',
+  'src/background_search.cc',
   'src/initialiser.cc',
   'src/kalman.cc',
   'src/tracker.cc',

@@ -28,6 +28,7 @@ void InitOptions::Validate() const {
 
 void SearchArea::Validate() const {
   if (part < 0) throw Error("SearchArea.part must be >= 0");
+  if (first < 0) throw Error("SearchArea.first must be >= 0");
   if (max_objects < 0 || max_objects > 64) throw Error("SearchArea.max_objects must be in [0, 64]");
   if (region && !(region->width > 0 && region->height > 0 && std::isfinite(region->x) && std::isfinite(region->y) &&
                   std::isfinite(region->width) && std::isfinite(region->height)))
@@ -203,7 +204,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const Se
 }
 
 std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const InitOptions& o,
-                                           const SearchArea& area) const {
+                                           const SearchArea& area, SearchReport* report) const {
   o.Validate();
   area.Validate();
   const int max_objects = area.max_objects > 0 ? area.max_objects : o.max_objects;
@@ -212,8 +213,13 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
     throw Error("Initialiser: the pyramid has fewer levels than the model");
   const int level = model.num_levels() - 1;
   std::vector<Config> theta = Populate(model, pyramid.width(), pyramid.height(), o, area.region);
-  // A prior region is searched whole: the bound is for whole frames.
-  if (const int parts = area.region ? 1 : PartsOf(theta.size(), o.max_configurations); parts > 1) {
+  const bool bounded = area.deadline != std::chrono::steady_clock::time_point::max();
+  if (bounded && !theta.empty()) {
+    // Resumable: from `first` on, wrapping, as far as the deadline allows.
+    std::rotate(theta.begin(), theta.begin() + static_cast<long>(static_cast<size_t>(area.first) % theta.size()),
+                theta.end());
+  } else if (const int parts = area.region ? 1 : PartsOf(theta.size(), o.max_configurations); parts > 1) {
+    // A prior region is searched whole: the bound is for whole frames.
     // Consecutive parts: a band of positions at one scale, or a few.
     const size_t p = static_cast<size_t>(area.part % parts);
     const size_t begin = theta.size() * p / static_cast<size_t>(parts);
@@ -239,12 +245,29 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   std::vector<FitWorkspace> wss(static_cast<size_t>(threads));
   std::vector<FitResult> results(static_cast<size_t>(threads));
   std::vector<FitState> states(theta.size());
+  auto cancelled = [&] { return area.cancel != nullptr && area.cancel->load(std::memory_order_relaxed); };
+  // Configurations are started in index order, so those examined before a
+  // stop are a prefix: [0, examined).
+  std::atomic<int> examined{0};
+  std::atomic<bool> stopped{false};
   internal::ParallelFor(static_cast<int>(theta.size()), threads, [&](int i, int w) {
+    if (stopped.load(std::memory_order_relaxed)) return;
+    if (cancelled() || (bounded && std::chrono::steady_clock::now() >= area.deadline)) {
+      stopped = true;
+      return;
+    }
+    examined.fetch_add(1, std::memory_order_relaxed);
     FitResult& r = results[static_cast<size_t>(w)];
     fitter_.Fit(pyramid, start_of(theta[static_cast<size_t>(i)]), transient, wss[static_cast<size_t>(w)], &r);
     states[static_cast<size_t>(i)] = r.state;
     sets[static_cast<size_t>(w)].Offer(i, r.termination == Termination::kOutsideImage ? INFINITY : r.error);
   });
+  if (report != nullptr) {
+    report->configurations = static_cast<int>(theta.size());
+    report->examined = examined.load();
+    report->cancelled = cancelled();
+  }
+  if (cancelled()) return {};
   CandidateSet omega(n);
   for (const CandidateSet& s : sets)
     for (const auto& [i, e] : s.entries()) omega.Offer(i, e);
@@ -258,6 +281,10 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
     fitter_.Fit(pyramid, states[static_cast<size_t>(entries[static_cast<size_t>(j)].first)], final_opts,
                 wss[static_cast<size_t>(w)], &refined[static_cast<size_t>(j)]);
   });
+  if (cancelled()) {
+    if (report != nullptr) report->cancelled = true;
+    return {};
+  }
   std::vector<size_t> order(refined.size());
   for (size_t j = 0; j < order.size(); ++j) order[j] = j;
   std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return refined[a].error < refined[b].error; });
@@ -269,7 +296,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   std::vector<FitResult> found;
   std::vector<Box> taken;
   for (size_t j : order) {
-    if (static_cast<int>(found.size()) >= max_objects) break;
+    if (static_cast<int>(found.size()) >= max_objects || cancelled()) break;
     const Box b = BoundingBox(refined[j].shape_in_image);
     bool overlaps = false;
     for (const Box& t : taken) overlaps = overlaps || Iou(b, t) > o.max_overlap;

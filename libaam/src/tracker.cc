@@ -1,10 +1,12 @@
 #include "aam/tracker.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <string>
 
 #include "aam/error.h"
+#include "background_search.h"
 #include "kalman.h"
 #include "model_data.h"
 
@@ -28,6 +30,24 @@ const char* NewObjectsName(NewObjects n) {
   return "?";
 }
 
+const char* SearchModeName(SearchMode m) {
+  switch (m) {
+    case SearchMode::kSync: return "sync";
+    case SearchMode::kAsync: return "async";
+  }
+  return "?";
+}
+
+const char* SearchActivityName(SearchActivity a) {
+  switch (a) {
+    case SearchActivity::kNone: return "tracked";
+    case SearchActivity::kSearched: return "searched";
+    case SearchActivity::kTruncated: return "truncated";
+    case SearchActivity::kSkipped: return "skipped";
+  }
+  return "?";
+}
+
 TrackerOptions::TrackerOptions() { fit.max_iterations = 3; }
 
 void TrackerOptions::Validate() const {
@@ -40,6 +60,11 @@ void TrackerOptions::Validate() const {
   if (new_objects != NewObjects::kSearchFrame && new_objects != NewObjects::kFromPriors &&
       new_objects != NewObjects::kAtCentre)
     throw Error("TrackerOptions.new_objects is not a NewObjects value");
+  if (search != SearchMode::kSync && search != SearchMode::kAsync)
+    throw Error("TrackerOptions.search is not a SearchMode value");
+  if (!(search_budget_ms >= 0 && search_budget_ms <= 1e6))
+    throw Error("TrackerOptions.search_budget_ms must be in [0, 1e6]");
+  if (search_nice < 0 || search_nice > 19) throw Error("TrackerOptions.search_nice must be in [0, 19]");
 }
 
 namespace {
@@ -57,6 +82,8 @@ Box MeanShapeBox(const Model& model) {
 
 }  // namespace
 
+using Clock = std::chrono::steady_clock;
+
 struct Tracker::Impl {
   struct Track {
     int id = 0;
@@ -68,8 +95,9 @@ struct Tracker::Impl {
 
   Impl(const Model& model, const TrackerOptions& o)
       : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, o.fit), keep_options(o.fit),
-        centre_box(MeanShapeBox(model)) {
+        adopt_options(o.fit), centre_box(MeanShapeBox(model)) {
     keep_options.quality_factor *= o.keep_factor;
+    adopt_options.max_iterations = o.init.final_iterations;
   }
 
   Model model;
@@ -78,6 +106,9 @@ struct Tracker::Impl {
   Fitter fitter;
   Initialiser initialiser;
   FitOptions keep_options;  // fit options of tracks being propagated
+  // kAsync: refining a found object on a later frame, and recovering a
+  // failing track on this thread (Algorithm 1's k iterations, every level).
+  FitOptions adopt_options;
   Box centre_box;           // NewObjects::kAtCentre, relative to the frame centre
   FitWorkspace workspace;
   FitState start;
@@ -91,6 +122,30 @@ struct Tracker::Impl {
   // The part of Psi the next whole-frame search covers (Detect() takes it
   // modulo the number of parts); wraps long before int overflow.
   int search_part = 0;
+  FrameReport report;
+
+  // kSync with a time budget: this frame's deadline; where the next
+  // whole-frame search resumes in Psi and the next prior box; the measured
+  // cost of searching one prior box (a running mean).
+  Clock::time_point deadline = Clock::time_point::max();
+  int search_cursor = 0;
+  size_t prior_cursor = 0;
+  double box_cost_s = 0;
+  bool budgeted() const { return options.search == SearchMode::kSync && options.search_budget_ms > 0; }
+  bool OutOfTime(double reserve_s = 0) const {
+    return budgeted() && Clock::now() + std::chrono::duration<double>(reserve_s) >= deadline;
+  }
+
+  // kAsync: the search thread (started by the first search), what it found
+  // (scratch), the regions of a request and, per region, the index of the
+  // prior it is (-1: not a prior) for the running request and the next, and
+  // the frame of the last request. `frame_in` is the frame Process() got.
+  std::unique_ptr<internal::BackgroundSearch> background;
+  internal::BackgroundSearch::Result adopted;
+  std::vector<Box> submit_regions;
+  std::vector<int> submit_index, next_submit_index;
+  long long last_submit = -1;
+  const cv::Mat* frame_in = nullptr;
 
   // Kalman state: (a, b, tx, ty, c...).
   void ToVector(const FitState& s, Eigen::VectorXd& v) const {
@@ -124,6 +179,8 @@ struct Tracker::Impl {
 
   int PropagateTracks();
   void SearchNewObjects(int active, const std::vector<Box>& priors);
+  void AdoptFound(int active);
+  void SubmitSearch(int active, const std::vector<Box>* regions);
   const std::vector<TrackedObject>& Emit(int active);
 };
 
@@ -139,15 +196,23 @@ int Tracker::Impl::PropagateTracks() {
     if (options.temporal_filter && t.kalman.initialised()) FromVector(t.kalman.Predict(), start);
     else start = t.fit.state;
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
-    if (!t.fit.passed_quality) {
-      SearchArea around;
-      around.max_objects = 1;
-      around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
-      std::vector<FitResult> found = initialiser.Detect(pyramid, around);
-      if (!found.empty()) {
-        t.fit = found[0];
-        t.fresh = true;
-        if (options.temporal_filter) StartKalman(t);
+    if (!t.fit.passed_quality && options.search == SearchMode::kAsync) {
+      // No search on this thread: one longer fit from the same start.
+      fitter.Fit(pyramid, start, adopt_options, workspace, &t.fit);
+      if (t.fit.passed_quality && options.temporal_filter) StartKalman(t);
+    } else if (!t.fit.passed_quality) {
+      // Re-initialised around its last position, unless the budget is spent.
+      if (!OutOfTime()) {
+        SearchArea around;
+        if (budgeted()) around.deadline = deadline;
+        around.max_objects = 1;
+        around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
+        std::vector<FitResult> found = initialiser.Detect(pyramid, initialiser.options(), around);
+        if (!found.empty()) {
+          t.fit = found[0];
+          t.fresh = true;
+          if (options.temporal_filter) StartKalman(t);
+        }
       }
     } else if (options.temporal_filter) {
       if (t.kalman.initialised()) {
@@ -171,11 +236,23 @@ int Tracker::Impl::PropagateTracks() {
 
 // Phase 2: new objects, when below max_objects, by the NewObjects policy:
 // in the prior boxes, at the frame centre, or over the whole frame (when
-// nothing is tracked or the re-detection interval is due). Fills `added`.
+// nothing is tracked or the re-detection interval is due). Fills `added`;
+// kAsync adopts what the search thread found and hands it this frame.
 void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors) {
   added.clear();
-  if (active >= options.max_objects) return;
-  const bool due = options.redetect_interval > 0 && frame % options.redetect_interval == 0;
+  report.search = SearchActivity::kNone;
+  report.adopted_from = -1;
+  existing.clear();
+  for (int i = 0; i < active; ++i) existing.push_back(BoundingBox(tracks[static_cast<size_t>(i)].fit.shape_in_image));
+  const bool async = options.search == SearchMode::kAsync;
+  if (async) {
+    AdoptFound(active);
+    // A running search may want this frame to bring what it found up to date.
+    if (background) background->Offer(*frame_in, frame);
+  }
+  if (active + static_cast<int>(added.size()) >= options.max_objects) return;
+  const bool due = options.redetect_interval > 0 &&
+                   (async ? frame - last_submit >= options.redetect_interval : frame % options.redetect_interval == 0);
   std::vector<Box> centre;
   const std::vector<Box>* regions = nullptr;  // null: the whole frame
   switch (options.new_objects) {
@@ -194,36 +271,82 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
       regions = &centre;
       break;
   }
-  existing.clear();
-  for (int i = 0; i < active; ++i) existing.push_back(BoundingBox(tracks[static_cast<size_t>(i)].fit.shape_in_image));
+  // Regions worth searching: a box of positive, finite size that is not an
+  // object tracked already.
+  auto worth = [&](const Box& region) {
+    if (!(region.width > 0 && region.height > 0 && std::isfinite(region.x) && std::isfinite(region.y) &&
+          std::isfinite(region.width) && std::isfinite(region.height)))
+      return false;
+    for (const Box& e : existing)
+      if (Iou(e, region) > 0.3) return false;
+    return true;
+  };
+  if (async) {
+    if (regions != nullptr) {
+      submit_regions.clear();
+      next_submit_index.clear();
+      for (size_t k = 0; k < regions->size(); ++k)
+        if (worth((*regions)[k])) {
+          submit_regions.push_back((*regions)[k]);
+          next_submit_index.push_back(regions == &priors ? static_cast<int>(k) : -1);
+        }
+      if (submit_regions.empty()) return;
+    }
+    SubmitSearch(active, regions != nullptr ? &submit_regions : nullptr);
+    return;
+  }
+  report.search = SearchActivity::kSearched;
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
   if (regions != nullptr) {
-    for (size_t k = 0; k < regions->size(); ++k) {
+    // With a budget the boxes take turns: each frame starts where the last
+    // one stopped.
+    const size_t n = regions->size();
+    const size_t first = budgeted() ? prior_cursor % n : 0;
+    size_t done = 0;
+    for (; done < n; ++done) {
+      const size_t k = (first + done) % n;
       const Box& region = (*regions)[k];
-      if (!(region.width > 0 && region.height > 0 && std::isfinite(region.x) && std::isfinite(region.y) &&
-            std::isfinite(region.width) && std::isfinite(region.height)))
-        continue;
-      bool known = false;
-      for (const Box& e : existing) known = known || Iou(e, region) > 0.3;
-      if (known) continue;
+      if (!worth(region)) continue;
+      if (OutOfTime(box_cost_s)) break;
+      const Clock::time_point t0 = Clock::now();
       SearchArea area;
       area.region = region;
       area.max_objects = 1;
-      for (FitResult& f : initialiser.Detect(pyramid, area)) {
+      if (budgeted()) area.deadline = deadline;
+      for (FitResult& f : initialiser.Detect(pyramid, initialiser.options(), area)) {
         found.push_back(std::move(f));
         found_prior.push_back(regions == &priors ? static_cast<int>(k) : -1);
       }
+      const double cost = std::chrono::duration<double>(Clock::now() - t0).count();
+      box_cost_s = box_cost_s == 0 ? cost : 0.8 * box_cost_s + 0.2 * cost;
+    }
+    if (budgeted()) {
+      prior_cursor = (first + done) % n;
+      if (done < n) report.search = done == 0 ? SearchActivity::kSkipped : SearchActivity::kTruncated;
     }
   } else {
     SearchArea whole;
     whole.max_objects = options.max_objects;
-    whole.part = search_part;
-    found = initialiser.Detect(pyramid, whole);
-    // The next search covers the next part (large frames, see
-    // max_configurations), also when this one only found objects already
-    // tracked; a new track starts the next search from part 0 (Emit).
-    search_part = (search_part + 1) % (1 << 30);
+    if (budgeted()) {
+      // Resumes in Psi where the last frame's search stopped.
+      whole.deadline = deadline;
+      whole.first = search_cursor;
+      SearchReport searched;
+      found = initialiser.Detect(pyramid, initialiser.options(), whole, &searched);
+      if (searched.configurations > 0)
+        search_cursor = static_cast<int>((static_cast<long long>(search_cursor) + searched.examined) %
+                                         searched.configurations);
+      if (searched.examined < searched.configurations)
+        report.search = searched.examined == 0 ? SearchActivity::kSkipped : SearchActivity::kTruncated;
+    } else {
+      whole.part = search_part;
+      found = initialiser.Detect(pyramid, whole);
+      // The next search covers the next part (large frames, see
+      // max_configurations), also when this one only found objects already
+      // tracked; a new track starts the next search from part 0 (Emit).
+      search_part = (search_part + 1) % (1 << 30);
+    }
   }
   for (size_t k = 0; k < found.size(); ++k) {
     FitResult& f = found[k];
@@ -240,6 +363,54 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
     if (options.temporal_filter) StartKalman(t);
     added.push_back(std::move(t));
   }
+}
+
+// kAsync: the objects the search thread found on an earlier frame, refined
+// on this one (they moved since), join as new tracks unless they are
+// tracked already or do not fit any more.
+void Tracker::Impl::AdoptFound(int active) {
+  if (!background || !background->Take(adopted)) return;
+  for (size_t k = 0; k < adopted.found.size(); ++k) {
+    if (active + static_cast<int>(added.size()) >= options.max_objects) break;
+    Track t;
+    fitter.Fit(pyramid, adopted.found[k].state, adopt_options, workspace, &t.fit);
+    if (!t.fit.passed_quality) continue;
+    const Box b = BoundingBox(t.fit.shape_in_image);
+    bool overlaps = false;
+    for (const Box& e : existing) overlaps = overlaps || Iou(e, b) > options.init.max_overlap;
+    if (overlaps) continue;
+    existing.push_back(b);
+    t.id = next_id++;
+    const int region = adopted.region[k];
+    t.prior = region >= 0 && static_cast<size_t>(region) < submit_index.size() ? submit_index[static_cast<size_t>(region)] : -1;
+    if (options.temporal_filter) StartKalman(t);
+    added.push_back(std::move(t));
+    report.adopted_from = adopted.frame;
+  }
+}
+
+// kAsync: hands this frame to the search thread, unless it is busy.
+void Tracker::Impl::SubmitSearch(int active, const std::vector<Box>* regions) {
+  if (!background)
+    background = std::make_unique<internal::BackgroundSearch>(model, options.init, options.fit, options.search_nice);
+  const int wanted = options.max_objects - active - static_cast<int>(added.size());
+  if (!background->idle()) {
+    report.search = SearchActivity::kSkipped;
+    return;
+  }
+  // The search works on the frame as it was given: the pyramid's level 0 is
+  // that frame as float, so the thread gets the caller's frame (kept by
+  // Process()).
+  if (!background->Submit(*frame_in, regions, search_part, regions != nullptr ? 1 : wanted, frame)) {
+    report.search = SearchActivity::kSkipped;
+    return;
+  }
+  // Maps the regions of the result to the priors of this frame.
+  std::swap(submit_index, next_submit_index);
+  if (regions == nullptr) submit_index.clear();
+  last_submit = frame;
+  if (regions == nullptr) search_part = (search_part + 1) % (1 << 30);
+  report.search = SearchActivity::kSearched;
 }
 
 // Phase 3: the frame's objects (tracked, new, then lost) into `out`; the
@@ -261,7 +432,7 @@ const std::vector<TrackedObject>& Tracker::Impl::Emit(int active) {
   for (const Track& t : added) emit(t, TrackState::kInitialised);
   for (size_t i = static_cast<size_t>(active); i < tracks.size(); ++i) emit(tracks[i], TrackState::kLost);
   tracks.resize(static_cast<size_t>(active));
-  if (!added.empty()) search_part = 0;
+  if (!added.empty()) search_part = search_cursor = 0;
   for (Track& t : added) {
     t.prior = -1;  // only its first frame names the box it started from
     tracks.push_back(std::move(t));
@@ -290,13 +461,21 @@ void Tracker::set_options(const TrackerOptions& options) {
   fresh->next_id = impl_->next_id;
   fresh->frame = impl_->frame;
   fresh->search_part = impl_->search_part;
-  impl_ = std::move(fresh);
+  fresh->search_cursor = impl_->search_cursor;
+  fresh->prior_cursor = impl_->prior_cursor;
+  fresh->report = impl_->report;
+  impl_ = std::move(fresh);  // joins the old search thread, if any
 }
+
+const FrameReport& Tracker::last_frame() const { return impl_->report; }
 
 void Tracker::Reset() {
   impl_->tracks.clear();
   impl_->out.clear();
-  impl_->search_part = 0;
+  impl_->search_part = impl_->search_cursor = 0;
+  impl_->prior_cursor = 0;
+  impl_->last_submit = -1;
+  if (impl_->background) impl_->background->Cancel();
 }
 
 const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame) {
@@ -306,8 +485,13 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame) {
 
 const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const std::vector<Box>& priors) {
   Impl& s = *impl_;
+  if (s.budgeted())
+    s.deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                    std::chrono::duration<double, std::milli>(s.options.search_budget_ms));
+  s.frame_in = &frame;
   s.pyramid.Build(frame, s.model.num_levels(), s.model.channels());
   ++s.frame;
+  s.report.frame = s.frame;
   const int active = s.PropagateTracks();
   s.SearchNewObjects(active, priors);
   return s.Emit(active);

@@ -1,6 +1,8 @@
 // Multi-scale initialisation: Algorithm 1 of the paper.
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <optional>
 #include <vector>
 
@@ -40,8 +42,25 @@ struct SearchArea {
   std::optional<Box> region;
   int part = 0;           // whole frame: the part of Psi (InitOptions.max_configurations)
   int max_objects = 0;    // > 0 overrides InitOptions.max_objects
+  // A search that may stop early (a time budget, a cancelled background
+  // search). With a deadline, the configurations are examined from index
+  // `first` on (modulo |Psi|; `part` is not used) and none is started after
+  // the deadline, so a caller resumes where the last call stopped
+  // (SearchReport.examined); the final refinement of the candidates found
+  // adds a bounded cost after it. Once *cancel is true, no configuration is
+  // started and Detect() returns nothing.
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  int first = 0;
+  const std::atomic<bool>* cancel = nullptr;
   // Throws aam::Error naming the first invalid field.
   void Validate() const;
+};
+
+// What one Detect() call covered.
+struct SearchReport {
+  int configurations = 0;  // in the searched set (the part, or all of Psi)
+  int examined = 0;        // of them, those examined (fewer: stopped early)
+  bool cancelled = false;
 };
 
 // Thread safety: Detect() is const and may be called concurrently.
@@ -55,7 +74,7 @@ class Initialiser {
                                 const SearchArea& area = SearchArea()) const;
   // Same, with options overriding the initialiser's.
   std::vector<FitResult> Detect(const ImagePyramid& pyramid, const InitOptions& options,
-                                const SearchArea& area = SearchArea()) const;
+                                const SearchArea& area = SearchArea(), SearchReport* report = nullptr) const;
   // Number of search configurations Theta for an image of this size (all
   // of Psi, before max_configurations splits it into parts).
   int NumConfigurations(int width, int height, const InitOptions& o,

@@ -26,6 +26,38 @@ enum class NewObjects {
 };
 const char* NewObjectsName(NewObjects n);
 
+// Where the search for new objects runs.
+enum class SearchMode {
+  // In Process(): the output depends on the frames alone (unless
+  // search_budget_ms bounds it by time).
+  kSync,
+  // On a thread the Tracker owns, over the latest frame handed to it (a
+  // frame offered while it is busy is not searched: never a backlog).
+  // Process() only tracks, and adopts what a finished search found on an
+  // earlier frame after refining it on the current one. For live streams:
+  // a frame costs the tracking alone.
+  kAsync,
+};
+const char* SearchModeName(SearchMode m);
+
+// What one Process() did besides tracking (Tracker::last_frame()).
+enum class SearchActivity {
+  kNone,       // no search wanted: the objects wanted are tracked
+  kSearched,   // searched this frame (kAsync: handed to the search thread)
+  kTruncated,  // kSync with a budget: searched, stopped by the budget (resumed next frame)
+  kSkipped,    // a search was wanted but not run on this frame (kAsync: busy; kSync: no budget left)
+};
+const char* SearchActivityName(SearchActivity a);
+
+struct FrameReport {
+  SearchActivity search = SearchActivity::kNone;
+  // kAsync: the frame (Process() calls since construction, from 1) on which
+  // the objects initialised in this frame were found, or -1 if none was
+  // adopted. Their TrackedObject::prior indexes that frame's priors.
+  long long adopted_from = -1;
+  long long frame = 0;  // this frame's number
+};
+
 struct TrackerOptions {
   TrackerOptions();
   FitOptions fit;                 // fit.max_iterations defaults to 3, as the paper
@@ -38,6 +70,15 @@ struct TrackerOptions {
   double keep_factor = 1.5;
   bool temporal_filter = false;   // constant-velocity Kalman prediction
   double process_noise = 0.05;    // Kalman: relative acceleration noise
+  SearchMode search = SearchMode::kSync;
+  // kSync: about the most time in milliseconds one Process() takes. The
+  // objects tracked are always tracked; the search for new ones (prior
+  // boxes in turn, the whole frame resuming where the last frame stopped,
+  // re-initialising a failing track) uses what is left. 0 = no bound (the
+  // output is then reproducible run after run). Not read by kAsync.
+  double search_budget_ms = 0;
+  // kAsync: the search thread's nice value (Linux; 0 = as the caller).
+  int search_nice = 10;
   void Validate() const;
 };
 
@@ -54,7 +95,8 @@ struct TrackedObject {
 // The one stateful type: carries fits from frame to frame. Move-only: its
 // tracks belong to one stream (a moved-from Tracker may only be destroyed
 // or assigned to).
-// Thread safety: none; use one Tracker per stream.
+// Thread safety: none; use one Tracker per stream. (kAsync's search thread
+// is internal: it is joined by the destructor and by set_options().)
 class Tracker {
  public:
   Tracker(const Model& model, const TrackerOptions& options = {});
@@ -75,7 +117,10 @@ class Tracker {
   // without positive, finite size).
   const std::vector<TrackedObject>& Process(const cv::Mat& frame,
                                             const std::vector<Box>& priors);
-  // Forgets all tracks: the next frame initialises from scratch.
+  // What the last Process() did besides tracking.
+  const FrameReport& last_frame() const;
+  // Forgets all tracks: the next frame initialises from scratch. A running
+  // kAsync search is cancelled and its result never adopted.
   void Reset();
   // New options; the tracks are kept. Throws aam::Error for invalid ones.
   void set_options(const TrackerOptions& options);
