@@ -67,7 +67,8 @@ void TrackerGlue::LoadModel(const std::string& name, const Settings& s) {
   if (S_ISDIR(st.st_mode)) throw Error("model file '" + path + "' is a directory");
   if (!S_ISREG(st.st_mode))
     throw Error("model file '" + path + "' is not a regular file");
-  Model model = Model::Load(path);
+  // Elements (and pipelines) of one process with the same file share it.
+  Model model = Model::LoadShared(path);
   auto next = std::make_unique<Stream>(model, MakeOptions(s.track));
 
   std::vector<guint32> indices;

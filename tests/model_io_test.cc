@@ -17,6 +17,8 @@
 #include <sys/stat.h>
 
 #include <gmock/gmock.h>
+#include <thread>
+
 #include <gtest/gtest.h>
 
 #include "aam/error.h"
@@ -415,6 +417,47 @@ TEST(ModelIo, SaveReplacesAtomicallyAndLeavesNoTemporaryFile) {
   }
   EXPECT_EQ(files, 1);
   EXPECT_EQ(fs::status(path).permissions() & fs::perms::others_read, fs::perms::others_read);
+}
+
+// LoadShared: one file, loaded once per process while a Model of it lives
+// (the data is the same object); Load, a changed file or another file get
+// their own.
+TEST(ModelIo, LoadSharedReadsAFileOncePerProcess) {
+  const std::string dir = test::TempDir();
+  const std::string path = (fs::path(dir) / "shared.aam").string();
+  const std::string other = (fs::path(dir) / "other.aam").string();
+  internal::Freeze(*MakeModelData(1, 1, Predictor::kRegression)).Save(path);
+  internal::Freeze(*MakeModelData(2, 1, Predictor::kRegression)).Save(other);
+  const Model a = Model::LoadShared(path);
+  const Model b = Model::LoadShared(path);
+  EXPECT_EQ(&a.triangles(), &b.triangles()) << "a second load of the same file read it again";
+  EXPECT_EQ(internal::DataOf(a).identity, internal::DataOf(b).identity);
+  EXPECT_NE(&Model::Load(path).triangles(), &a.triangles()) << "Load() always reads the file";
+  EXPECT_NE(&Model::LoadShared(other).triangles(), &a.triangles());
+  // A hard link is the same file.
+  fs::create_hard_link(path, path + ".link");
+  EXPECT_EQ(&Model::LoadShared(path + ".link").triangles(), &a.triangles());
+  // A file replaced (new inode, maybe new size and time) is read again.
+  std::shared_ptr<ModelData> changed = MakeModelData(3, 3, Predictor::kJacobian);
+  internal::Freeze(*changed).Save(path);
+  const Model c = Model::LoadShared(path);
+  EXPECT_NE(&c.triangles(), &a.triangles());
+  ExpectSameModel(*changed, internal::DataOf(c));
+  EXPECT_EQ(c.channels(), 3);
+  // Errors are Load()'s.
+  EXPECT_THROW(Model::LoadShared((fs::path(dir) / "missing.aam").string()), Error);
+  // Concurrent loads from many threads, while one Model of the file lives,
+  // all share it.
+  const Model keep = Model::LoadShared(other);
+  std::vector<std::thread> threads;
+  std::vector<const void*> seen(8);
+  for (size_t t = 0; t < seen.size(); ++t)
+    threads.emplace_back([&, t] {
+      const Model m = Model::LoadShared(other);
+      seen[t] = &m.triangles();
+    });
+  for (std::thread& t : threads) t.join();
+  for (const void* p : seen) EXPECT_EQ(p, &keep.triangles());
 }
 
 TEST(ModelIo, SaveFailuresThrowNamingTheFile) {

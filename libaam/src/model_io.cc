@@ -23,8 +23,11 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <sstream>
+#include <tuple>
 #include <type_traits>
 
 #include <fcntl.h>
@@ -703,6 +706,44 @@ Model Model::Load(const std::string& path) {
   ModelData model = Parse(payload, v);
   Validate(path, model);
   return internal::Freeze(std::move(model));
+}
+
+namespace {
+
+// A file's identity: device, inode, size, modification time (ns).
+using FileKey = std::tuple<dev_t, ino_t, off_t, long long>;
+
+bool KeyOf(const std::string& path, FileKey* key) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0) return false;
+  *key = {st.st_dev, st.st_ino, st.st_size,
+          static_cast<long long>(st.st_mtim.tv_sec) * 1'000'000'000LL + st.st_mtim.tv_nsec};
+  return true;
+}
+
+}  // namespace
+
+Model Model::LoadShared(const std::string& path) {
+  static std::mutex mu;
+  static std::map<FileKey, std::weak_ptr<const internal::ModelData>> cache;
+  FileKey before{};
+  const bool known = KeyOf(path, &before);
+  if (known) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (auto it = cache.find(before); it != cache.end()) {
+      if (std::shared_ptr<const internal::ModelData> live = it->second.lock()) return Model(std::move(live));
+      cache.erase(it);
+    }
+  }
+  Model model = Load(path);
+  // Cached only when the file did not change while it was read.
+  FileKey after;
+  if (known && KeyOf(path, &after) && after == before) {
+    std::lock_guard<std::mutex> lock(mu);
+    for (auto it = cache.begin(); it != cache.end();) it = it->second.expired() ? cache.erase(it) : std::next(it);
+    cache[after] = model.data_;
+  }
+  return model;
 }
 
 void Model::Save(const std::string& path) const {

@@ -74,6 +74,11 @@ class Model {
   // Loads a model file written by Save(). Throws aam::Error naming the file
   // for a missing, truncated, corrupted, wrong-version or absurd file.
   static Model Load(const std::string& path);
+  // Same as Load(), but a file (the same device, inode, size and
+  // modification time) that a live Model of this process was loaded from is
+  // not read again: the Model returned shares that one's data, so N streams
+  // tracking with one model file hold it in memory once. Thread-safe.
+  static Model LoadShared(const std::string& path);
   // Writes the model atomically (temporary file + rename). Throws aam::Error.
   void Save(const std::string& path) const;
 
