@@ -5,6 +5,11 @@ endif
 foreach b : ['bench_tracking', 'bench_build', 'bench_facemark']
   executable(b, b + '.cc', dependencies : [libaam_internal_dep, libaam_synth_dep, benchmark_dep])
 endforeach
+# Live streams through aamtrack (plain executable; see bench/live.sh).
+if is_variable('gstaammeta_dep')
+  executable('bench_live', 'bench_live.cc',
+    dependencies : [gstaammeta_dep, gstvideo_dep, gstapp_dep, opencv_dep])
+endif
 # aamoverlay per format, through the plugin on GST_PLUGIN_PATH.
 if gstcheck_dep.found() and is_variable('gstaammeta_dep')
   executable('bench_overlay', 'bench_overlay.cc',

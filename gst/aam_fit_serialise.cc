@@ -202,6 +202,16 @@ void SetObjects(GstStructure* s, const GstAamFitMeta& meta,
   gst_structure_take_value(s, "objects", &list);
 }
 
+const char* FitSearchName(GstAamFitSearch s) {
+  switch (s) {
+    case GST_AAM_FIT_SEARCH_NONE: return "tracked";
+    case GST_AAM_FIT_SEARCH_SEARCHED: return "searched";
+    case GST_AAM_FIT_SEARCH_TRUNCATED: return "truncated";
+    case GST_AAM_FIT_SEARCH_SKIPPED: return "skipped";
+  }
+  return "tracked";
+}
+
 GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
                                     GstBuffer* buffer,
                                     const GstSegment& segment,
@@ -213,7 +223,8 @@ GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
       "running-time", G_TYPE_UINT64,
       gst_segment_to_running_time(&segment, GST_FORMAT_TIME, pts), "duration",
       G_TYPE_UINT64, GST_BUFFER_DURATION(buffer), "class", G_TYPE_STRING,
-      g_quark_to_string(labels.roi_type), nullptr);
+      g_quark_to_string(labels.roi_type), "search", G_TYPE_STRING,
+      FitSearchName(meta.search), nullptr);
   SetObjects(s, meta, &labels);
   guint n_triangles = 0;
   const guint32* triangles = gst_aam_fit_meta_get_triangles(&meta, &n_triangles);

@@ -77,8 +77,13 @@ GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
 void SetObjects(GstStructure* s, const GstAamFitMeta& meta,
                 const FitLabels* labels = nullptr);
 
+// The name of a frame's search activity in messages and JSON: "tracked"
+// (no search wanted), "searched", "truncated" or "skipped".
+const char* FitSearchName(GstAamFitSearch s);
+
 // The element message's structure: "aamtrack" with timestamp (the PTS),
-// class (the model's class name, `meta`'s ROI type), triangles (the
+// class (the model's class name, `meta`'s ROI type), search
+// (FitSearchName(meta.search)), triangles (the
 // mesh: flat v0, v1, v2, ... array of point indices),
 // stream-time and running-time (of `segment`, a TIME segment), duration
 // and "objects" as SetObjects(). Caller owns the result.

@@ -14,8 +14,23 @@
 namespace aam::gst {
 namespace {
 
-TrackerOptions MakeOptions(const TrackSettings& t) {
+GstAamFitSearch FitSearch(SearchActivity a) {
+  switch (a) {
+    case SearchActivity::kNone: return GST_AAM_FIT_SEARCH_NONE;
+    case SearchActivity::kSearched: return GST_AAM_FIT_SEARCH_SEARCHED;
+    case SearchActivity::kTruncated: return GST_AAM_FIT_SEARCH_TRUNCATED;
+    case SearchActivity::kSkipped: return GST_AAM_FIT_SEARCH_SKIPPED;
+  }
+  return GST_AAM_FIT_SEARCH_NONE;
+}
+
+TrackerOptions MakeOptions(const TrackSettings& t, bool async) {
   TrackerOptions options;
+  options.search = async ? SearchMode::kAsync : SearchMode::kSync;
+  options.search_budget_ms = t.search_budget_ms;
+  // The search thread may use every core: it runs at a lower priority
+  // than the streaming threads (TrackerOptions::search_nice).
+  if (async) options.init.threads = 0;
   options.fit.max_iterations = t.max_iterations;
   options.fit.quality_factor = t.quality;
   options.fit.norm = t.robust ? ErrorNorm::kHuber : ErrorNorm::kL2;
@@ -69,7 +84,7 @@ void TrackerGlue::LoadModel(const std::string& name, const Settings& s) {
     throw Error("model file '" + path + "' is not a regular file");
   // Elements (and pipelines) of one process with the same file share it.
   Model model = Model::LoadShared(path);
-  auto next = std::make_unique<Stream>(model, MakeOptions(s.track));
+  auto next = std::make_unique<Stream>(model, MakeOptions(s.track, Async(s.track)));
 
   std::vector<guint32> indices;
   indices.reserve(3 * model.triangles().size());
@@ -80,6 +95,7 @@ void TrackerGlue::LoadModel(const std::string& name, const Settings& s) {
 
   next->model_generation = s.model_generation;
   next->applied = s.track;
+  next->applied_async = Async(s.track);
   next->labels.roi_type = g_quark_from_string(model.name().c_str());
 
   FrameInput input;
@@ -122,9 +138,11 @@ void TrackerGlue::UpdateParents(Stream& stream,
 GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
                                   const Settings& s) {
   Stream& stream = *stream_;
-  if (!(s.track == stream.applied)) {
-    stream.tracker.set_options(MakeOptions(s.track));
+  const bool async = Async(s.track);
+  if (!(s.track == stream.applied) || async != stream.applied_async) {
+    stream.tracker.set_options(MakeOptions(s.track, async));
     stream.applied = s.track;
+    stream.applied_async = async;
   }
   if (reset_pending_.exchange(false)) stream.tracker.Reset();
 
@@ -134,12 +152,28 @@ GstAamFitMeta* TrackerGlue::Track(GstBuffer* buffer, GstVideoFrame* frame,
       s.track.init == GST_AAM_TRACK_INIT_ROI
           ? stream.tracker.Process(image, CollectPriors(buffer))
           : stream.tracker.Process(image);
+  const FrameReport& report = stream.tracker.last_frame();
+  // Objects a search thread found name the priors of the frame it searched.
+  if (report.adopted_from >= 0) std::swap(prior_ids_, searched_prior_ids_);
   UpdateParents(stream, objects);
+  if (report.adopted_from >= 0) std::swap(prior_ids_, searched_prior_ids_);
+  if (async && report.search == SearchActivity::kSearched)
+    searched_prior_ids_.assign(prior_ids_.begin(), prior_ids_.end());
 
   RemoveFitMetas(buffer);
-  return AttachFits(buffer, GST_VIDEO_INFO_WIDTH(&*info_),
-                    GST_VIDEO_INFO_HEIGHT(&*info_), stream.triangles.get(),
-                    objects, stream.labels, points_);
+  GstAamFitMeta* meta = AttachFits(buffer, GST_VIDEO_INFO_WIDTH(&*info_),
+                                   GST_VIDEO_INFO_HEIGHT(&*info_),
+                                   stream.triangles.get(), objects,
+                                   stream.labels, points_);
+  meta->search = FitSearch(report.search);
+  return meta;
+}
+
+GstClockTime TrackerGlue::Latency(const TrackSettings& s) const {
+  if (Async(s)) return kAsyncLatency;
+  if (s.search_budget_ms > 0)
+    return static_cast<GstClockTime>(s.search_budget_ms * GST_MSECOND);
+  return 0;
 }
 
 void TrackerGlue::Draw(const GstAamFitMeta& meta, GstVideoFrame* frame) {

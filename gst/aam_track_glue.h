@@ -37,6 +37,11 @@ inline constexpr bool kDefaultPostMessages = true;
 // (25-45 ms on one core, by model), the rest in the following frames: a 1080p
 // frame without the object costs a bounded time, not seconds.
 inline constexpr int kDefaultMaxSearchConfigurations = 2000;
+inline constexpr GstAamTrackSearch kDefaultSearch = GST_AAM_TRACK_SEARCH_AUTO;
+inline constexpr double kDefaultSearchBudgetMs = 0;  // none
+// search=async: the latency reported for the streaming thread's work
+// (tracking alone: ~1-3 ms per object for the models we ship).
+inline constexpr GstClockTime kAsyncLatency = 5 * GST_MSECOND;
 
 // The properties that shape aam::TrackerOptions.
 struct TrackSettings {
@@ -48,6 +53,8 @@ struct TrackSettings {
   bool robust = kDefaultRobust;
   int max_search_configurations = kDefaultMaxSearchConfigurations;
   GstAamTrackInit init = kDefaultInit;  // -> TrackerOptions::new_objects
+  GstAamTrackSearch search = kDefaultSearch;
+  double search_budget_ms = kDefaultSearchBudgetMs;
   bool operator==(const TrackSettings&) const = default;
 };
 
@@ -106,6 +113,19 @@ class TrackerGlue {
   // The next frame starts new tracks (flush, seek, new stream, DISCONT).
   void RequestReset() { reset_pending_ = true; }
 
+  // Whether upstream is live (search=auto means async then). Streaming
+  // thread (set_info).
+  void SetLive(bool live) { live_ = live; }
+  // The search mode `s` stands for on this stream.
+  bool Async(const TrackSettings& s) const {
+    return s.search == GST_AAM_TRACK_SEARCH_ASYNC ||
+           (s.search == GST_AAM_TRACK_SEARCH_AUTO && live_);
+  }
+  // The latency the element adds for settings `s`: search-budget for a
+  // budgeted sync search, kAsyncLatency for async, else 0 (an unbounded
+  // sync search holds a frame as long as it takes: for offline use).
+  GstClockTime Latency(const TrackSettings& s) const;
+
   // Tracks the objects in `frame` (mapped from `buffer` as the negotiated
   // info), replaces our metas on `buffer` by this frame's and returns its
   // GstAamFitMeta (owned by the buffer). Throws aam::Error / OpenCV errors.
@@ -131,6 +151,7 @@ class TrackerGlue {
         : tracker(model, options) {}
     Tracker tracker;
     TrackSettings applied;  // what `tracker` was configured with
+    bool applied_async = false;
     guint64 model_generation = 0;
     // The triangulation, shared by every meta of the stream.
     std::unique_ptr<GBytes, BytesUnref> triangles;
@@ -152,6 +173,7 @@ class TrackerGlue {
   std::optional<GstVideoInfo> info_;  // the negotiated caps
   FrameInput input_;
   std::atomic<bool> reset_pending_{true};
+  std::atomic<bool> live_{false};
   MeshEdgeCache edges_;
   cv::Mat coverage_;  // DrawFitsInPlace()'s scratch, sized in SetInfo()
 
@@ -159,6 +181,9 @@ class TrackerGlue {
   std::vector<float> points_;
   std::vector<Box> priors_;
   std::vector<int> prior_ids_;
+  // search=async: the ids of the priors of the frame handed to the search
+  // (an object it finds names one of them, a few frames later).
+  std::vector<int> searched_prior_ids_;
 };
 
 }  // namespace aam::gst

@@ -31,6 +31,7 @@ gst_aam_fit_meta_init (GstMeta * meta, gpointer params, GstBuffer * buffer)
   fit->n_objects = 0;
   fit->objects = NULL;
   fit->triangles = NULL;
+  fit->search = GST_AAM_FIT_SEARCH_NONE;
   fit->n_allocated = 0;
   memset (fit->_gst_reserved, 0, sizeof (fit->_gst_reserved));
   return TRUE;
@@ -99,6 +100,7 @@ gst_aam_fit_meta_transform (GstBuffer * dest, GstMeta * meta,
     if (out == NULL)
       return FALSE;
     copy_objects (out, src, 1.0, 1.0);
+    out->search = src->search;
     return TRUE;
   }
 
@@ -116,6 +118,7 @@ gst_aam_fit_meta_transform (GstBuffer * dest, GstMeta * meta,
     if (out == NULL)
       return FALSE;
     copy_objects (out, src, (gdouble) out_w / in_w, (gdouble) out_h / in_h);
+    out->search = src->search;
     return TRUE;
   }
 
@@ -273,6 +276,13 @@ gst_aam_fit_meta_get_width (const GstAamFitMeta * meta)
 {
   g_return_val_if_fail (meta != NULL, 0);
   return meta->width;
+}
+
+GstAamFitSearch
+gst_aam_fit_meta_get_search (const GstAamFitMeta * meta)
+{
+  g_return_val_if_fail (meta != NULL, GST_AAM_FIT_SEARCH_NONE);
+  return meta->search;
 }
 
 guint

@@ -87,6 +87,28 @@ typedef struct {
 } GstAamFitObject;
 
 /**
+ * GstAamFitSearch:
+ * @GST_AAM_FIT_SEARCH_NONE: only tracked: no search for new objects was
+ *   wanted (the objects wanted are tracked)
+ * @GST_AAM_FIT_SEARCH_SEARCHED: searched for new objects in this frame
+ *   (search=async: the frame was handed to the search thread, whose finds
+ *   appear as initialised objects of a later frame)
+ * @GST_AAM_FIT_SEARCH_TRUNCATED: search=sync with a search-budget: searched,
+ *   but the budget ran out first; the search resumes in the next frame
+ * @GST_AAM_FIT_SEARCH_SKIPPED: a search was wanted, but this frame was not
+ *   searched (search=async: the search thread was busy with an earlier
+ *   frame; search=sync: no budget left after tracking)
+ *
+ * What a frame got besides tracking the objects it already had.
+ */
+typedef enum {
+  GST_AAM_FIT_SEARCH_NONE = 0,
+  GST_AAM_FIT_SEARCH_SEARCHED = 1,
+  GST_AAM_FIT_SEARCH_TRUNCATED = 2,
+  GST_AAM_FIT_SEARCH_SKIPPED = 3,
+} GstAamFitSearch;
+
+/**
  * GstAamFitMeta:
  * @meta: parent #GstMeta
  * @width: width of the frame the coordinates refer to, pixels
@@ -97,6 +119,8 @@ typedef struct {
  * @triangles: (nullable): the model's triangulation as guint32 triples of
  *   point indices (native endian), shared by all buffers of a stream; see
  *   gst_aam_fit_meta_get_triangles()
+ * @search: whether this frame was only tracked, searched, or skipped by the
+ *   search for new objects
  *
  * The fits of one frame. C reads the fields; @n_objects, @objects and
  * @triangles are private to bindings. From bindings (GObject-Introspection namespace
@@ -113,9 +137,12 @@ typedef struct {
   GstAamFitObject *objects;
   GBytes *triangles;
 
+  /*< public >*/
+  GstAamFitSearch search;
+
   /*< private >*/
   guint n_allocated;
-  gpointer _gst_reserved[GST_PADDING];
+  gpointer _gst_reserved[GST_PADDING - 1];
 } GstAamFitMeta;
 
 GType gst_aam_fit_meta_api_get_type (void);
@@ -233,6 +260,15 @@ const guint32 *gst_aam_fit_meta_get_triangle_indices (const GstAamFitMeta *
  * Returns: the width of the frame the coordinates refer to, pixels
  */
 guint gst_aam_fit_meta_get_width (const GstAamFitMeta * meta);
+
+/**
+ * gst_aam_fit_meta_get_search:
+ * @meta: a #GstAamFitMeta
+ *
+ * Returns: whether the frame was only tracked, searched, or skipped by the
+ *   search for new objects
+ */
+GstAamFitSearch gst_aam_fit_meta_get_search (const GstAamFitMeta * meta);
 
 /**
  * gst_aam_fit_meta_get_height:

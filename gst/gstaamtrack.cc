@@ -37,9 +37,22 @@
  * plane (any stride); packed RGB is converted to luma (or BGR for a colour
  * model) into a buffer allocated once per stream.
  *
+ * Live streams: with search=auto (the default) and a live upstream, the
+ * search for new or lost objects runs on a thread of the element (at a
+ * lower priority) over the latest frame, never a backlog, and the streaming
+ * thread only tracks: a frame with nothing in view costs about as much as a
+ * tracked one. An object found on frame t is brought up to date on newer
+ * frames and joins as a new track. Offline (sync) the search runs in the
+ * frame itself and the output depends on the input alone; search-budget
+ * bounds a sync frame by time instead. Every meta and message says whether
+ * its frame was tracked, searched, truncated (by the budget) or skipped
+ * (the search thread was busy). The latency query adds kAsyncLatency
+ * (async) or the search budget (sync).
+ *
  * Tracks restart on FLUSH_STOP, STREAM_START, SEGMENT (seeks), caps changes,
- * DISCONT buffers and stop. QoS is disabled: frames dropped for lateness
- * would break frame-to-frame tracking.
+ * DISCONT buffers and stop; a running search is cancelled then (and on a
+ * model change), and its result never used. QoS is disabled: frames dropped
+ * for lateness would break frame-to-frame tracking.
  *
  * ## Example launch lines
  * |[
@@ -73,6 +86,8 @@ using aam::gst::kDefaultPostMessages;
 using aam::gst::kDefaultQuality;
 using aam::gst::kDefaultRedetectInterval;
 using aam::gst::kDefaultRobust;
+using aam::gst::kDefaultSearch;
+using aam::gst::kDefaultSearchBudgetMs;
 using aam::gst::kDefaultTemporalFilter;
 
 namespace {
@@ -80,6 +95,7 @@ namespace {
 constexpr int kMaxIterationsLimit = 1000;
 constexpr int kMaxObjectsLimit = 64;
 constexpr double kMinQuality = 0.01, kMaxQuality = 100.0;
+constexpr double kMaxSearchBudgetMs = 60000.0;
 
 enum {
   PROP_0,
@@ -94,6 +110,8 @@ enum {
   PROP_DRAW,
   PROP_POST_MESSAGES,
   PROP_MAX_SEARCH_CONFIGURATIONS,
+  PROP_SEARCH,
+  PROP_SEARCH_BUDGET,
 };
 
 }  // namespace
@@ -135,6 +153,26 @@ GType gst_aam_track_init_get_type(void) {
   };
   if (g_once_init_enter(&type)) {
     GType t = g_enum_register_static("GstAamTrackInit", values);
+    g_once_init_leave(&type, t);
+  }
+  return type;
+}
+
+GType gst_aam_track_search_get_type(void) {
+  static GType type = 0;
+  static const GEnumValue values[] = {
+      {GST_AAM_TRACK_SEARCH_SYNC,
+       "Search for new objects in the streaming thread, in the frame itself "
+       "(reproducible)", "sync"},
+      {GST_AAM_TRACK_SEARCH_ASYNC,
+       "Search on a thread of the element over the latest frame; the "
+       "streaming thread only tracks", "async"},
+      {GST_AAM_TRACK_SEARCH_AUTO, "async for live sources, sync otherwise",
+       "auto"},
+      {0, nullptr, nullptr},
+  };
+  if (g_once_init_enter(&type)) {
+    GType t = g_enum_register_static("GstAamTrackSearch", values);
     g_once_init_leave(&type, t);
   }
   return type;
@@ -253,6 +291,18 @@ static gboolean gst_aam_track_set_info(GstVideoFilter* filter, GstCaps* incaps,
   (void)outcaps;
   (void)out_info;
 
+  // search=auto: live upstream (a camera, a network stream) means async.
+  // Asked here, on the streaming thread once caps are known, when a live
+  // source can answer.
+  {
+    GstQuery* query = gst_query_new_latency();
+    gboolean live = FALSE;
+    if (gst_pad_peer_query(GST_BASE_TRANSFORM_SINK_PAD(filter), query))
+      gst_query_parse_latency(query, &live, nullptr, nullptr);
+    gst_query_unref(query);
+    self->glue->SetLive(live);
+    GST_DEBUG_OBJECT(self, "upstream is %slive", live ? "" : "not ");
+  }
   try {
     self->glue->SetInfo(*in_info);
   } catch (const std::exception& e) {
@@ -294,6 +344,32 @@ static gboolean gst_aam_track_sink_event(GstBaseTransform* trans,
       break;
   }
   return GST_BASE_TRANSFORM_CLASS(parent_class)->sink_event(trans, event);
+}
+
+// The latency query: upstream's, plus how long we may hold a frame (see
+// TrackerGlue::Latency).
+static gboolean gst_aam_track_query(GstBaseTransform* trans,
+                                    GstPadDirection direction,
+                                    GstQuery* query) {
+  GstAamTrack* self = GST_AAM_TRACK(trans);
+  if (!GST_BASE_TRANSFORM_CLASS(parent_class)->query(trans, direction, query))
+    return FALSE;
+  if (direction == GST_PAD_SRC && GST_QUERY_TYPE(query) == GST_QUERY_LATENCY) {
+    gboolean live;
+    GstClockTime min, max;
+    gst_query_parse_latency(query, &live, &min, &max);
+    GST_OBJECT_LOCK(self);
+    const aam::gst::TrackSettings settings = self->glue->settings.track;
+    GST_OBJECT_UNLOCK(self);
+    self->glue->SetLive(live);
+    const GstClockTime ours = self->glue->Latency(settings);
+    min += ours;
+    if (GST_CLOCK_TIME_IS_VALID(max)) max += ours;
+    gst_query_set_latency(query, live, min, max);
+    GST_DEBUG_OBJECT(self, "latency: ours %" GST_TIME_FORMAT ", total min %"
+                     GST_TIME_FORMAT, GST_TIME_ARGS(ours), GST_TIME_ARGS(min));
+  }
+  return TRUE;
 }
 
 // Replaces GstVideoFilter's transform_ip so the frame is mapped read-only
@@ -400,6 +476,7 @@ static void gst_aam_track_set_property(GObject* object, guint prop_id,
                                        const GValue* value, GParamSpec* pspec) {
   GstAamTrack* self = GST_AAM_TRACK(object);
 
+  bool latency_changed = false;
   GST_OBJECT_LOCK(self);
   aam::gst::Settings& s = self->glue->settings;
   switch (prop_id) {
@@ -439,11 +516,23 @@ static void gst_aam_track_set_property(GObject* object, guint prop_id,
     case PROP_MAX_SEARCH_CONFIGURATIONS:
       s.track.max_search_configurations = g_value_get_int(value);
       break;
+    case PROP_SEARCH:
+      s.track.search = static_cast<GstAamTrackSearch>(g_value_get_enum(value));
+      latency_changed = true;
+      break;
+    case PROP_SEARCH_BUDGET:
+      s.track.search_budget_ms = g_value_get_double(value);
+      latency_changed = true;
+      break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
       break;
   }
   GST_OBJECT_UNLOCK(self);
+  // The pipeline asks every element for its latency again.
+  if (latency_changed)
+    gst_element_post_message(GST_ELEMENT(self),
+                             gst_message_new_latency(GST_OBJECT(self)));
 }
 
 static void gst_aam_track_get_property(GObject* object, guint prop_id,
@@ -486,6 +575,12 @@ static void gst_aam_track_get_property(GObject* object, guint prop_id,
       break;
     case PROP_MAX_SEARCH_CONFIGURATIONS:
       g_value_set_int(value, s.track.max_search_configurations);
+      break;
+    case PROP_SEARCH:
+      g_value_set_enum(value, s.track.search);
+      break;
+    case PROP_SEARCH_BUDGET:
+      g_value_set_double(value, s.track.search_budget_ms);
       break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
@@ -555,7 +650,8 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
           "a box starts nothing; none: no search of the frame, a new track "
           "starts from the model's mean shape at its training size at the "
           "frame centre (refined by a local search there). Lost tracks are "
-          "first searched for around their last position in every mode. "
+          "first searched for around their last position in every mode "
+          "(search=async: fitted again with more iterations). "
           "Applies from the next frame.",
           GST_TYPE_AAM_TRACK_INIT, kDefaultInit, rw));
   g_object_class_install_property(
@@ -625,6 +721,31 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
           "part). 0 = the whole search in every frame. Applies from the "
           "next frame.",
           0, G_MAXINT, kDefaultMaxSearchConfigurations, rw));
+  g_object_class_install_property(
+      gobject_class, PROP_SEARCH,
+      g_param_spec_enum(
+          "search", "Search",
+          "Where the search for new or lost objects runs. sync: in the "
+          "streaming thread, so a frame without a track costs the search "
+          "(offline: the output depends on the input alone); async: on a "
+          "thread of the element over the latest frame (never a backlog), "
+          "the streaming thread only tracks and found objects join a few "
+          "frames later; auto: async when upstream is live (latency query), "
+          "else sync. Each frame's meta and message say whether it was "
+          "tracked, searched, truncated or skipped. Applies from the next "
+          "frame.",
+          GST_TYPE_AAM_TRACK_SEARCH, kDefaultSearch, rw));
+  g_object_class_install_property(
+      gobject_class, PROP_SEARCH_BUDGET,
+      g_param_spec_double(
+          "search-budget", "Search budget",
+          "search=sync: about the most time in ms one frame takes; the "
+          "objects tracked are always tracked, the search for new ones "
+          "(prior boxes in turn, a whole-frame search resuming where it "
+          "stopped) gets what is left and the frame is reported truncated. "
+          "Reported as the element's latency. 0 = no bound (reproducible "
+          "output). Applies from the next frame.",
+          0.0, kMaxSearchBudgetMs, kDefaultSearchBudgetMs, rw));
 
   gst_element_class_set_static_metadata(
       element_class, "AAM tracker", "Filter/Analyzer/Video",
@@ -642,10 +763,13 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
   trans_class->start = GST_DEBUG_FUNCPTR(gst_aam_track_start);
   trans_class->stop = GST_DEBUG_FUNCPTR(gst_aam_track_stop);
   trans_class->sink_event = GST_DEBUG_FUNCPTR(gst_aam_track_sink_event);
+  trans_class->query = GST_DEBUG_FUNCPTR(gst_aam_track_query);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_aam_track_transform_ip);
   trans_class->transform_ip_on_passthrough = FALSE;
   filter_class->set_info = GST_DEBUG_FUNCPTR(gst_aam_track_set_info);
 
   gst_type_mark_as_plugin_api(GST_TYPE_AAM_TRACK_INIT,
+                              static_cast<GstPluginAPIFlags>(0));
+  gst_type_mark_as_plugin_api(GST_TYPE_AAM_TRACK_SEARCH,
                               static_cast<GstPluginAPIFlags>(0));
 }

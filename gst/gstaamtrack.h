@@ -29,6 +29,26 @@ typedef enum {
 GType gst_aam_track_init_get_type(void);
 #define GST_TYPE_AAM_TRACK_INIT (gst_aam_track_init_get_type())
 
+/**
+ * GstAamTrackSearch:
+ * @GST_AAM_TRACK_SEARCH_SYNC: the search for new objects runs in the
+ *   streaming thread, in the frame it is for: the output depends on the
+ *   input alone (unless search-budget bounds it by time)
+ * @GST_AAM_TRACK_SEARCH_ASYNC: it runs on a thread of the element over the
+ *   latest frame handed to it; the streaming thread only tracks, and
+ *   objects found join a few frames later
+ * @GST_AAM_TRACK_SEARCH_AUTO: async for a live upstream (the latency
+ *   query's live flag), sync otherwise
+ */
+typedef enum {
+  GST_AAM_TRACK_SEARCH_SYNC = 0,
+  GST_AAM_TRACK_SEARCH_ASYNC = 1,
+  GST_AAM_TRACK_SEARCH_AUTO = 2,
+} GstAamTrackSearch;
+
+GType gst_aam_track_search_get_type(void);
+#define GST_TYPE_AAM_TRACK_SEARCH (gst_aam_track_search_get_type())
+
 #define GST_TYPE_AAM_TRACK (gst_aam_track_get_type())
 G_DECLARE_FINAL_TYPE(GstAamTrack, gst_aam_track, GST, AAM_TRACK, GstVideoFilter)
 

@@ -545,6 +545,11 @@ void WriteFrame(App& app, GstBuffer* buffer) {
       if (meta->objects[i].state == GST_AAM_FIT_STATE_LOST) app.lost++;
     }
   }
+  if (const GstAamFitMeta* meta = gst_buffer_get_aam_fit_meta(buffer)) {
+    line += ", \"search\": \"";
+    line += aam::gst::FitSearchName(meta->search);
+    line += '"';
+  }
   line += ", \"objects\": ";
   line += aam::gst::ObjectsJson(fits);
   line += "}\n";

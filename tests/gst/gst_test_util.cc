@@ -210,7 +210,7 @@ std::vector<GstMessage*> PopElementMessages(GstBus* bus, const char* name) {
 }
 
 GstHarness* TrackHarness(const std::string& model, const std::string& caps,
-                         GstBus** bus) {
+                         GstBus** bus, bool live) {
   GstElement* element = gst_element_factory_make("aamtrack", nullptr);
   if (element == nullptr) {
     ADD_FAILURE() << "aamtrack not found: is GST_PLUGIN_PATH set?";
@@ -220,6 +220,7 @@ GstHarness* TrackHarness(const std::string& model, const std::string& caps,
   GstBus* b = AttachBus(element);
   GstHarness* h = gst_harness_new_with_element(element, "sink", "src");
   gst_object_unref(element);
+  gst_harness_set_live(h, live);
   gst_harness_set_src_caps_str(h, caps.c_str());
   if (bus != nullptr)
     *bus = b;

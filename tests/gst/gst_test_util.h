@@ -50,9 +50,11 @@ std::optional<std::string> PopError(GstBus* bus);
 std::vector<GstMessage*> PopElementMessages(GstBus* bus, const char* name);
 
 // aamtrack with `model` set, wrapped in a harness (PLAYING) with `caps`.
-// The element gets a bus (returned through `bus` when non-null).
+// The element gets a bus (returned through `bus` when non-null). The
+// harness answers latency queries as a `live` upstream (GstHarness's own
+// default is live; ours is not, as a file source: search=auto is sync).
 GstHarness* TrackHarness(const std::string& model, const std::string& caps,
-                         GstBus** bus = nullptr);
+                         GstBus** bus = nullptr, bool live = false);
 
 // Object i of a meta as a Shape (2 x n, pixels).
 Shape PointsOf(const GstAamFitObject& object);

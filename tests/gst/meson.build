@@ -31,6 +31,7 @@ gst_tests = {
   'aam_track_test' : 1800,
   'aam_track_batch_test' : 1200,
   'gst_reliability_test' : 300,
+  'gst_search_test' : 300,
 }
 foreach name, timeout : gst_tests
   srcs = [name + '.cc']
