@@ -43,7 +43,7 @@ unit_tests = {
 }
 foreach name, spec : unit_tests
   srcs = [name + '.cc']
-  if name in ['fitter_test', 'tracker_test', 'kalman_test', 'pyramid_test']
+  if name in ['fitter_test', 'tracker_test', 'kalman_test', 'pyramid_test', 'search_policy_test']
     srcs += 'alloc_counter.cc'
   endif
   exe = executable(name, srcs, dependencies : test_util_dep)

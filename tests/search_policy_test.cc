@@ -16,6 +16,7 @@
 #include "aam/error.h"
 #include "aam/tracker.h"
 #include "synthetic.h"
+#include "alloc_counter.h"
 #include "test_util.h"
 
 namespace aam {
@@ -23,6 +24,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// Loops that wait for a search are bounded by this time, not by a frame
+// count: on a loaded machine (parallel tests, a build) a search takes
+// longer and a budget covers fewer boxes per frame.
+constexpr auto kPatience = std::chrono::seconds(60);
 
 // The mean landmark error a found and tracked cassette is within.
 constexpr double kTrackTolPx = 0.5;
@@ -45,7 +51,9 @@ struct Scene {
   cv::Point at;
   void Render(int i, bool with_object, cv::Mat& frame, Shape* truth) const {
     background.copyTo(frame);
-    const synth::SyntheticImage& s = Sequence()[static_cast<size_t>(i) % Sequence().size()];
+    // Forwards then backwards, so a long run has no jump.
+    const size_t n = Sequence().size(), k = static_cast<size_t>(i) % (2 * n);
+    const synth::SyntheticImage& s = Sequence()[k < n ? k : 2 * n - 1 - k];
     if (!with_object) return;
     s.image.copyTo(frame(cv::Rect(at, s.image.size())));
     if (truth) {
@@ -64,9 +72,13 @@ Scene MakeScene(cv::Size size, cv::Point at) {
   return s;
 }
 
+// The search thread at the caller's priority: these tests are about what
+// it does, and a loaded machine (other tests, a build) would starve a
+// lower-priority thread.
 TrackerOptions Async() {
   TrackerOptions o;
   o.search = SearchMode::kAsync;
+  o.search_nice = 0;
   return o;
 }
 
@@ -81,7 +93,8 @@ TEST(AsyncSearch, FindsTheObjectOnItsThreadAndHandsItOver) {
   int found_at = -1, id = -1, skipped = 0, searched = 0;
   long long adopted_from = -1;
   double worst = 0;
-  for (int i = 0; i < 100; ++i) {
+  const auto begin = Clock::now();
+  for (int i = 0; found_at < 0 ? Clock::now() - begin < kPatience : i < found_at + 40; ++i) {
     scene.Render(i, true, frame, &truth);
     const auto t0 = Clock::now();
     const std::vector<TrackedObject>& out = tracker.Process(frame);
@@ -115,6 +128,39 @@ TEST(AsyncSearch, FindsTheObjectOnItsThreadAndHandsItOver) {
   EXPECT_LE(adopted_from, found_at);  // frame numbers count from 1
   EXPECT_LE(worst, kTrackTolPx);
   EXPECT_GE(searched, 1);
+}
+
+// Once its object is adopted, an asynchronous tracker's frame is as
+// allocation-free as a synchronous one's (the search thread idle).
+TEST(AsyncSearch, SteadyTrackingDoesNotAllocate) {
+  if (!test::AllocationCountingWorks()) GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
+  const Scene scene = MakeScene({640, 480}, {300, 200});
+  Tracker tracker(test::CassetteModel(), Async());
+  cv::Mat frame;
+  int i = 0;
+  bool found = false;
+  for (const auto begin = Clock::now(); !found && Clock::now() - begin < kPatience; ++i) {
+    scene.Render(i, true, frame, nullptr);
+    found = !tracker.Process(frame).empty();
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_TRUE(found);
+  for (int k = 0; k < 5; ++k) {
+    scene.Render(++i, true, frame, nullptr);
+    tracker.Process(frame);  // warm-up
+  }
+  long total = 0;
+  for (int k = 0; k < 10; ++k) {
+    scene.Render(++i, true, frame, nullptr);
+    test::g_allocations = 0;
+    test::g_counting = true;
+    const std::vector<TrackedObject>& out = tracker.Process(frame);
+    test::g_counting = false;
+    ASSERT_EQ(out.size(), 1u);
+    ASSERT_EQ(out[0].state, TrackState::kTracking);
+    total += test::g_allocations.load();
+  }
+  EXPECT_EQ(total, 0) << "allocations in steady asynchronous tracking";
 }
 
 // Never a backlog: while the thread searches, frames are skipped, not
@@ -260,7 +306,8 @@ TEST(SearchBudget, PriorBoxesTakeTurnsWithinTheBudget) {
   Tracker tracker(test::CassetteModel(), options);
   std::vector<double> times;
   int found_at = -1, truncated = 0;
-  for (int i = 0; i < 300 && found_at < 0; ++i) {
+  const auto begin = Clock::now();
+  for (int i = 0; found_at < 0 && Clock::now() - begin < kPatience; ++i) {
     const auto t0 = Clock::now();
     const std::vector<TrackedObject>& out = tracker.Process(frame, priors);
     times.push_back(Seconds(Clock::now() - t0) * 1e3);
@@ -287,6 +334,28 @@ TEST(SearchBudget, PriorBoxesTakeTurnsWithinTheBudget) {
   EXPECT_LT(times[times.size() / 2], all_boxes / 2);
 }
 
+// A budget smaller than one box's search still moves on: at least one box
+// per frame, so the box with the object comes round.
+TEST(SearchBudget, ATinyBudgetStillSearchesABoxPerFrame) {
+  const Scene scene = MakeScene({640, 480}, {300, 200});
+  cv::Mat frame;
+  Shape truth;
+  scene.Render(0, true, frame, &truth);
+  const Box t = BoundingBox(truth);
+  std::vector<Box> priors(40, Box{10, 10, t.width * 1.2, t.height * 1.2});
+  for (size_t k = 0; k < priors.size(); ++k) priors[k].x = 10 + 2.0 * static_cast<double>(k);
+  priors[30] = {t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height};
+  TrackerOptions options;
+  options.new_objects = NewObjects::kFromPriors;
+  options.search_budget_ms = 0.01;
+  Tracker tracker(test::CassetteModel(), options);
+  int found_at = -1;
+  for (int i = 0; i < 45 && found_at < 0; ++i)
+    for (const TrackedObject& o : tracker.Process(frame, priors))
+      if (o.state == TrackState::kInitialised) found_at = i;
+  EXPECT_GE(found_at, 0) << "the search never reached the box with the object";
+}
+
 // A whole-frame search within a budget resumes where the last frame's
 // stopped, so an object anywhere is found within about |Psi| / (what fits
 // in a budget) frames; nothing is reported that is not there.
@@ -300,7 +369,8 @@ TEST(SearchBudget, AWholeFrameSearchResumesAcrossFrames) {
   Shape truth;
   int found_at = -1, truncated = 0;
   double error = 1e9;
-  for (int i = 0; i < 400 && found_at < 0; ++i) {
+  const auto begin = Clock::now();
+  for (int i = 0; found_at < 0 && Clock::now() - begin < kPatience; ++i) {
     scene.Render(i, true, frame, &truth);
     const std::vector<TrackedObject>& out = tracker.Process(frame);
     truncated += tracker.last_frame().search == SearchActivity::kTruncated;

@@ -103,10 +103,10 @@ constexpr auto kLatestFrameWait = std::chrono::milliseconds(200);
 }  // namespace
 
 // The objects moved while the search ran (a search can take several frame
-// intervals): each is searched for again around where it was, in the
-// newest frame (up to half its size away: the region search takes the scale
-// from the box, so the box is not grown more), then refined once more on
-// the frame after, so the caller's
+// intervals): each is refined on the newest frame and, when that fit fails
+// (it moved far), searched for again around where it was (up to half its
+// size away: the region search takes the scale from the box, so the box is
+// not grown more); then once more on the frame after, so the caller's
 // final refinement has at most a frame or two of motion to cover.
 void BackgroundSearch::CatchUp(Result& result) {
   for (int step = 0; step < 2 && !result.found.empty(); ++step) {
@@ -125,7 +125,12 @@ void BackgroundSearch::CatchUp(Result& result) {
     size_t kept = 0;
     for (size_t k = 0; k < result.found.size() && !cancel_; ++k) {
       FitResult& f = result.found[k];
-      if (step == 0) {
+      FitResult r;
+      fitter_.Fit(pyramid_, f.state, refine_, workspace_, &r);
+      if (r.passed_quality) {
+        f = std::move(r);
+      } else {
+        if (step > 0) continue;
         SearchArea around;
         around.region = Grow(BoundingBox(f.shape_in_image), 1.2);  // positions +- half a box
         around.max_objects = 1;
@@ -133,11 +138,6 @@ void BackgroundSearch::CatchUp(Result& result) {
         std::vector<FitResult> again = initialiser_.Detect(pyramid_, initialiser_.options(), around);
         if (again.empty()) continue;
         f = std::move(again[0]);
-      } else {
-        FitResult r;
-        fitter_.Fit(pyramid_, f.state, refine_, workspace_, &r);
-        if (!r.passed_quality) continue;
-        f = std::move(r);
       }
       result.found[kept] = std::move(f);
       result.region[kept] = result.region[k];

@@ -203,8 +203,7 @@ int Tracker::Impl::PropagateTracks() {
     } else if (!t.fit.passed_quality) {
       // Re-initialised around its last position, unless the budget is spent.
       if (!OutOfTime()) {
-        SearchArea around;
-        if (budgeted()) around.deadline = deadline;
+        SearchArea around;  // whole, as a prior box
         around.max_objects = 1;
         around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
         std::vector<FitResult> found = initialiser.Detect(pyramid, initialiser.options(), around);
@@ -296,6 +295,13 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
     return;
   }
   report.search = SearchActivity::kSearched;
+  if (budgeted()) {
+    // The search always gets a tenth of the budget, even when tracking (or
+    // a slow machine) spent all of it: it keeps moving on.
+    const auto slice = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double, std::milli>(0.1 * options.search_budget_ms));
+    deadline = std::max(deadline, Clock::now() + slice);
+  }
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
   if (regions != nullptr) {
@@ -304,16 +310,20 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
     const size_t n = regions->size();
     const size_t first = budgeted() ? prior_cursor % n : 0;
     size_t done = 0;
+    bool searched_one = false;
     for (; done < n; ++done) {
       const size_t k = (first + done) % n;
       const Box& region = (*regions)[k];
       if (!worth(region)) continue;
-      if (OutOfTime(box_cost_s)) break;
+      // At least one box per frame, whatever the cost estimate says.
+      if (searched_one && OutOfTime(box_cost_s)) break;
+      searched_one = true;
       const Clock::time_point t0 = Clock::now();
+      // A box is the budget's unit: searched whole (a region search is
+      // bounded), or not at all.
       SearchArea area;
       area.region = region;
       area.max_objects = 1;
-      if (budgeted()) area.deadline = deadline;
       for (FitResult& f : initialiser.Detect(pyramid, initialiser.options(), area)) {
         found.push_back(std::move(f));
         found_prior.push_back(regions == &priors ? static_cast<int>(k) : -1);

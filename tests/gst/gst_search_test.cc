@@ -23,6 +23,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 constexpr GstClockTime kFrameDuration = GST_SECOND / 30;
+// The element's search thread runs at a lower priority (nice 10): on a
+// loaded machine (parallel tests) it may take seconds, so the loops that
+// wait for it are bounded by this time, not by a frame count.
+constexpr auto kPatience = std::chrono::seconds(60);
 constexpr int kWidth = 640, kHeight = 480;
 
 // The cassette (sequence frame `i`) at (300, 200) in a 640x480 background,
@@ -163,7 +167,8 @@ TEST_F(Search, AutoIsAsyncForALiveUpstreamAndTheObjectJoinsLater) {
   guint id = 0;
   std::vector<std::string> expected;
   double worst_push = 0;
-  for (int i = 0; i < 150; i++) {
+  const auto begin = Clock::now();
+  for (int i = 0; found_at < 0 ? Clock::now() - begin < kPatience : i < found_at + 40; i++) {
     const auto t0 = Clock::now();
     Shape truth;
     const Frame f = Push(SceneFrame(i, true, &truth), i);
@@ -235,7 +240,8 @@ TEST_F(Search, FlushAndSegmentCancelTheRunningSearch) {
       EXPECT_TRUE(gst_harness_push_event(h_, gst_event_new_segment(&segment)));
     }
     int searches = 0, result = -1;
-    for (int i = 1; i < 600 && result < 0; i++) {
+    const auto begin = Clock::now();
+    for (int i = 1; result < 0 && Clock::now() - begin < kPatience; i++) {
       const auto t0 = Clock::now();
       f = Push(frame, i);
       if (f.objects > 0) result = searches;
@@ -302,7 +308,8 @@ TEST_F(Search, AsyncRoiTracksNameTheBoxOfTheSearchedFrame) {
   Frame f = Push(frame, 0, nullptr, {{Box{0, 0, 40, 40}, 3}, {around, 42}});
   EXPECT_EQ(f.search, GST_AAM_FIT_SEARCH_SEARCHED);
   int found_at = -1;
-  for (int i = 1; i < 300 && found_at < 0; i++) {
+  const auto begin = Clock::now();
+  for (int i = 1; found_at < 0 && Clock::now() - begin < kPatience; i++) {
     // Later frames carry other boxes (ids 8, 9): the object still names 42.
     f = Push(frame, i, nullptr, {{Box{500, 10, 40, 40}, 8}, {Box{10, 400, 40, 40}, 9}});
     if (f.objects > 0) found_at = i;

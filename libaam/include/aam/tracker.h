@@ -74,8 +74,9 @@ struct TrackerOptions {
   // kSync: about the most time in milliseconds one Process() takes. The
   // objects tracked are always tracked; the search for new ones (prior
   // boxes in turn, the whole frame resuming where the last frame stopped,
-  // re-initialising a failing track) uses what is left. 0 = no bound (the
-  // output is then reproducible run after run). Not read by kAsync.
+  // re-initialising a failing track) uses what is left, and at least a
+  // tenth of the budget (one prior box) so it always moves on. 0 = no bound
+  // (the output is then reproducible run after run). Not read by kAsync.
   double search_budget_ms = 0;
   // kAsync: the search thread's nice value (Linux; 0 = as the caller).
   int search_nice = 10;
