@@ -2,7 +2,8 @@
 // Linking alloc_counter.cc replaces operator new/delete and the C allocator
 // (Eigen and OpenCV allocate through malloc / posix_memalign) with versions
 // that count, in every thread, while g_counting is set and forward to
-// glibc. Under AddressSanitizer nothing is replaced: tests then skip.
+// glibc. Under AddressSanitizer and ThreadSanitizer nothing is replaced:
+// tests then skip.
 #pragma once
 
 #include <atomic>
