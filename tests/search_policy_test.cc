@@ -213,7 +213,7 @@ TEST(AsyncSearch, ResetCancelsTheRunningSearch) {
     EXPECT_EQ(tracker.last_frame().search, SearchActivity::kSearched);
     if (reset) tracker.Reset();
     int searches = 0;
-    for (int i = 1; i < 600; ++i) {
+    for (const auto begin = Clock::now(); Clock::now() - begin < kPatience;) {
       const auto t0 = Clock::now();
       scene.Render(0, true, frame, nullptr);  // the object stands still
       const bool adopted = !tracker.Process(frame).empty();
@@ -232,7 +232,7 @@ TEST(AsyncSearch, ResetCancelsTheRunningSearch) {
 // the middle of a long search stops the search at once instead of waiting
 // for it.
 TEST(AsyncSearch, DestructionAndNewOptionsStopARunningSearch) {
-  const Scene scene = MakeScene({1920, 1080}, {0, 0});
+  const Scene scene = MakeScene({1280, 720}, {0, 0});
   cv::Mat frame;
   scene.Render(0, false, frame, nullptr);
   TrackerOptions options = Async();
@@ -258,7 +258,7 @@ TEST(AsyncSearch, DestructionAndNewOptionsStopARunningSearch) {
     tracker.reset();
     destroy = Seconds(Clock::now() - t0);
   }
-  std::cout << "full search of a 1920x1080 frame " << full_search * 1e3 << " ms; set_options mid-search "
+  std::cout << "full search of a 1280x720 frame " << full_search * 1e3 << " ms; set_options mid-search "
             << reconfigure * 1e3 << " ms, destruction mid-search " << destroy * 1e3 << " ms\n";
   EXPECT_LT(reconfigure, full_search / 5);
   EXPECT_LT(destroy, full_search / 5);
@@ -278,7 +278,8 @@ TEST(AsyncSearch, AnAdoptedObjectNamesItsPrior) {
   const std::vector<Box> priors = {Box{0, 0, 30, 30}, Box{1, 1, 0, 0},
                                    Box{t.x - 0.1 * t.width, t.y - 0.1 * t.height, 1.2 * t.width, 1.2 * t.height}};
   int prior = -2;
-  for (int i = 0; i < 200 && prior == -2; ++i) {
+  const auto begin = Clock::now();
+  for (int i = 0; prior == -2 && Clock::now() - begin < kPatience; ++i) {
     scene.Render(i, true, frame, &truth);
     for (const TrackedObject& o : tracker.Process(frame, i == 0 ? priors : std::vector<Box>{}))
       if (o.state == TrackState::kInitialised) prior = o.prior;

@@ -258,6 +258,14 @@ std::string ElementOptionsHelp() {
        "                       (default " + bool_default("temporal-filter") + ")\n";
   h += "  --max-search-configurations N  most whole-frame search configurations per\n"
        "                       frame; 0 = no limit (" + int_range("max-search-configurations") + ")\n";
+  h += "  --search sync|async|auto  where the search for new objects runs (default\n"
+       "                       auto: async for a live input such as a camera, else\n"
+       "                       sync, whose output depends on the input alone)\n";
+  const GParamSpecDouble* b = G_PARAM_SPEC_DOUBLE(TrackProperty("search-budget"));
+  char budget[160];
+  std::snprintf(budget, sizeof budget, "default %g = none, %g..%g", b->default_value, b->minimum, b->maximum);
+  h += "  --search-budget MS   sync: about the most time one frame takes, the search\n"
+       "                       resuming in the next frames (" + std::string(budget) + ")\n";
   return h;
 }
 
@@ -316,6 +324,19 @@ Options ParseArgs(int argc, char** argv) {
       const double v = ParsePropertyDouble(args.arg(), text, "quality");
       gchar buf[G_ASCII_DTOSTR_BUF_SIZE];
       o.properties.push_back({"quality", g_ascii_dtostr(buf, sizeof buf, v)});
+      element(text);
+    } else if (args.Is("--search-budget")) {
+      const std::string text = args.Value();
+      const double v = ParsePropertyDouble(args.arg(), text, "search-budget");
+      gchar buf[G_ASCII_DTOSTR_BUF_SIZE];
+      o.properties.push_back({"search-budget", g_ascii_dtostr(buf, sizeof buf, v)});
+      element(text);
+    } else if (args.Is("--search")) {
+      const std::string text = args.Value();
+      GEnumClass* e = G_PARAM_SPEC_ENUM(TrackProperty("search"))->enum_class;
+      if (g_enum_get_value_by_nick(e, text.c_str()) == nullptr)
+        throw UsageError("--search must be sync, async or auto, not '" + Shown(text) + "'");
+      o.properties.push_back({"search", text});
       element(text);
     } else if (args.Is("--robust") || args.Is("--temporal-filter")) {
       o.properties.push_back({args.arg().substr(2), "true"});
