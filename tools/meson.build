@@ -19,3 +19,4 @@ foreach t : ['aam-synth', 'aam-build', 'aam-info', 'aam-modes', 'aam-fit', 'aam-
   tool_exes += {t : executable(t, t.underscorify() + '.cc', dependencies : deps, install : true,
     install_rpath : bin_install_rpath)}
 endforeach
+subdir('annotate')

@@ -1,0 +1,498 @@
+#include "proposer.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <mutex>
+#include <utility>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "aam/error.h"
+#include "aam/fitter.h"
+#include "aam/image_io.h"
+#include "aam/initialiser.h"
+#include "aam/model_builder.h"
+
+namespace aam::annotate {
+
+namespace fs = std::filesystem;
+
+const char* ProposalSourceName(ProposalSource s) {
+  switch (s) {
+    case ProposalSource::kFlow: return "flow";
+    case ProposalSource::kInterimModel: return "interim-model";
+    case ProposalSource::kSeedModel: return "seed-model";
+    case ProposalSource::kMeanShape: return "mean-shape";
+  }
+  return "unknown";
+}
+
+namespace {
+
+// Lucas-Kanade settings: a 21x21 window over 4 pyramid levels follows a
+// face that moves tens of pixels between the frames compared; a point whose
+// backward flow lands farther than kMaxForwardBackwardPx from where it
+// started is not trusted (Kalal et al.'s forward-backward error).
+const cv::Size kFlowWindow(21, 21);
+constexpr int kFlowLevels = 4;
+constexpr double kMaxForwardBackwardPx = 1.0;
+// The flow is taken as failed when fewer than this fraction of the points
+// pass the forward-backward check (e.g. a different person's photo).
+constexpr double kMinTrustedFraction = 0.5;
+// The model-guided flow starts from the model's points, so it needs less
+// reach: it only corrects what the model's few modes cannot express.
+const cv::Size kGuidedWindow(15, 15);
+constexpr int kGuidedLevels = 1;
+// Suggest fits at most this many candidates (spread evenly over them), so a
+// suggestion over a long video costs seconds.
+constexpr size_t kMaxSuggestFits = 60;
+
+// An image's place in a video: the number its file stem ends with, and the
+// rest of its path (frames of one video share it).
+struct FramePlace {
+  std::string sequence;
+  long number = -1;
+};
+
+FramePlace PlaceOf(const std::string& image) {
+  const fs::path p(image);
+  const std::string stem = p.stem().string();
+  size_t digits = stem.size();
+  while (digits > 0 && std::isdigit(static_cast<unsigned char>(stem[digits - 1]))) --digits;
+  FramePlace place;
+  if (digits == stem.size() || stem.size() - digits > 9) return place;
+  place.sequence = (p.parent_path() / stem.substr(0, digits)).string() + "|" + p.extension().string();
+  place.number = std::stol(stem.substr(digits));
+  return place;
+}
+
+cv::Mat Grey(const cv::Mat& image) {
+  if (image.channels() == 1) return image;
+  cv::Mat grey;
+  cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  return grey;
+}
+
+// A small, contrast-normalised thumbnail: which annotated still looks most
+// like a new one when the files carry no frame numbers.
+cv::Mat Thumbnail(const cv::Mat& grey) {
+  cv::Mat small, f;
+  cv::resize(grey, small, cv::Size(32, 32), 0, 0, cv::INTER_AREA);
+  small.convertTo(f, CV_32F);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(f, mean, sd);
+  f = (f - mean[0]) / std::max(1.0, sd[0]);
+  return f;
+}
+
+std::vector<cv::Point2f> ToPoints(const Shape& s) {
+  std::vector<cv::Point2f> pts(s.cols());
+  for (Eigen::Index i = 0; i < s.cols(); ++i)
+    pts[i] = cv::Point2f(static_cast<float>(s(0, i)), static_cast<float>(s(1, i)));
+  return pts;
+}
+
+struct FlowResult {
+  Shape shape;
+  double trusted_fraction = 0;  // points that passed the forward-backward check
+};
+
+// Pyramidal LK from `from` (landmarks `from_shape`) to `to`. With `guess`
+// the flow starts at those points. Points that fail the forward-backward
+// check are placed by the similarity the trusted points moved by (or, in
+// the guided case, stay at the guess).
+FlowResult Flow(const cv::Mat& from, const Shape& from_shape, const cv::Mat& to,
+                const Shape* guess, cv::Size window, int levels) {
+  const std::vector<cv::Point2f> p0 = ToPoints(from_shape);
+  std::vector<cv::Point2f> p1 = guess ? ToPoints(*guess) : p0, back = p0;
+  std::vector<unsigned char> st1, st2;
+  std::vector<float> err;
+  const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
+  const int flags = guess ? cv::OPTFLOW_USE_INITIAL_FLOW : 0;
+  cv::calcOpticalFlowPyrLK(from, to, p0, p1, st1, err, window, levels, term, flags);
+  cv::calcOpticalFlowPyrLK(to, from, p1, back, st2, err, window, levels, term,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  const int n = static_cast<int>(p0.size());
+  std::vector<bool> trusted(n);
+  int good = 0;
+  for (int i = 0; i < n; ++i) {
+    const bool finite = std::isfinite(p1[i].x) && std::isfinite(p1[i].y);
+    trusted[i] = st1[i] && st2[i] && finite && cv::norm(back[i] - p0[i]) <= kMaxForwardBackwardPx;
+    good += trusted[i];
+  }
+  FlowResult r;
+  r.trusted_fraction = n > 0 ? static_cast<double>(good) / n : 0;
+  r.shape.resize(2, n);
+  Similarity moved;  // identity
+  if (!guess && good >= 2) {
+    Shape a(2, good), b(2, good);
+    for (int i = 0, k = 0; i < n; ++i) {
+      if (!trusted[i]) continue;
+      a.col(k) = from_shape.col(i);
+      b.col(k++) = Eigen::Vector2d(p1[i].x, p1[i].y);
+    }
+    moved = AlignSimilarity(a, b);
+  }
+  for (int i = 0; i < n; ++i) {
+    if (trusted[i])
+      r.shape.col(i) = Eigen::Vector2d(p1[i].x, p1[i].y);
+    else if (guess)
+      r.shape.col(i) = guess->col(i);
+    else
+      r.shape.col(i) = moved * Eigen::Vector2d(from_shape.col(i));
+  }
+  return r;
+}
+
+bool Inside(const Shape& s, const cv::Mat& image) {
+  for (Eigen::Index i = 0; i < s.cols(); ++i)
+    if (!(s(0, i) >= 0 && s(1, i) >= 0 && s(0, i) <= image.cols - 1 && s(1, i) <= image.rows - 1))
+      return false;
+  return s.cols() > 0;
+}
+
+// How far apart two shapes are once a similarity is taken out, relative to
+// the size of `b`: Suggest's "farthest from the annotated ones".
+double ShapeDistance(const Shape& a, const Shape& b) {
+  const Similarity b_from_a = AlignSimilarity(a, b);
+  const Shape aligned = b_from_a * a;
+  const Box box = BoundingBox(b);
+  const double size = std::max(1.0, std::hypot(box.width, box.height));
+  return (aligned - b).colwise().norm().mean() / size;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+std::string Canonical(const std::string& path) {
+  std::error_code ec;
+  const fs::path p = fs::weakly_canonical(fs::path(path), ec);
+  return ec ? path : p.string();
+}
+
+// A model fit of an image: Fitter from a start shape, or Algorithm 1 over
+// the whole image (or a region) when no start is given or the start fails.
+struct ModelFit {
+  bool found = false;
+  Shape shape;
+  double error = 0;
+  double ratio = std::numeric_limits<double>::infinity();  // error / threshold
+  bool passed = false;
+};
+
+ModelFit FitModel(const Model& model, const FitOptions& fit_options, const cv::Mat& image,
+                  const Shape* start, const std::optional<Box>& region, bool search_if_failed) {
+  ImagePyramid pyramid;
+  pyramid.Build(image, model.num_levels(), model.channels());
+  const Fitter fitter(model, fit_options);
+  FitWorkspace workspace;
+  ModelFit best;
+  auto consider = [&](const FitResult& r) {
+    const double ratio = r.error_threshold > 0 ? r.error / r.error_threshold : r.error;
+    if (!std::isfinite(ratio) || r.shape_in_image.cols() != model.num_points()) return;
+    const bool better = !best.found || (r.passed_quality && !best.passed) ||
+                        (r.passed_quality == best.passed && ratio < best.ratio);
+    if (!better) return;
+    best.found = true;
+    best.shape = r.shape_in_image;
+    best.error = r.error;
+    best.ratio = ratio;
+    best.passed = r.passed_quality;
+  };
+  if (start != nullptr) {
+    FitResult r;
+    fitter.Fit(pyramid, StartFromShape(model, *start), workspace, &r);
+    consider(r);
+  }
+  if (start == nullptr || (search_if_failed && !best.passed)) {
+    const Initialiser initialiser(model, InitOptions(), fit_options);
+    SearchArea area;
+    area.region = region;
+    for (const FitResult& found : initialiser.Detect(pyramid, area)) {
+      FitResult r;
+      fitter.Fit(pyramid, found.state, workspace, &r);  // Algorithm 1 ends short of convergence
+      consider(r);
+    }
+  }
+  return best;
+}
+
+// The seed model is person-independent: its project-out stage (the
+// README's face settings) places unseen faces better than the combined
+// model alone.
+FitOptions SeedFitOptions() {
+  FitOptions o;
+  o.refine_iterations = 20;
+  o.refine_shape_prior = 100;
+  return o;
+}
+
+}  // namespace
+
+struct InterimState {
+  std::vector<Annotated> annotated;
+  std::vector<FramePlace> places;
+  std::vector<std::string> canonical;
+  std::optional<Model> model;
+};
+
+struct Proposer::Impl {
+  std::optional<Model> seed;
+  mutable std::mutex mutex;
+  std::shared_ptr<const InterimState> state = std::make_shared<InterimState>();
+
+  std::shared_ptr<const InterimState> Snapshot() const {
+    std::lock_guard<std::mutex> lock(mutex);
+    return state;
+  }
+};
+
+Proposer::Proposer(std::optional<Model> seed) : impl_(std::make_unique<Impl>()) {
+  impl_->seed = std::move(seed);
+}
+
+Proposer::~Proposer() = default;
+
+void Proposer::Update(const std::vector<Annotated>& annotated) {
+  auto next = std::make_shared<InterimState>();
+  next->annotated = annotated;
+  for (const Annotated& a : annotated) {
+    next->places.push_back(PlaceOf(a.image));
+    next->canonical.push_back(Canonical(a.image));
+  }
+  if (annotated.size() >= 2) {
+    TrainingSet training;
+    for (const Annotated& a : annotated)
+      training.samples.push_back({a.image, aam::ReadImage(a.image), a.shape});
+    // The builder's defaults (what `aam-build DIR` does); fewer levels when
+    // the object is too small for two.
+    BuildOptions options;
+    try {
+      next->model = BuildModel(training, options);
+    } catch (const Error&) {
+      options.levels = 1;
+      try {
+        next->model = BuildModel(training, options);
+      } catch (const Error&) {
+        // Degenerate shapes (e.g. two identical annotations): no interim
+        // model until the set has variation; flow and the seed still propose.
+      }
+    }
+  }
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  impl_->state = std::move(next);
+}
+
+Proposal Proposer::Propose(const std::string& image_path) const {
+  const std::shared_ptr<const InterimState> state = impl_->Snapshot();
+  const cv::Mat image = aam::ReadImage(image_path);
+  const cv::Mat grey = Grey(image);
+  Proposal proposal;
+  const std::vector<Annotated>& annotated = state->annotated;
+
+  // The nearest annotated image: by frame number within the same video,
+  // else the one whose thumbnail looks most alike.
+  int nearest = -1;
+  const FramePlace place = PlaceOf(image_path);
+  const std::string canonical = Canonical(image_path);
+  long best_gap = std::numeric_limits<long>::max();
+  for (size_t i = 0; i < annotated.size(); ++i) {
+    if (state->canonical[i] == canonical) continue;
+    if (place.number >= 0 && state->places[i].sequence == place.sequence) {
+      const long gap = std::labs(state->places[i].number - place.number);
+      if (gap < best_gap) {
+        best_gap = gap;
+        nearest = static_cast<int>(i);
+      }
+    }
+  }
+  cv::Mat nearest_grey;
+  if (nearest < 0 && !annotated.empty()) {
+    const cv::Mat thumb = Thumbnail(grey);
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t i = 0; i < annotated.size(); ++i) {
+      if (state->canonical[i] == canonical) continue;
+      const cv::Mat other = Grey(aam::ReadImage(annotated[i].image));
+      const double d = cv::norm(thumb, Thumbnail(other), cv::NORM_L2SQR);
+      if (d < best) {
+        best = d;
+        nearest = static_cast<int>(i);
+        nearest_grey = other;
+      }
+    }
+  }
+
+  std::optional<FlowResult> flow;
+  if (nearest >= 0) {
+    if (nearest_grey.empty()) nearest_grey = Grey(aam::ReadImage(annotated[nearest].image));
+    FlowResult f = Flow(nearest_grey, annotated[nearest].shape, grey, nullptr, kFlowWindow, kFlowLevels);
+    if (f.trusted_fraction >= kMinTrustedFraction && Inside(f.shape, image)) flow = std::move(f);
+  }
+
+  // The interim model, fitted from the flow proposal (or found by a search
+  // when there is none or it fails there), its points then refined by flow
+  // from the nearest annotated image, starting where the model put them:
+  // the model gives reach, the guided flow the detail its few modes miss.
+  if (state->model) {
+    const Model& model = *state->model;
+    const ModelFit fit = FitModel(model, FitOptions(), image, flow ? &flow->shape : nullptr,
+                                  std::nullopt, true);
+    if (fit.found && fit.passed && Inside(fit.shape, image)) {
+      proposal.shape = fit.shape;
+      if (nearest >= 0) {
+        const FlowResult guided =
+            Flow(nearest_grey, annotated[nearest].shape, grey, &fit.shape, kGuidedWindow, kGuidedLevels);
+        if (Inside(guided.shape, image)) proposal.shape = guided.shape;
+      }
+      proposal.source = ProposalSource::kInterimModel;
+      proposal.fit_error = fit.error;
+      return proposal;
+    }
+  }
+  if (flow) {
+    proposal.shape = flow->shape;
+    proposal.source = ProposalSource::kFlow;
+    return proposal;
+  }
+  if (impl_->seed) {
+    const ModelFit fit = FitModel(*impl_->seed, SeedFitOptions(), image, nullptr, std::nullopt, true);
+    if (fit.found) {
+      proposal.shape = fit.shape;
+      proposal.source = ProposalSource::kSeedModel;
+      proposal.fit_error = fit.error;
+      return proposal;
+    }
+  }
+  // Nothing better: the mean of the annotated shapes where they were.
+  proposal.source = ProposalSource::kMeanShape;
+  if (!annotated.empty()) {
+    Shape mean = Shape::Zero(2, annotated[0].shape.cols());
+    for (const Annotated& a : annotated) mean += a.shape;
+    proposal.shape = mean / static_cast<double>(annotated.size());
+  }
+  return proposal;
+}
+
+std::vector<std::string> Proposer::Suggest(const std::vector<std::string>& frames, int count) const {
+  const std::shared_ptr<const InterimState> state = impl_->Snapshot();
+  std::vector<std::string> candidates;
+  {
+    std::vector<std::string> seen = state->canonical;
+    for (const std::string& f : frames) {
+      const std::string c = Canonical(f);
+      if (std::find(seen.begin(), seen.end(), c) != seen.end()) continue;  // annotated or listed twice
+      seen.push_back(c);
+      candidates.push_back(f);
+    }
+  }
+  std::vector<std::string> picked;
+  if (count <= 0 || candidates.empty()) return picked;
+  count = std::min<int>(count, static_cast<int>(candidates.size()));
+  const std::vector<Annotated>& annotated = state->annotated;
+
+  const Model* model = state->model ? &*state->model : (impl_->seed ? &*impl_->seed : nullptr);
+  if (model != nullptr && model->num_points() > 0 &&
+      (annotated.empty() || annotated[0].shape.cols() == model->num_points())) {
+    // Fit the current model to (a spread of) the candidates: those it fits
+    // worst, relative to its quality threshold, and those whose fitted shapes
+    // are farthest from every annotated shape come first.
+    std::vector<size_t> tried;
+    const size_t step = std::max<size_t>(1, (candidates.size() + kMaxSuggestFits - 1) / kMaxSuggestFits);
+    for (size_t i = 0; i < candidates.size(); i += step) tried.push_back(i);
+    const FitOptions fit_options = state->model ? FitOptions() : SeedFitOptions();
+    std::vector<double> ratio(tried.size()), distance(tried.size(), 0);
+    std::vector<Shape> fitted(tried.size());
+    for (size_t k = 0; k < tried.size(); ++k) {
+      const std::string& path = candidates[tried[k]];
+      const cv::Mat image = aam::ReadImage(path);
+      // Start from the annotated shape of the nearest frame of the same video.
+      const FramePlace place = PlaceOf(path);
+      const Shape* start = nullptr;
+      long best_gap = std::numeric_limits<long>::max();
+      for (size_t i = 0; i < annotated.size(); ++i) {
+        if (place.number < 0 || state->places[i].sequence != place.sequence) continue;
+        const long gap = std::labs(state->places[i].number - place.number);
+        if (gap < best_gap) {
+          best_gap = gap;
+          start = &annotated[i].shape;
+        }
+      }
+      const ModelFit fit = FitModel(*model, fit_options, image, start, std::nullopt, true);
+      // A model that finds nothing there fits that frame worst of all.
+      ratio[k] = fit.found ? fit.ratio : std::numeric_limits<double>::max();
+      if (!fit.passed) ratio[k] = std::max(ratio[k], 1e6);
+      fitted[k] = fit.shape;
+    }
+    // Greedy: after each pick its fitted shape counts as annotated, so the
+    // next pick is not a near copy of it.
+    std::vector<Shape> reference;
+    for (const Annotated& a : annotated) reference.push_back(a.shape);
+    std::vector<bool> taken(tried.size(), false);
+    const double ratio_scale = std::max(1e-12, Median(ratio));
+    while (static_cast<int>(picked.size()) < count) {
+      for (size_t k = 0; k < tried.size(); ++k) {
+        distance[k] = std::numeric_limits<double>::infinity();
+        if (fitted[k].cols() == 0) continue;
+        for (const Shape& r : reference) distance[k] = std::min(distance[k], ShapeDistance(fitted[k], r));
+        if (reference.empty()) distance[k] = 0;
+      }
+      std::vector<double> finite;
+      for (size_t k = 0; k < tried.size(); ++k)
+        if (std::isfinite(distance[k])) finite.push_back(distance[k]);
+      const double distance_scale = std::max(1e-12, Median(finite));
+      int best = -1;
+      double best_score = -1;
+      for (size_t k = 0; k < tried.size(); ++k) {
+        if (taken[k]) continue;
+        const double d = std::isfinite(distance[k]) ? distance[k] / distance_scale : 0;
+        const double score = std::min(ratio[k] / ratio_scale, 1e6) + d;
+        if (score > best_score) {
+          best_score = score;
+          best = static_cast<int>(k);
+        }
+      }
+      if (best < 0) break;
+      taken[best] = true;
+      picked.push_back(candidates[tried[best]]);
+      if (fitted[best].cols() > 0) reference.push_back(fitted[best]);
+    }
+    // Fewer fitted candidates than asked for: the rest by spread below.
+    if (static_cast<int>(picked.size()) == count) return picked;
+  }
+
+  // No model (or not enough fitted): farthest first, by frame number within a
+  // video, so the annotated frames spread over it.
+  std::vector<FramePlace> known = state->places;
+  for (const std::string& p : picked) known.push_back(PlaceOf(p));
+  while (static_cast<int>(picked.size()) < count) {
+    int best = -1;
+    double best_gap = -1;
+    for (size_t k = 0; k < candidates.size(); ++k) {
+      if (std::find(picked.begin(), picked.end(), candidates[k]) != picked.end()) continue;
+      const FramePlace place = PlaceOf(candidates[k]);
+      double gap = std::numeric_limits<double>::max() / 2;  // nothing to compare with: far
+      if (place.number >= 0) {
+        for (const FramePlace& p : known)
+          if (p.sequence == place.sequence)
+            gap = std::min(gap, static_cast<double>(std::labs(p.number - place.number)));
+      }
+      if (gap > best_gap) {
+        best_gap = gap;
+        best = static_cast<int>(k);
+      }
+    }
+    if (best < 0) break;
+    picked.push_back(candidates[best]);
+    known.push_back(PlaceOf(candidates[best]));
+  }
+  return picked;
+}
+
+}  // namespace aam::annotate
