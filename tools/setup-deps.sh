@@ -12,6 +12,7 @@ pkgs=(
   gobject-introspection libgirepository1.0-dev gir1.2-gstreamer-1.0
   gir1.2-gst-plugins-base-1.0 python3-gi python3-gst-1.0
   parallel openssh-server openssh-client rsync
+  libsoup-3.0-dev nlohmann-json3-dev chromium chromium-driver python3-selenium
 )
 missing=()
 for p in "${pkgs[@]}"; do
