@@ -62,4 +62,5 @@ if gst_found
   subdir('gst')
   subdir('python')
   subdir('install')
+  subdir('annotate')
 endif
