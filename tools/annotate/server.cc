@@ -499,6 +499,10 @@ void Server::Handle(SoupServerMessage* msg, GHashTable* query) {
   if (seg.empty() || seg[0] != "api") {
     if (!get) throw HttpError{405, method + " is not allowed on the page's files"};
     const std::string name = seg.empty() ? "index.html" : seg.size() == 1 ? seg[0] : "";
+    if (name == "favicon.ico") {  // none: answered, so browsers log no error
+      soup_server_message_set_status(msg, 204, nullptr);
+      return;
+    }
     for (size_t i = 0; i < kNumWebAssets; ++i)
       if (name == kWebAssets[i].name) {
         ReplyBytes(msg, 200, kWebAssets[i].content_type,
