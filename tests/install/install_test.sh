@@ -68,6 +68,8 @@ GST_PLUGIN_PATH="$PLUGINS" gst-inspect-1.0 aamoverlay >/dev/null 2>&1 || fail "a
 # --- installed tools --------------------------------------------------------
 "$BIN/aam-info" --help >/dev/null || fail "installed aam-info --help"
 "$BIN/aam-track" --help >/dev/null || fail "installed aam-track --help"
+[ ! -e "$BUILD/tools/annotate/aam-annotate" ] || "$BIN/aam-annotate" --help >/dev/null \
+  || fail "installed aam-annotate --help"
 # The shipped face model by its short name: the installed tool finds the
 # installed <datadir>/aamtrack/models, relative to itself (staged by --destdir).
 [ -f "$SHARE/models/face.aam" ] || fail "not installed: models/face.aam"

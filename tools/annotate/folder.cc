@@ -309,7 +309,9 @@ LandmarkTemplate TemplateFromAnnotationFile(const std::string& path, int image_w
   }
   if (ext == ".pts") {
     const Annotation a = ReadPts(path);
-    return DefaultTemplate(static_cast<int>(a.points.cols()), path);
+    LandmarkTemplate t = DefaultTemplate(static_cast<int>(a.points.cols()), path + " (no paths: a .pts has none)");
+    t.paths_known = false;
+    return t;
   }
   if (ext != ".asf") throw Error(path + ": a template is a .json, .asf or .pts file");
   const Annotation a = ReadAsf(path, std::max(image_width, 1), std::max(image_height, 1));

@@ -31,6 +31,7 @@ struct LandmarkTemplate {
   std::vector<int> outline;         // the landmarks on the outer contour (may be empty)
   std::vector<std::pair<int, int>> mirror;  // left/right pairs
   std::string source;               // where it came from, for the page and messages
+  bool paths_known = true;          // false for a .pts or a model: one path by convention, not drawn
 
   // The .asf connectivity: from the .asf it was read from, else built from
   // the paths (open paths flagged kPointOpenPath, landmarks off a non-empty

@@ -215,7 +215,8 @@ Server::Server(const ServerOptions& options) : options_(options) {
       LandmarkTemplate from_model;
       from_model.num_points = model.num_points();
       for (int i = 0; i < model.num_points(); ++i) from_model.paths.push_back({{i}, false});
-      from_model.source = "the seed model " + seed_name_ + " (connectivity unknown)";
+      from_model.source = "the seed model " + seed_name_ + " (no paths: a model has none)";
+      from_model.paths_known = false;
       from_model.topology.resize(model.num_points());
       for (int i = 0; i < model.num_points(); ++i) from_model.topology[i] = {i, kPointOpenPath, i, i};
       folder_->AdoptTemplateIfUndefined(from_model);
@@ -460,6 +461,7 @@ json Server::StateJson() {
   tj["num_points"] = t.num_points;
   tj["names"] = t.names;
   tj["source"] = t.source;
+  tj["paths_known"] = t.paths_known;
   tj["paths"] = json::array();
   for (const auto& p : t.paths) tj["paths"].push_back({{"points", p.points}, {"closed", p.closed}});
   tj["outline"] = t.outline;

@@ -124,7 +124,7 @@
       }
       ctx.stroke();
     }
-    if (app.state) {
+    if (app.state && app.state.template.paths_known) {
       ctx.strokeStyle = 'rgba(255, 230, 80, 0.8)';
       ctx.lineWidth = 1.5;
       for (const path of app.state.template.paths) {
