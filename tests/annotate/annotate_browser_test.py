@@ -25,6 +25,7 @@ try:
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.actions.action_builder import ActionBuilder
     from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.common.actions.mouse_button import MouseButton
 except ImportError as e:
     sys.exit('error: python3-selenium is missing (tools/setup-deps.sh installs it): %s' % e)
 
@@ -145,6 +146,20 @@ def folder_session(page, folder, server):
     page.wait(lambda: os.path.exists(os.path.join(folder, 'a.asf')), 'the automatic save')
     check(files_hold(folder, 'a', clicks, (W, H), kClickTolPx), 'a.asf (relative) and a.pts (pixels) hold the clicks')
 
+    # Zoom (+) and pan (right drag); the image is still drawn where the page
+    # maps it: write_png's gradient gives pixel (150, 70) of a.png the colour
+    # (150 * 255 // 320, 70 * 255 // 240, 40), drawn unsmoothed when zoomed in.
+    before = page.client(150, 70)
+    page.keys('+')
+    a = ActionBuilder(page.d)
+    a.pointer_action.move_to_location(600, 400).pointer_down(button=MouseButton.RIGHT)
+    a.pointer_action.move_to_location(560, 370).pointer_up(button=MouseButton.RIGHT)
+    a.perform()
+    page.wait_idle()
+    after = page.client(150, 70)
+    check(after != before, 'zoom and pan moved the image on the screen (%s -> %s)' % (before, after))
+    check(page.canvas_pixel(150.5, 70.5) == [150 * 255 // 320, 70 * 255 // 240, 40],
+          'and image pixel (150, 70) is drawn where the page maps it')
     page.drag(270, 200, 200, 150)
     page.wait_idle()
     moved = [clicks[0], clicks[1], (200.0, 150.0), clicks[3]]

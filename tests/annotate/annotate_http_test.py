@@ -160,6 +160,10 @@ class FolderTest(unittest.TestCase):
         prefix = []
         if os.geteuid() == 0:  # root writes anywhere: run the server as nobody
             prefix = ['setpriv', '--reuid=65534', '--regid=65534', '--clear-groups']
+            probe = subprocess.run(prefix + [au.tool('aam-annotate'), '--help'], capture_output=True)
+            if probe.returncode != 0:
+                self.skipTest('running as root, and nobody cannot run %s (its directory is private): '
+                              'root would write the read-only folder anyway' % au.tool('aam-annotate'))
         os.chmod(self.dir, 0o555)
         before = au.tree(self.dir)
         s = self.start(prefix=prefix)
@@ -215,6 +219,18 @@ class FolderTest(unittest.TestCase):
         st, r = s.request('PUT', '/api/annotation/a.png', raw=b' ' * 200000, headers={'Content-Type': 'application/json'})
         self.assertEqual(st, 413)
         self.assertIn('above the limit of 65536', r['error'])
+        st, r = s.request('GET', '/api/state', raw=b' ' * 200000)  # a GET's body too
+        self.assertEqual(st, 413)
+        c = http.client.HTTPConnection('127.0.0.1', s.port, timeout=30)
+        c.putrequest('PUT', '/api/annotation/a.png')
+        c.putheader('Content-Type', 'application/json')
+        c.putheader('Transfer-Encoding', 'chunked')
+        c.endheaders()
+        c.send(b'2\r\n{}\r\n0\r\n\r\n')
+        resp = c.getresponse()
+        self.assertEqual(resp.status, 411)
+        self.assertIn(b'Content-Length', resp.read())
+        c.close()
         cases = [
             (b'{"points": [[1, 2]', 'malformed JSON'),
             (b'\xff\xfe{}', 'malformed JSON'),

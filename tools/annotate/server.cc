@@ -365,15 +365,15 @@ void Server::CheckOrigin(SoupServerMessage* msg) const {
 
 void Server::OnEarly(SoupServer*, SoupServerMessage* msg, const char*, GHashTable*, gpointer self) {
   auto* server = static_cast<Server*>(self);
-  const std::string method = soup_server_message_get_method(msg);
-  if (method != "PUT" && method != "POST") return;
   SoupMessageHeaders* headers = soup_server_message_get_request_headers(msg);
-  // Refused from the headers, before any of the body is read.
-  if (soup_message_headers_get_encoding(headers) != SOUP_ENCODING_CONTENT_LENGTH) {
+  // Refused from the headers, before any of the body is read (whatever the
+  // method: libsoup would read a GET's body too).
+  const SoupEncoding encoding = soup_message_headers_get_encoding(headers);
+  if (encoding != SOUP_ENCODING_CONTENT_LENGTH && encoding != SOUP_ENCODING_NONE) {
     server->Reply(msg, 411, {{"error", "a request body needs a Content-Length (chunked bodies are refused)"}});
     return;
   }
-  const goffset length = soup_message_headers_get_content_length(headers);
+  const goffset length = encoding == SOUP_ENCODING_NONE ? 0 : soup_message_headers_get_content_length(headers);
   if (length > static_cast<goffset>(server->options_.max_body_bytes))
     server->Reply(msg, 413, {{"error", "the request body of " + std::to_string(length) + " bytes is above the limit of " +
                                            std::to_string(server->options_.max_body_bytes) + " bytes (--max-body)"}});
