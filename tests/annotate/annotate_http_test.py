@@ -260,6 +260,16 @@ class FolderTest(unittest.TestCase):
         self.assertEqual(st, 400)
         self.assertIn('not a video', r['error'])
         self.assertEqual(au.tree(self.dir), before)
+        # Listening on 127.0.0.1 only (/proc/net/tcp: address:port in hex, state 0A = LISTEN).
+        listening = set()
+        for name in ('/proc/net/tcp', '/proc/net/tcp6'):
+            if os.path.exists(name):
+                with open(name) as f:
+                    for line in f.readlines()[1:]:
+                        local, state = line.split()[1], line.split()[3]
+                        if state == '0A' and int(local.split(':')[1], 16) == s.port:
+                            listening.add(local.split(':')[0])
+        self.assertEqual(listening, {'0100007F'})
         st, state = s.request('GET', '/api/state')  # still serving
         self.assertEqual(st, 200)
 
