@@ -1,3 +1,5 @@
+# The annotation-effort benchmark of aam-annotate (a plain program, real data).
+executable('bench_annotation_effort', 'annotation_effort.cc', dependencies : annotate_lib_dep)
 benchmark_dep = dependency('benchmark', required : get_option('benchmarks'))
 if not benchmark_dep.found()
   subdir_done()

@@ -43,19 +43,20 @@ constexpr double kMaxForwardBackwardPx = 1.0;
 // The flow is taken as failed when fewer than this fraction of the points
 // pass the forward-backward check (e.g. a different person's photo).
 constexpr double kMinTrustedFraction = 0.5;
-// The model-guided flow starts from the model's points, so it needs less
-// reach: it only corrects what the model's few modes cannot express.
-const cv::Size kGuidedWindow(15, 15);
-constexpr int kGuidedLevels = 1;
 // Suggest fits at most this many candidates (spread evenly over them), so a
 // suggestion over a long video costs seconds.
 constexpr size_t kMaxSuggestFits = 60;
+// Flow is chained through at most this many frames of a video (about 5 ms a
+// frame at 720x576); farther, one jump from the nearest annotated frame.
+constexpr long kMaxChain = 150;
 
 // An image's place in a video: the number its file stem ends with, and the
 // rest of its path (frames of one video share it).
 struct FramePlace {
   std::string sequence;
   long number = -1;
+  std::string prefix, extension;  // the path is prefix + number (digits wide) + extension
+  int digits = 0;
 };
 
 FramePlace PlaceOf(const std::string& image) {
@@ -67,7 +68,17 @@ FramePlace PlaceOf(const std::string& image) {
   if (digits == stem.size() || stem.size() - digits > 9) return place;
   place.sequence = (p.parent_path() / stem.substr(0, digits)).string() + "|" + p.extension().string();
   place.number = std::stol(stem.substr(digits));
+  place.prefix = (p.parent_path() / stem.substr(0, digits)).string();
+  place.extension = p.extension().string();
+  place.digits = static_cast<int>(stem.size() - digits);
   return place;
+}
+
+// The path of frame `number` of the video `place` belongs to.
+std::string FramePath(const FramePlace& place, long number) {
+  std::string n = std::to_string(number);
+  if (static_cast<int>(n.size()) < place.digits) n.insert(0, place.digits - n.size(), '0');
+  return place.prefix + n + place.extension;
 }
 
 cv::Mat Grey(const cv::Mat& image) {
@@ -98,23 +109,21 @@ std::vector<cv::Point2f> ToPoints(const Shape& s) {
 
 struct FlowResult {
   Shape shape;
-  double trusted_fraction = 0;  // points that passed the forward-backward check
+  std::vector<bool> trusted;    // per point: passed the forward-backward check
+  double trusted_fraction = 0;  // the fraction of points that did
 };
 
-// Pyramidal LK from `from` (landmarks `from_shape`) to `to`. With `guess`
-// the flow starts at those points. Points that fail the forward-backward
-// check are placed by the similarity the trusted points moved by (or, in
-// the guided case, stay at the guess).
-FlowResult Flow(const cv::Mat& from, const Shape& from_shape, const cv::Mat& to,
-                const Shape* guess, cv::Size window, int levels) {
+// Pyramidal LK from `from` (landmarks `from_shape`) to `to`. Points that
+// fail the forward-backward check are placed by the similarity the trusted
+// points moved by.
+FlowResult Flow(const cv::Mat& from, const Shape& from_shape, const cv::Mat& to) {
   const std::vector<cv::Point2f> p0 = ToPoints(from_shape);
-  std::vector<cv::Point2f> p1 = guess ? ToPoints(*guess) : p0, back = p0;
+  std::vector<cv::Point2f> p1 = p0, back = p0;
   std::vector<unsigned char> st1, st2;
   std::vector<float> err;
   const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
-  const int flags = guess ? cv::OPTFLOW_USE_INITIAL_FLOW : 0;
-  cv::calcOpticalFlowPyrLK(from, to, p0, p1, st1, err, window, levels, term, flags);
-  cv::calcOpticalFlowPyrLK(to, from, p1, back, st2, err, window, levels, term,
+  cv::calcOpticalFlowPyrLK(from, to, p0, p1, st1, err, kFlowWindow, kFlowLevels, term);
+  cv::calcOpticalFlowPyrLK(to, from, p1, back, st2, err, kFlowWindow, kFlowLevels, term,
                            cv::OPTFLOW_USE_INITIAL_FLOW);
   const int n = static_cast<int>(p0.size());
   std::vector<bool> trusted(n);
@@ -125,10 +134,11 @@ FlowResult Flow(const cv::Mat& from, const Shape& from_shape, const cv::Mat& to,
     good += trusted[i];
   }
   FlowResult r;
+  r.trusted = trusted;
   r.trusted_fraction = n > 0 ? static_cast<double>(good) / n : 0;
   r.shape.resize(2, n);
   Similarity moved;  // identity
-  if (!guess && good >= 2) {
+  if (good >= 2) {
     Shape a(2, good), b(2, good);
     for (int i = 0, k = 0; i < n; ++i) {
       if (!trusted[i]) continue;
@@ -137,14 +147,72 @@ FlowResult Flow(const cv::Mat& from, const Shape& from_shape, const cv::Mat& to,
     }
     moved = AlignSimilarity(a, b);
   }
-  for (int i = 0; i < n; ++i) {
-    if (trusted[i])
-      r.shape.col(i) = Eigen::Vector2d(p1[i].x, p1[i].y);
-    else if (guess)
-      r.shape.col(i) = guess->col(i);
-    else
-      r.shape.col(i) = moved * Eigen::Vector2d(from_shape.col(i));
+  for (int i = 0; i < n; ++i)
+    r.shape.col(i) = trusted[i] ? Eigen::Vector2d(p1[i].x, p1[i].y) : moved * Eigen::Vector2d(from_shape.col(i));
+  return r;
+}
+
+// Flow through the video's frames from annotated frame `from_number`
+// (landmarks `from_shape`) to `to_number` (its image `to_grey`), one frame
+// at a time: each step is small, so LK stays accurate where one long jump
+// loses the points. A point untrusted at any step stays untrusted. Nullopt
+// when a frame in between is missing or a step loses most points.
+std::optional<FlowResult> ChainFlow(const FramePlace& place, long from_number, const Shape& from_shape,
+                                    long to_number, const cv::Mat& to_grey) {
+  std::error_code ec;
+  const std::string first = FramePath(place, from_number);
+  if (!fs::is_regular_file(first, ec)) return std::nullopt;
+  cv::Mat previous = Grey(aam::ReadImage(first));
+  FlowResult chain;
+  chain.shape = from_shape;
+  chain.trusted.assign(from_shape.cols(), true);
+  const long step = to_number > from_number ? 1 : -1;
+  for (long n = from_number + step;; n += step) {
+    cv::Mat current;
+    if (n == to_number) {
+      current = to_grey;
+    } else {
+      const std::string path = FramePath(place, n);
+      if (!fs::is_regular_file(path, ec)) return std::nullopt;
+      current = Grey(aam::ReadImage(path));
+      if (current.size() != to_grey.size()) return std::nullopt;
+    }
+    const FlowResult f = Flow(previous, chain.shape, current);
+    if (f.trusted_fraction < kMinTrustedFraction) return std::nullopt;
+    chain.shape = f.shape;
+    for (size_t i = 0; i < chain.trusted.size(); ++i) chain.trusted[i] = chain.trusted[i] && f.trusted[i];
+    previous = current;
+    if (n == to_number) break;
   }
+  chain.trusted_fraction = chain.trusted.empty()
+                               ? 0
+                               : std::count(chain.trusted.begin(), chain.trusted.end(), true) /
+                                     static_cast<double>(chain.trusted.size());
+  return chain;
+}
+
+// The two chains from the annotated frames either side, weighted by how
+// near each is (a chain drifts with its length); a point trusted by one
+// chain only is taken from it.
+FlowResult Blend(const FlowResult& before, long before_gap, const FlowResult& after, long after_gap) {
+  const double w_before = static_cast<double>(after_gap) / static_cast<double>(before_gap + after_gap);
+  FlowResult r;
+  const Eigen::Index n = before.shape.cols();
+  r.shape.resize(2, n);
+  r.trusted.resize(n);
+  int good = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const bool b = before.trusted[i], a = after.trusted[i];
+    if (b && !a)
+      r.shape.col(i) = before.shape.col(i);
+    else if (a && !b)
+      r.shape.col(i) = after.shape.col(i);
+    else
+      r.shape.col(i) = w_before * before.shape.col(i) + (1 - w_before) * after.shape.col(i);
+    r.trusted[i] = a || b;
+    good += r.trusted[i];
+  }
+  r.trusted_fraction = n > 0 ? static_cast<double>(good) / n : 0;
   return r;
 }
 
@@ -273,7 +341,13 @@ void Proposer::Update(const std::vector<Annotated>& annotated) {
       training.samples.push_back({a.image, aam::ReadImage(a.image), a.shape});
     // The builder's defaults (what `aam-build DIR` does); fewer levels when
     // the object is too small for two.
+    // A person- or object-specific model of a few images keeps nearly all
+    // their variation (the settings of `aam-eval talking`): its fits place
+    // the points better than the builder's defaults (0.95) do.
     BuildOptions options;
+    options.shape_variance = 0.99;
+    options.combined_variance = 0.99;
+    options.texture_variance = 0.98;
     try {
       next->model = BuildModel(training, options);
     } catch (const Error&) {
@@ -290,95 +364,168 @@ void Proposer::Update(const std::vector<Annotated>& annotated) {
   impl_->state = std::move(next);
 }
 
-Proposal Proposer::Propose(const std::string& image_path) const {
-  const std::shared_ptr<const InterimState> state = impl_->Snapshot();
-  const cv::Mat image = aam::ReadImage(image_path);
-  const cv::Mat grey = Grey(image);
-  Proposal proposal;
-  const std::vector<Annotated>& annotated = state->annotated;
+namespace {
 
+// What every source of a proposal for one image starts from.
+struct ProposalContext {
+  cv::Mat image, grey;
+  int nearest = -1;              // the nearest annotated image, or -1
+  cv::Mat nearest_grey;
+  std::optional<FlowResult> flow;  // trusted flow from it
+};
+
+ProposalContext MakeContext(const InterimState& state, const std::string& image_path) {
+  ProposalContext c;
+  c.image = aam::ReadImage(image_path);
+  c.grey = Grey(c.image);
+  const std::vector<Annotated>& annotated = state.annotated;
   // The nearest annotated image: by frame number within the same video,
   // else the one whose thumbnail looks most alike.
-  int nearest = -1;
   const FramePlace place = PlaceOf(image_path);
   const std::string canonical = Canonical(image_path);
   long best_gap = std::numeric_limits<long>::max();
+  int before = -1, after = -1;  // the nearest annotated frames either side
   for (size_t i = 0; i < annotated.size(); ++i) {
-    if (state->canonical[i] == canonical) continue;
-    if (place.number >= 0 && state->places[i].sequence == place.sequence) {
-      const long gap = std::labs(state->places[i].number - place.number);
-      if (gap < best_gap) {
-        best_gap = gap;
-        nearest = static_cast<int>(i);
-      }
+    if (state.canonical[i] == canonical) continue;
+    if (place.number < 0 || state.places[i].sequence != place.sequence) continue;
+    const long number = state.places[i].number;
+    const long gap = std::labs(number - place.number);
+    if (gap < best_gap) {
+      best_gap = gap;
+      c.nearest = static_cast<int>(i);
     }
+    if (number < place.number && (before < 0 || number > state.places[before].number)) before = static_cast<int>(i);
+    if (number > place.number && (after < 0 || number < state.places[after].number)) after = static_cast<int>(i);
   }
-  cv::Mat nearest_grey;
-  if (nearest < 0 && !annotated.empty()) {
-    const cv::Mat thumb = Thumbnail(grey);
+  if (c.nearest < 0 && !annotated.empty()) {
+    const cv::Mat thumb = Thumbnail(c.grey);
     double best = std::numeric_limits<double>::infinity();
     for (size_t i = 0; i < annotated.size(); ++i) {
-      if (state->canonical[i] == canonical) continue;
+      if (state.canonical[i] == canonical) continue;
       const cv::Mat other = Grey(aam::ReadImage(annotated[i].image));
+      if (other.size() != c.grey.size()) continue;
       const double d = cv::norm(thumb, Thumbnail(other), cv::NORM_L2SQR);
       if (d < best) {
         best = d;
-        nearest = static_cast<int>(i);
-        nearest_grey = other;
+        c.nearest = static_cast<int>(i);
+        c.nearest_grey = other;
       }
     }
   }
+  if (c.nearest < 0) return c;
+  if (c.nearest_grey.empty()) c.nearest_grey = Grey(aam::ReadImage(annotated[c.nearest].image));
+  if (c.nearest_grey.size() != c.grey.size()) return c;
 
-  std::optional<FlowResult> flow;
-  if (nearest >= 0) {
-    if (nearest_grey.empty()) nearest_grey = Grey(aam::ReadImage(annotated[nearest].image));
-    FlowResult f = Flow(nearest_grey, annotated[nearest].shape, grey, nullptr, kFlowWindow, kFlowLevels);
-    if (f.trusted_fraction >= kMinTrustedFraction && Inside(f.shape, image)) flow = std::move(f);
-  }
-
-  // The interim model, fitted from the flow proposal (or found by a search
-  // when there is none or it fails there), its points then refined by flow
-  // from the nearest annotated image, starting where the model put them:
-  // the model gives reach, the guided flow the detail its few modes miss.
-  if (state->model) {
-    const Model& model = *state->model;
-    const ModelFit fit = FitModel(model, FitOptions(), image, flow ? &flow->shape : nullptr,
-                                  std::nullopt, true);
-    if (fit.found && fit.passed && Inside(fit.shape, image)) {
-      proposal.shape = fit.shape;
-      if (nearest >= 0) {
-        const FlowResult guided =
-            Flow(nearest_grey, annotated[nearest].shape, grey, &fit.shape, kGuidedWindow, kGuidedLevels);
-        if (Inside(guided.shape, image)) proposal.shape = guided.shape;
-      }
-      proposal.source = ProposalSource::kInterimModel;
-      proposal.fit_error = fit.error;
-      return proposal;
-    }
-  }
-  if (flow) {
-    proposal.shape = flow->shape;
-    proposal.source = ProposalSource::kFlow;
-    return proposal;
-  }
-  if (impl_->seed) {
-    const ModelFit fit = FitModel(*impl_->seed, SeedFitOptions(), image, nullptr, std::nullopt, true);
-    if (fit.found) {
-      proposal.shape = fit.shape;
-      proposal.source = ProposalSource::kSeedModel;
-      proposal.fit_error = fit.error;
-      return proposal;
-    }
-  }
-  // Nothing better: the mean of the annotated shapes where they were.
-  proposal.source = ProposalSource::kMeanShape;
-  if (!annotated.empty()) {
-    Shape mean = Shape::Zero(2, annotated[0].shape.cols());
-    for (const Annotated& a : annotated) mean += a.shape;
-    proposal.shape = mean / static_cast<double>(annotated.size());
-  }
-  return proposal;
+  // Within a video: chained through the frames between, from both sides.
+  std::optional<FlowResult> from_before, from_after;
+  const long before_gap = before >= 0 ? place.number - state.places[before].number : 0;
+  const long after_gap = after >= 0 ? state.places[after].number - place.number : 0;
+  if (before >= 0 && before_gap <= kMaxChain)
+    from_before = ChainFlow(place, state.places[before].number, annotated[before].shape, place.number, c.grey);
+  if (after >= 0 && after_gap <= kMaxChain)
+    from_after = ChainFlow(place, state.places[after].number, annotated[after].shape, place.number, c.grey);
+  std::optional<FlowResult> f;
+  if (from_before && from_after)
+    f = Blend(*from_before, before_gap, *from_after, after_gap);
+  else if (from_before)
+    f = std::move(from_before);
+  else if (from_after)
+    f = std::move(from_after);
+  else  // one jump from the nearest (stills, or frames missing in between)
+    f = Flow(c.nearest_grey, annotated[c.nearest].shape, c.grey);
+  if (f->trusted_fraction >= kMinTrustedFraction && Inside(f->shape, c.image)) c.flow = std::move(f);
+  return c;
 }
+
+// The interim model, fitted from the flow proposal (or found by a search
+// when there is none or it fails there). A fit that passes the model's
+// quality test is taken as it is: from four or five annotated frames on it
+// places the points better than flow (bench_annotation_effort, "proposals").
+// One that fails it (typical of a model of two or three frames, whose
+// quality threshold comes from those frames alone) only fills in the points
+// the flow lost.
+std::optional<Proposal> InterimProposal(const InterimState& state, const ProposalContext& c) {
+  if (!state.model) return std::nullopt;
+  const ModelFit fit = FitModel(*state.model, FitOptions(), c.image, c.flow ? &c.flow->shape : nullptr,
+                                std::nullopt, true);
+  if (!fit.found || (!fit.passed && !c.flow) || !Inside(fit.shape, c.image)) return std::nullopt;
+  Proposal p;
+  p.shape = fit.shape;
+  p.source = ProposalSource::kInterimModel;
+  p.fit_error = fit.error;
+  if (!fit.passed) {
+    int from_model = 0;
+    for (Eigen::Index i = 0; i < p.shape.cols(); ++i) {
+      if (c.flow->trusted[i])
+        p.shape.col(i) = c.flow->shape.col(i);
+      else
+        ++from_model;
+    }
+    if (from_model == 0) p.source = ProposalSource::kFlow;
+  }
+  return p;
+}
+
+std::optional<Proposal> FlowProposal(const ProposalContext& c) {
+  if (!c.flow) return std::nullopt;
+  Proposal p;
+  p.shape = c.flow->shape;
+  p.source = ProposalSource::kFlow;
+  return p;
+}
+
+std::optional<Proposal> SeedProposal(const std::optional<Model>& seed, const ProposalContext& c) {
+  if (!seed) return std::nullopt;
+  const ModelFit fit = FitModel(*seed, SeedFitOptions(), c.image, nullptr, std::nullopt, true);
+  if (!fit.found) return std::nullopt;
+  Proposal p;
+  p.shape = fit.shape;
+  p.source = ProposalSource::kSeedModel;
+  p.fit_error = fit.error;
+  return p;
+}
+
+// Nothing better: the mean of the annotated shapes where they were.
+Proposal MeanShapeProposal(const InterimState& state) {
+  Proposal p;
+  p.source = ProposalSource::kMeanShape;
+  if (!state.annotated.empty()) {
+    Shape mean = Shape::Zero(2, state.annotated[0].shape.cols());
+    for (const Annotated& a : state.annotated) mean += a.shape;
+    p.shape = mean / static_cast<double>(state.annotated.size());
+  }
+  return p;
+}
+
+}  // namespace
+
+Proposal Proposer::Propose(const std::string& image_path) const {
+  const std::shared_ptr<const InterimState> state = impl_->Snapshot();
+  const ProposalContext c = MakeContext(*state, image_path);
+  if (std::optional<Proposal> p = InterimProposal(*state, c)) return *p;
+  if (std::optional<Proposal> p = FlowProposal(c)) return *p;
+  if (std::optional<Proposal> p = SeedProposal(impl_->seed, c)) return *p;
+  return MeanShapeProposal(*state);
+}
+
+Proposal Proposer::ProposeFrom(const std::string& image_path, ProposalSource source) const {
+  const std::shared_ptr<const InterimState> state = impl_->Snapshot();
+  if (source == ProposalSource::kMeanShape) {
+    aam::ReadImage(image_path);  // the same contract: an unreadable image throws
+    return MeanShapeProposal(*state);
+  }
+  const ProposalContext c = MakeContext(*state, image_path);
+  std::optional<Proposal> p;
+  if (source == ProposalSource::kInterimModel) p = InterimProposal(*state, c);
+  if (source == ProposalSource::kFlow) p = FlowProposal(c);
+  if (source == ProposalSource::kSeedModel) p = SeedProposal(impl_->seed, c);
+  if (p) return *p;
+  Proposal none;
+  none.source = source;
+  return none;
+}
+
+std::optional<Model> Proposer::interim_model() const { return impl_->Snapshot()->model; }
 
 std::vector<std::string> Proposer::Suggest(const std::vector<std::string>& frames, int count) const {
   const std::shared_ptr<const InterimState> state = impl_->Snapshot();
@@ -424,7 +571,7 @@ std::vector<std::string> Proposer::Suggest(const std::vector<std::string>& frame
           start = &annotated[i].shape;
         }
       }
-      const ModelFit fit = FitModel(*model, fit_options, image, start, std::nullopt, true);
+      const ModelFit fit = FitModel(*model, fit_options, image, start, std::nullopt, start == nullptr);
       // A model that finds nothing there fits that frame worst of all.
       ratio[k] = fit.found ? fit.ratio : std::numeric_limits<double>::max();
       if (!fit.passed) ratio[k] = std::max(ratio[k], 1e6);

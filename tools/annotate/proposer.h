@@ -55,11 +55,21 @@ class Proposer {
   // The proposal for the image at `image` (a path readable by
   // aam::ReadImage). Throws aam::Error for an unreadable image.
   Proposal Propose(const std::string& image) const;
+  // The proposal of one source alone (an empty shape when that source has
+  // none for this image, e.g. kInterimModel before two annotations), to
+  // compare sources. Throws aam::Error for an unreadable image.
+  Proposal ProposeFrom(const std::string& image, ProposalSource source) const;
 
   // The `count` frames of `frames` to annotate next (those the current
   // model fits worst, or whose fitted shapes are farthest from the
   // annotated ones), most useful first; never one already annotated.
   std::vector<std::string> Suggest(const std::vector<std::string>& frames, int count) const;
+
+  // The interim model of the last Update() (shape and combined variance
+  // 0.99, texture 0.98: a model of a few images keeps nearly all their
+  // variation), or none before two annotations or when they could not make
+  // one.
+  std::optional<Model> interim_model() const;
 
  private:
   struct Impl;
