@@ -58,6 +58,19 @@ foreach name, spec : unit_tests
        is_parallel : true, depends : depends)
 endforeach
 
+# aam-annotate's proposals (tools/annotate) and its headless subcommands.
+annotate_tests = {
+  'annotate_proposer_test' : [300, 'core'],
+  'annotate_headless_test' : [300, 'core'],
+  'annotate_realdata_test' : [600, 'realdata'],
+}
+foreach name, spec : annotate_tests
+  env = test_env
+  env.set('AAM_ANNOTATE_TOOL', aam_annotate_headless.full_path())
+  test(name, executable(name, name + '.cc', dependencies : [test_util_dep, annotate_lib_dep]),
+       env : env, timeout : spec[0], suite : spec[1], is_parallel : true, depends : [aam_annotate_headless])
+endforeach
+
 if gst_found
   subdir('gst')
   subdir('python')

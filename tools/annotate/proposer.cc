@@ -446,8 +446,10 @@ ProposalContext MakeContext(const InterimState& state, const std::string& image_
 // the flow lost.
 std::optional<Proposal> InterimProposal(const InterimState& state, const ProposalContext& c) {
   if (!state.model) return std::nullopt;
+  // (No whole-image search when the fit from the flow fails: the flow's
+  // points are kept then, and a search of a 720x576 frame costs seconds.)
   const ModelFit fit = FitModel(*state.model, FitOptions(), c.image, c.flow ? &c.flow->shape : nullptr,
-                                std::nullopt, true);
+                                std::nullopt, !c.flow);
   if (!fit.found || (!fit.passed && !c.flow) || !Inside(fit.shape, c.image)) return std::nullopt;
   Proposal p;
   p.shape = fit.shape;
