@@ -21,7 +21,9 @@
 // Writes out/annotation_effort/{talking.csv,imm.csv,proposals.csv,talking.png}.
 //
 //   build/bench/bench_annotation_effort [--data DIR] [--out DIR] [--part talking|imm|proposals|all]
-//                                       [--max-frames N]
+//                                       [--max-frames N] [--first FRAME]
+// (--first: the frame annotated by hand first, 0 in the protocol; frame 0's
+// hand annotation follows a markup 3.8 px away from that of frames 1-199.)
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -134,15 +136,26 @@ TrackScore TrackTalking(const aam::Model& model, const std::vector<cv::Mat>& fra
   return s;
 }
 
-aam::Model BuildDefault(const std::vector<Annotated>& annotated) {
+aam::Model Build(const std::vector<Annotated>& annotated, const aam::BuildOptions& options) {
   aam::TrainingSet ts;
   for (const Annotated& a : annotated) ts.samples.push_back({a.image, aam::ReadImage(a.image), a.shape});
-  return aam::BuildModel(ts, aam::BuildOptions());
+  return aam::BuildModel(ts, options);
+}
+
+// The person-specific settings of `aam-eval talking` (README, "Fitting and
+// tracking"): what made ten hand-annotated frames track at 2.99 px.
+aam::BuildOptions PersonSpecific() {
+  aam::BuildOptions o;
+  o.shape_variance = 0.99;
+  o.combined_variance = 0.99;
+  o.texture_variance = 0.98;
+  return o;
 }
 
 struct CurvePoint {
   int frames = 0, clicks = 0;
-  TrackScore score;
+  TrackScore score;     // the model with the library's default BuildOptions
+  TrackScore specific;  // the model with PersonSpecific()
 };
 
 // Clicks (x) against tracking error (y), with the 3 px target and the
@@ -153,7 +166,7 @@ void DrawCurve(const std::string& path, const std::vector<CurvePoint>& curve, co
   double max_clicks = baseline.clicks, max_err = 6;
   for (const CurvePoint& c : curve) {
     max_clicks = std::max<double>(max_clicks, c.clicks);
-    max_err = std::max(max_err, std::ceil(c.score.mean));
+    max_err = std::max({max_err, std::ceil(c.score.mean), std::ceil(c.specific.mean)});
   }
   max_clicks = std::ceil(max_clicks / 100.0) * 100;
   auto px = [&](double clicks, double err) {
@@ -174,17 +187,24 @@ void DrawCurve(const std::string& path, const std::vector<CurvePoint>& curve, co
   cv::line(img, px(0, 3), px(max_clicks, 3), cv::Scalar(0, 0, 220), 1, cv::LINE_AA);
   cv::putText(img, "target 3 px", px(max_clicks, 3) + cv::Point(-95, -6), cv::FONT_HERSHEY_SIMPLEX, 0.45,
               cv::Scalar(0, 0, 220), 1, cv::LINE_AA);
-  for (size_t k = 0; k < curve.size(); ++k) {
-    const cv::Point p = px(curve[k].clicks, curve[k].score.mean);
-    if (k > 0) cv::line(img, px(curve[k - 1].clicks, curve[k - 1].score.mean), p, cv::Scalar(0, 140, 0), 2, cv::LINE_AA);
-    cv::circle(img, p, 3, cv::Scalar(0, 140, 0), cv::FILLED, cv::LINE_AA);
-  }
-  const cv::Point b = px(baseline.clicks, baseline.score.mean);
-  cv::drawMarker(img, b, cv::Scalar(200, 0, 0), cv::MARKER_SQUARE, 10, 2);
-  cv::putText(img, "hand: frames 0,10,...,90", b + cv::Point(-200, -10), cv::FONT_HERSHEY_SIMPLEX, 0.45,
-              cv::Scalar(200, 0, 0), 1, cv::LINE_AA);
-  cv::putText(img, "aam-annotate: suggest + proposals", cv::Point(left + 10, top + 15), cv::FONT_HERSHEY_SIMPLEX,
-              0.5, cv::Scalar(0, 140, 0), 1, cv::LINE_AA);
+  auto series = [&](bool specific, const cv::Scalar& colour, const char* label, int row) {
+    auto err = [&](const CurvePoint& c) { return specific ? c.specific.mean : c.score.mean; };
+    auto lost = [&](const CurvePoint& c) { return specific ? c.specific.lost : c.score.lost; };
+    for (size_t k = 0; k < curve.size(); ++k) {
+      const cv::Point p = px(curve[k].clicks, err(curve[k]));
+      if (k > 0) cv::line(img, px(curve[k - 1].clicks, err(curve[k - 1])), p, colour, 2, cv::LINE_AA);
+      // A hollow dot: the tracker lost some of frames 100-199 (the mean is over the rest).
+      cv::circle(img, p, 4, colour, lost(curve[k]) > 0 ? 1 : cv::FILLED, cv::LINE_AA);
+    }
+    const cv::Point b = px(baseline.clicks, err(baseline));
+    cv::drawMarker(img, b, colour, cv::MARKER_SQUARE, 10, 2);
+    cv::putText(img, label, cv::Point(left + 10, top + 15 + 18 * row), cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                cv::LINE_AA);
+  };
+  series(false, cv::Scalar(0, 140, 0), "model: aam-build defaults", 0);
+  series(true, cv::Scalar(200, 80, 0), "model: --shape/combined-variance 0.99 --texture-variance 0.98", 1);
+  cv::putText(img, "squares: frames 0,10,...,90 by hand (680 clicks); hollow: some frames lost",
+              cv::Point(left + 10, top + 15 + 18 * 2), cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
   cv::putText(img, "clicks (points > 2 px from the truth)", cv::Point(w / 2 - 150, h - 12),
               cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1, cv::LINE_AA);
   cv::putText(img, "tracking error, frames 100-199 (px)", cv::Point(5, 18), cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1,
@@ -192,7 +212,7 @@ void DrawCurve(const std::string& path, const std::vector<CurvePoint>& curve, co
   cv::imwrite(path, img, {cv::IMWRITE_PNG_COMPRESSION, 9});
 }
 
-int RunTalking(const fs::path& data, const fs::path& out, int max_frames) {
+int RunTalking(const fs::path& data, const fs::path& out, int max_frames, int first) {
   const fs::path dir = data / "talking_face";
   std::vector<Shape> truth(200);
   for (int i = 0; i < 200; ++i) truth[i] = aam::ReadPts(TalkingPts(dir, i)).points;
@@ -212,19 +232,23 @@ int RunTalking(const fs::path& data, const fs::path& out, int max_frames) {
   CurvePoint baseline;
   baseline.frames = 10;
   baseline.clicks = 680;
-  baseline.score = TrackTalking(BuildDefault(hand), test_frames, test_truth);
-  std::printf("baseline: frames 0,10,...,90 by hand: 680 clicks, tracking mean %.2f px, worst %.2f, lost %d (%.1f s)\n",
-              baseline.score.mean, baseline.score.worst, baseline.score.lost, Seconds(t0));
+  baseline.score = TrackTalking(Build(hand, aam::BuildOptions()), test_frames, test_truth);
+  baseline.specific = TrackTalking(Build(hand, PersonSpecific()), test_frames, test_truth);
+  std::printf("baseline: frames 0,10,...,90 by hand, 680 clicks: tracking mean %.2f px, worst %.2f, lost %d "
+              "(defaults); %.2f px, worst %.2f, lost %d (person-specific) (%.1f s)\n",
+              baseline.score.mean, baseline.score.worst, baseline.score.lost, baseline.specific.mean,
+              baseline.specific.worst, baseline.specific.lost, Seconds(t0));
 
-  std::printf("\n| frames | frame added | source | clicks for it | clicks in total | tracking mean (px) | worst | lost |\n");
-  std::printf("|---|---|---|---|---|---|---|---|\n");
-  std::vector<Annotated> annotated{{TalkingImage(dir, 0), truth[0]}};
+  std::printf("\n| frames | frame added | source | clicks for it | clicks in total | tracking, defaults: mean (px) / worst / lost | person-specific: mean / worst / lost |\n");
+  std::printf("|---|---|---|---|---|---|---|\n");
+  std::vector<Annotated> annotated{{TalkingImage(dir, first), truth[first]}};
   int clicks = 68;
-  std::printf("| 1 | 0 | by hand | 68 | 68 | — | — | — |\n");
+  std::printf("| 1 | %d | by hand | 68 | 68 | — | — |\n", first);
   std::vector<CurvePoint> curve;
   std::ofstream csv(out / "talking.csv");
-  csv << "frames,frame,source,clicks_frame,clicks_total,track_mean_px,track_worst_px,lost\n";
-  csv << "1,0,hand,68,68,,,\n";
+  csv << "frames,frame,source,clicks_frame,clicks_total,track_mean_px,track_worst_px,lost,"
+         "specific_mean_px,specific_worst_px,specific_lost\n";
+  csv << "1," << first << ",hand,68,68,,,,,,\n";
   Proposer proposer;
   double suggest_s = 0, propose_s = 0, update_s = 0, track_s = 0;
   while (static_cast<int>(annotated.size()) < max_frames) {
@@ -247,29 +271,36 @@ int RunTalking(const fs::path& data, const fs::path& out, int max_frames) {
     CurvePoint point;
     point.frames = static_cast<int>(annotated.size());
     point.clicks = clicks;
-    point.score = TrackTalking(BuildDefault(annotated), test_frames, test_truth);
+    point.score = TrackTalking(Build(annotated, aam::BuildOptions()), test_frames, test_truth);
+    point.specific = TrackTalking(Build(annotated, PersonSpecific()), test_frames, test_truth);
     track_s += Seconds(t);
     curve.push_back(point);
-    std::printf("| %d | %d | %s | %d | %d | %.2f | %.2f | %d |\n", point.frames, frame,
+    std::printf("| %d | %d | %s | %d | %d | %.2f / %.2f / %d | %.2f / %.2f / %d |\n", point.frames, frame,
                 aam::annotate::ProposalSourceName(p.source), c, clicks, point.score.mean, point.score.worst,
-                point.score.lost);
+                point.score.lost, point.specific.mean, point.specific.worst, point.specific.lost);
     std::fflush(stdout);
     csv << point.frames << "," << frame << "," << aam::annotate::ProposalSourceName(p.source) << "," << c << ","
-        << clicks << "," << point.score.mean << "," << point.score.worst << "," << point.score.lost << "\n";
+        << clicks << "," << point.score.mean << "," << point.score.worst << "," << point.score.lost << ","
+        << point.specific.mean << "," << point.specific.worst << "," << point.specific.lost << "\n";
   }
   std::printf("\ntime: update %.1f s, suggest %.1f s, propose %.1f s, build + track %.1f s\n", update_s, suggest_s,
               propose_s, track_s);
-  const CurvePoint* reached = nullptr;
-  for (const CurvePoint& c : curve)
-    if (c.score.mean <= 3.0 && c.score.lost == 0) {
-      reached = &c;
-      break;
+  for (bool specific : {false, true}) {
+    const CurvePoint* reached = nullptr;
+    for (const CurvePoint& c : curve) {
+      const TrackScore& t = specific ? c.specific : c.score;
+      if (t.mean <= 3.0 && t.lost == 0) {
+        reached = &c;
+        break;
+      }
     }
-  if (reached)
-    std::printf("mean tracking error <= 3.0 px (no loss) first reached with %d frames, %d clicks (target <= 200)\n",
-                reached->frames, reached->clicks);
-  else
-    std::printf("mean tracking error <= 3.0 px (no loss) not reached within %d frames\n", max_frames);
+    const char* which = specific ? "person-specific options" : "default options";
+    if (reached)
+      std::printf("%s: mean tracking error <= 3.0 px (no loss) first reached with %d frames, %d clicks (target <= 200)\n",
+                  which, reached->frames, reached->clicks);
+    else
+      std::printf("%s: mean tracking error <= 3.0 px (no loss) not reached within %d frames\n", which, max_frames);
+  }
   DrawCurve((out / "talking.png").string(), curve, baseline);
   std::printf("wrote %s and %s\n", (out / "talking.csv").c_str(), (out / "talking.png").c_str());
   return 0;
@@ -279,9 +310,11 @@ int RunImm(const fs::path& data, const fs::path& out) {
   const fs::path dir = data / "imm_face_db";
   const aam::Model seed = aam::Model::Load(aam::ResolveModelPath("face"));
   std::ofstream csv(out / "imm.csv");
+  csv.precision(4);
   csv << "person,order,image,source,clicks\n";
-  std::printf("\n| person | clicks per image, in the order suggest picks (source) | total | by hand |\n|---|---|---|---|\n");
+  std::printf("\n| person | clicks per image, in the order suggest picks (source) | total | by hand | mean proposal error (px) |\n|---|---|---|---|---|\n");
   int all = 0, images = 0;
+  std::vector<double> all_errors;
   std::vector<int> by_order(6, 0);
   for (int person = 25; person <= 30; ++person) {
     std::vector<std::string> paths;
@@ -301,11 +334,16 @@ int RunImm(const fs::path& data, const fs::path& out) {
     std::vector<Annotated> annotated;
     std::string row;
     int total = 0;
+    std::vector<double> person_errors;
     for (size_t order = 0; order < paths.size(); ++order) {
       proposer.Update(annotated);
       const std::vector<std::string> next = proposer.Suggest(paths, 1);
       if (next.empty()) break;
       Proposal p = proposer.Propose(next[0]);
+      if (p.shape.cols() == truth[next[0]].cols()) {
+        const std::vector<double> e = PointErrors(p.shape, truth[next[0]]);
+        person_errors.insert(person_errors.end(), e.begin(), e.end());
+      }
       const int c = Correct(p.shape, truth[next[0]]);
       total += c;
       by_order[order] += c;
@@ -320,13 +358,67 @@ int RunImm(const fs::path& data, const fs::path& out) {
     }
     all += total;
     images += static_cast<int>(annotated.size());
-    std::printf("| %02d | %s | %d | %d |\n", person, row.c_str(), total, 58 * static_cast<int>(annotated.size()));
+    std::printf("| %02d | %s | %d | %d | %.2f |\n", person, row.c_str(), total, 58 * static_cast<int>(annotated.size()),
+                Mean(person_errors));
+    all_errors.insert(all_errors.end(), person_errors.begin(), person_errors.end());
     std::fflush(stdout);
   }
-  std::printf("\nall: %d clicks for %d images (%.1f per image; by hand %d)\nmean clicks by order:", all, images,
-              images ? static_cast<double>(all) / images : 0.0, 58 * images);
+  std::printf("\nall: %d clicks for %d images (%.1f per image; by hand %d); proposal error mean %.2f px, "
+              "95th percentile %.2f px\nmean clicks by order:", all, images,
+              images ? static_cast<double>(all) / images : 0.0, 58 * images, Mean(all_errors),
+              Percentile(all_errors, 0.95));
   for (int k = 0; k < 6; ++k) std::printf(" %.1f", by_order[k] / 6.0);
   std::printf("\n");
+
+  // The person-specific model: each image left out in turn, the model of the
+  // person's five others (as annotated) against the shipped seed on it.
+  std::printf("\nleave-one-out per person (model of the 5 other images vs the seed), mean point error / "
+              "inter-ocular distance:\n| person | person-specific | seed (face.aam) |\n|---|---|---|\n");
+  double all_specific = 0, all_seed = 0;
+  int n_all = 0;
+  for (int person = 25; person <= 30; ++person) {
+    std::vector<std::string> paths;
+    std::vector<Shape> truths;
+    for (int k = 1; k <= 6; ++k) {
+      for (const char* sex : {"m", "f"}) {
+        char name[32];
+        std::snprintf(name, sizeof name, "%02d-%d%s", person, k, sex);
+        const fs::path image = dir / (std::string(name) + ".jpg");
+        if (!fs::exists(image)) continue;
+        const cv::Mat m = aam::ReadImage(image.string());
+        paths.push_back(image.string());
+        truths.push_back(aam::ReadAsf((dir / (std::string(name) + ".asf")).string(), m.cols, m.rows).points);
+      }
+    }
+    double specific = 0, seeded = 0;
+    int n = 0;
+    for (size_t h = 0; h < paths.size(); ++h) {
+      std::vector<Annotated> others;
+      for (size_t k = 0; k < paths.size(); ++k)
+        if (k != h) others.push_back({paths[k], truths[k]});
+      Proposer proposer(seed);
+      proposer.Update(others);
+      const Shape& t = truths[h];
+      // Inter-ocular distance: the eye centres, points 13-20 and 21-28.
+      const double iod = (t.middleCols(13, 8).rowwise().mean() - t.middleCols(21, 8).rowwise().mean()).norm();
+      const Proposal a = proposer.ProposeFrom(paths[h], ProposalSource::kInterimModel);
+      const Proposal b = proposer.ProposeFrom(paths[h], ProposalSource::kSeedModel);
+      if (a.shape.cols() != t.cols() || b.shape.cols() != t.cols()) {
+        std::printf("(%s: %s found nothing)\n", paths[h].c_str(), a.shape.cols() ? "the seed" : "the person's model");
+        continue;
+      }
+      specific += Mean(PointErrors(a.shape, t)) / iod;
+      seeded += Mean(PointErrors(b.shape, t)) / iod;
+      ++n;
+    }
+    std::printf("| %02d | %.3f | %.3f |\n", person, n ? specific / n : 0.0, n ? seeded / n : 0.0);
+    std::fflush(stdout);
+    all_specific += specific;
+    all_seed += seeded;
+    n_all += n;
+  }
+  std::printf("| all (%d images) | %.3f | %.3f |\n", n_all, n_all ? all_specific / n_all : 0.0,
+              n_all ? all_seed / n_all : 0.0);
   return 0;
 }
 
@@ -417,16 +509,18 @@ int main(int argc, char** argv) {
   fs::path out = "out/annotation_effort";
   std::string part = "all";
   int max_frames = 12;
+  int first = 0;  // the frame annotated by hand first (the protocol's is 0)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--data" && i + 1 < argc) data = argv[++i];
     else if (a == "--out" && i + 1 < argc) out = argv[++i];
     else if (a == "--part" && i + 1 < argc) part = argv[++i];
     else if (a == "--max-frames" && i + 1 < argc) max_frames = std::max(2, std::atoi(argv[++i]));
+    else if (a == "--first" && i + 1 < argc) first = std::clamp(std::atoi(argv[++i]), 0, 99);
     else {
       std::fprintf(stderr,
                    "usage: bench_annotation_effort [--data DIR] [--out DIR] [--part talking|imm|proposals|all] "
-                   "[--max-frames N]\n");
+                   "[--max-frames N] [--first FRAME]\n");
       return 2;
     }
   }
@@ -442,7 +536,7 @@ int main(int argc, char** argv) {
     fs::create_directories(out);
     std::printf("bench_annotation_effort: data %s, out %s\n", data.c_str(), out.c_str());
     if (part == "all" || part == "proposals") RunProposals(data, out);
-    if (part == "all" || part == "talking") RunTalking(data, out, max_frames);
+    if (part == "all" || part == "talking") RunTalking(data, out, max_frames, first);
     if (part == "all" || part == "imm") RunImm(data, out);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_annotation_effort: error: %s\n", e.what());

@@ -444,12 +444,15 @@ ProposalContext MakeContext(const InterimState& state, const std::string& image_
 // One that fails it (typical of a model of two or three frames, whose
 // quality threshold comes from those frames alone) only fills in the points
 // the flow lost.
-std::optional<Proposal> InterimProposal(const InterimState& state, const ProposalContext& c) {
+std::optional<Proposal> InterimProposal(const InterimState& state, const ProposalContext& c,
+                                       const std::optional<Proposal>& seed) {
   if (!state.model) return std::nullopt;
-  // (No whole-image search when the fit from the flow fails: the flow's
-  // points are kept then, and a search of a 720x576 frame costs seconds.)
-  const ModelFit fit = FitModel(*state.model, FitOptions(), c.image, c.flow ? &c.flow->shape : nullptr,
-                                std::nullopt, !c.flow);
+  // It starts from the flow proposal, else from the seed model's (stills),
+  // else a search over the whole image. (No search when a fit from a start
+  // fails: the start is kept then, and a search of a 720x576 frame costs
+  // seconds.)
+  const Shape* start = c.flow ? &c.flow->shape : (seed && seed->shape.cols() > 0 ? &seed->shape : nullptr);
+  const ModelFit fit = FitModel(*state.model, FitOptions(), c.image, start, std::nullopt, start == nullptr);
   if (!fit.found || (!fit.passed && !c.flow) || !Inside(fit.shape, c.image)) return std::nullopt;
   Proposal p;
   p.shape = fit.shape;
@@ -504,9 +507,13 @@ Proposal MeanShapeProposal(const InterimState& state) {
 Proposal Proposer::Propose(const std::string& image_path) const {
   const std::shared_ptr<const InterimState> state = impl_->Snapshot();
   const ProposalContext c = MakeContext(*state, image_path);
-  if (std::optional<Proposal> p = InterimProposal(*state, c)) return *p;
+  // Without flow (stills) the seed model's proposal is the interim model's
+  // start, and the answer when the interim model does not pass there.
+  std::optional<Proposal> seed;
+  if (!c.flow) seed = SeedProposal(impl_->seed, c);
+  if (std::optional<Proposal> p = InterimProposal(*state, c, seed)) return *p;
   if (std::optional<Proposal> p = FlowProposal(c)) return *p;
-  if (std::optional<Proposal> p = SeedProposal(impl_->seed, c)) return *p;
+  if (seed) return *seed;
   return MeanShapeProposal(*state);
 }
 
@@ -518,7 +525,8 @@ Proposal Proposer::ProposeFrom(const std::string& image_path, ProposalSource sou
   }
   const ProposalContext c = MakeContext(*state, image_path);
   std::optional<Proposal> p;
-  if (source == ProposalSource::kInterimModel) p = InterimProposal(*state, c);
+  if (source == ProposalSource::kInterimModel)
+    p = InterimProposal(*state, c, c.flow ? std::nullopt : SeedProposal(impl_->seed, c));
   if (source == ProposalSource::kFlow) p = FlowProposal(c);
   if (source == ProposalSource::kSeedModel) p = SeedProposal(impl_->seed, c);
   if (p) return *p;
