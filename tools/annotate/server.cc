@@ -63,8 +63,8 @@ constexpr int kPortsTried = 20;
 
 std::string Dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
 
-// The mesh drawn over the image when the seed model does not give one: the
-// Delaunay triangulation of an annotated shape.
+// The mesh drawn over the image when neither the seed model nor an interim
+// model gives one: the Delaunay triangulation of an annotated shape.
 std::vector<std::array<int, 3>> Delaunay(const Shape& shape) {
   std::vector<std::array<int, 3>> triangles;
   if (shape.cols() < 3) return triangles;
@@ -275,8 +275,13 @@ void Server::UpdaterLoop() {
       std::fprintf(stderr, "aam-annotate: warning: the interim model could not be rebuilt: %s\n", e.what());
     }
     if (seed_triangles_.empty() && !annotated.empty()) {
+      // The interim model's own mesh once there is one, so the page shows
+      // the triangles the model is built on.
+      const std::optional<Model> interim = proposer_->interim_model();
       std::lock_guard<std::mutex> lock(mesh_mutex_);
-      mesh_ = Delaunay(annotated.front().shape);
+      mesh_ = interim && interim->num_points() == static_cast<int>(annotated.front().shape.cols())
+                  ? interim->triangles()
+                  : Delaunay(annotated.front().shape);
     }
     ++generation_;
     updating_ = false;
