@@ -219,6 +219,25 @@ class FolderTest(unittest.TestCase):
         st, r = s.request('PUT', '/api/annotation/a.png', raw=b' ' * 200000, headers={'Content-Type': 'application/json'})
         self.assertEqual(st, 413)
         self.assertIn('above the limit of 65536', r['error'])
+        # Refused unread: 100 MB sent after the headers does not reach the server's memory.
+        def peak_rss_kb():
+            with open('/proc/%d/status' % s.proc.pid) as f:
+                return int([l for l in f if l.startswith('VmHWM:')][0].split()[1])
+        peak = peak_rss_kb()
+        c = http.client.HTTPConnection('127.0.0.1', s.port, timeout=30)
+        c.putrequest('PUT', '/api/annotation/a.png')
+        c.putheader('Content-Type', 'application/json')
+        c.putheader('Content-Length', str(100 << 20))
+        c.endheaders()
+        try:
+            for _ in range(100):
+                c.send(b' ' * (1 << 20))
+            status = c.getresponse().status
+        except (BrokenPipeError, ConnectionResetError):
+            status = 413  # the server answered and closed before the body was sent
+        c.close()
+        self.assertEqual(status, 413)
+        self.assertLess(peak_rss_kb() - peak, 20 << 10)
         st, r = s.request('GET', '/api/state', raw=b' ' * 200000)  # a GET's body too
         self.assertEqual(st, 413)
         c = http.client.HTTPConnection('127.0.0.1', s.port, timeout=30)

@@ -379,9 +379,15 @@ void Server::OnEarly(SoupServer*, SoupServerMessage* msg, const char*, GHashTabl
     return;
   }
   const goffset length = encoding == SOUP_ENCODING_NONE ? 0 : soup_message_headers_get_content_length(headers);
-  if (length > static_cast<goffset>(server->options_.max_body_bytes))
+  if (length > static_cast<goffset>(server->options_.max_body_bytes)) {
     server->Reply(msg, 413, {{"error", "the request body of " + std::to_string(length) + " bytes is above the limit of " +
                                            std::to_string(server->options_.max_body_bytes) + " bytes (--max-body)"}});
+    // libsoup still reads the body a client sends without waiting for
+    // "100 Continue": discard it as it comes instead of keeping it, and
+    // close the connection after the answer.
+    soup_message_body_set_accumulate(soup_server_message_get_request_body(msg), FALSE);
+    soup_message_headers_replace(soup_server_message_get_response_headers(msg), "Connection", "close");
+  }
 }
 
 void Server::OnRequest(SoupServer*, SoupServerMessage* msg, const char*, GHashTable* query, gpointer self) {
