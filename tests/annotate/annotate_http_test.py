@@ -156,6 +156,21 @@ class FolderTest(unittest.TestCase):
         self.server = None
         self.assertIn('a.asf', err)  # reported at start too
 
+    def test_malformed_template(self):
+        cases = [('{"points": 4, "paths": [{"points": [0, 1, 2, 9]}]}', 'path 0 names landmark 9, outside [0, 3]'),
+                 ('{"points": 3, "names": ["a"]}', '1 names for 3 points'),
+                 ('{"points": 2, "paths": [{"points": [0]}]}', 'landmark 1 is in no path'),
+                 ('{"points": 3, "colour": 1}', 'unknown key "colour"'),
+                 ('{"points": ', 'not valid JSON')]
+        for text, message in cases:
+            with open(os.path.join(self.dir, 'aam-template.json'), 'w') as f:
+                f.write(text)
+            before = au.tree(self.dir)
+            r = au.run_tool(self.dir, '--port', '0')
+            self.assertEqual(r.returncode, 1, text)
+            self.assertIn('aam-template.json: ' + message, r.stderr)
+            self.assertEqual(au.tree(self.dir), before)
+
     def test_read_only_folder(self):
         prefix = []
         if os.geteuid() == 0:  # root writes anywhere: run the server as nobody
