@@ -317,7 +317,8 @@ class VideoTest(unittest.TestCase):
 
     def test_frames_from_a_video(self):
         video = os.path.join(self.tmp, 'clip.avi')
-        au.make_video(video, frames=25)  # 10 fps: one frame a second is every 10th
+        # 150 px wide: BGR rows of 450 bytes, padded to 452 by GStreamer (the stride is honoured).
+        au.make_video(video, frames=25, width=150, height=100)  # 10 fps: one frame a second is every 10th
         s = au.Server(video)
         try:
             frames = os.path.join(self.tmp, 'clip.frames')
@@ -325,13 +326,19 @@ class VideoTest(unittest.TestCase):
             st, state = s.request('GET', '/api/state')
             self.assertEqual(state['video']['every'], 10)
             self.assertEqual(state['video']['frames_decoded'], 25)
-            self.assertEqual(state['images'][0]['width'], 160)
+            self.assertEqual((state['images'][0]['width'], state['images'][0]['height']), (150, 100))
+            # videotestsrc's ball starts white at the centre of a black frame.
+            w, h, ch, rows = au.read_png(os.path.join(frames, 'frame_00000.png'))
+            self.assertEqual((w, h), (150, 100))
+            self.assertTrue(all(v > 200 for v in rows[50][75 * ch:75 * ch + 3]), rows[50][75 * ch:75 * ch + 3])
+            for x, y in [(3, 3), (146, 3), (3, 96), (146, 96)]:
+                self.assertTrue(all(v < 40 for v in rows[y][x * ch:x * ch + 3]), (x, y))
             st, r = s.request('POST', '/api/frames', {'frames': [7, 99]})
             self.assertEqual(st, 200)
             self.assertEqual(r['added'], ['frame_00007.png'])
             self.assertEqual(r['missing'], [99])
             self.assertIn('frame_00007.png', os.listdir(frames))
-            st, r = s.request('PUT', '/api/annotation/frame_00007.png', {'points': [[1, 2], [3, 4], [150, 100]], 'version': 'none'})
+            st, r = s.request('PUT', '/api/annotation/frame_00007.png', {'points': [[1, 2], [3, 4], [150, 100]], 'version': 'none'})  # the corner is inside
             self.assertEqual(st, 200, r)
         finally:
             s.stop()
@@ -339,6 +346,11 @@ class VideoTest(unittest.TestCase):
         picked = os.path.join(self.tmp, 'picked')
         au.Server(video, '--frames', '3,5', '--frames-dir', picked).stop()
         self.assertEqual(sorted(os.listdir(picked)), ['frame_00003.png', 'frame_00005.png'])
+        from_uri = os.path.join(self.tmp, 'from_uri')  # a URI, not a path
+        au.Server('file://' + video, '--frames', '4', '--frames-dir', from_uri).stop()
+        self.assertEqual(os.listdir(from_uri), ['frame_00004.png'])
+        with open(os.path.join(picked, 'frame_00003.png'), 'rb') as a, open(os.path.join(frames, 'frame_00000.png'), 'rb') as b:
+            self.assertNotEqual(a.read(), b.read())  # frames differ (the ball moves)
 
     def test_a_video_that_cannot_be_decoded(self):
         bad = os.path.join(self.tmp, 'broken.mp4')
