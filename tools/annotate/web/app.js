@@ -296,7 +296,9 @@
       // Only if the user has not started on this image meanwhile.
       if (current() !== img || app.points.length || app.dirty || !r.ok || !r.json.points) return;
       if (templatePoints() && r.json.points.length !== templatePoints()) return;
-      app.points = r.json.points;
+      // A proposal may reach past the border (flow from an image of another
+      // size, a model fitted at the edge): clamped, so it can be saved.
+      app.points = r.json.points.map(clampToImage);
       app.source = 'proposal';
       app.proposalSource = r.json.source;
       setStatus(img.name + ': proposal from ' + r.json.source + ' \u2014 drag the wrong points; Enter accepts it', '');
