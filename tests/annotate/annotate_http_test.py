@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import unittest
+import urllib.parse
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import annotate_util as au  # noqa: E402
@@ -227,6 +228,24 @@ class FolderTest(unittest.TestCase):
         self.assertEqual(au.tree(self.tmp), before)
         with open(secret) as f:
             self.assertEqual(f.read(), 'secret\n')
+
+    def test_names_that_need_escaping(self):
+        names = ['x%41.png', 'sp ace.png', 'h#a.png', 'q?.png', '\u00e9t\u00e9.png', 'plus+.png', "it's.png"]
+        for i, n in enumerate(names):
+            au.write_png(os.path.join(self.dir, n), 30 + i, 20, i)
+        s = self.start()
+        for i, n in enumerate(names):
+            path = urllib.parse.quote(n, safe='')
+            st, body = s.request('GET', '/api/image/' + path)
+            self.assertEqual(st, 200, n)
+            with open(os.path.join(self.dir, n), 'rb') as f:
+                self.assertEqual(body, f.read(), n)
+            st, r = s.request('PUT', '/api/annotation/' + path, {'points': [[1, 1], [2, 2], [3, 3]], 'version': 'none'})
+            self.assertEqual(st, 200, (n, r))
+            stem = os.path.splitext(n)[0]
+            self.assertEqual(au.read_asf(os.path.join(self.dir, stem + '.asf'))[1], n)
+        st, r = s.request('GET', '/api/image/xA.png')  # not the name x%41.png decoded twice
+        self.assertEqual(st, 404)
 
     def test_bad_requests(self):
         s = self.start('--max-body', '65536')

@@ -424,20 +424,18 @@ json Server::ParseBody(SoupServerMessage* msg) const {
   }
 }
 
-// The path's segments, each percent-decoded; a segment that decodes to a
-// '/' or a NUL is refused (names are looked up among the listed images,
-// so nothing else could be reached anyway).
-std::vector<std::string> PathSegments(const char* encoded) {
+// The path's segments. libsoup hands the path over percent-decoded (a
+// request whose escapes do not decode, e.g. %00, is refused before it gets
+// here), so it is split, not decoded again: a name with a literal '%' stays
+// itself. Names are looked up among the listed images, so no segment can
+// reach anything else.
+std::vector<std::string> PathSegments(const char* path_text) {
   std::vector<std::string> segments;
-  std::string path = encoded ? encoded : "/";
-  size_t begin = 1;
+  const std::string path = path_text ? path_text : "/";
+  size_t begin = path.empty() || path[0] != '/' ? 0 : 1;
   while (begin <= path.size()) {
     const size_t end = std::min(path.find('/', begin), path.size());
-    const std::string raw = path.substr(begin, end - begin);
-    char* decoded = g_uri_unescape_segment(raw.data(), raw.data() + raw.size(), "/");
-    if (!decoded) throw HttpError{400, "the path segment '" + raw + "' is not a valid name (an encoded '/' or NUL)"};
-    segments.push_back(decoded);
-    g_free(decoded);
+    segments.push_back(path.substr(begin, end - begin));
     begin = end + 1;
   }
   if (!segments.empty() && segments.back().empty()) segments.pop_back();
