@@ -5,6 +5,7 @@ with a message naming the fault while the folder stays as it was."""
 import http.client
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -101,6 +102,23 @@ class FolderTest(unittest.TestCase):
         self.assertIn('3 points for c.png, the template', r['error'])
         self.assertEqual(au.tree(self.dir), before)
         self.no_temporaries()
+
+    def test_two_images_sharing_a_stem(self):
+        au.write_png(os.path.join(self.dir, 'a.ppm.png'), 10, 10)  # stem 'a.ppm': no clash
+        with open(os.path.join(self.dir, 'c.bmp'), 'wb') as f:  # stem 'c', like c.png
+            f.write(b'BM' + struct.pack('<IHHI', 58, 0, 0, 54) + struct.pack('<IiiHHIIiiII', 40, 1, 1, 1, 24, 0, 4, 0, 0, 0, 0)
+                    + b'\0\0\0\0')
+        s = self.start()
+        st, state = s.request('GET', '/api/state')
+        errors = {e['name']: e['error'] for e in state['images']}
+        self.assertIn('c.bmp and c.png would share the annotation files c.asf/.pts', errors['c.png'])
+        self.assertEqual(errors['a.png'], '')
+        before = au.tree(self.dir)
+        for name in ('c.png', 'c.bmp'):
+            st, r = s.request('PUT', '/api/annotation/' + name, {'points': [[0, 0], [1, 1], [1, 0]], 'version': 'none'})
+            self.assertEqual(st, 409, name)
+            self.assertIn('rename one', r['error'])
+        self.assertEqual(au.tree(self.dir), before)
 
     def test_two_tabs_saving_one_image(self):
         s = self.start()

@@ -450,9 +450,11 @@ void AnnotatedFolder::ScanLocked() {
   std::map<std::string, std::vector<std::string>> by_stem;
   for (const auto& [name, e] : found) by_stem[fs::path(name).stem().string()].push_back(name);
   images_ = std::move(found);
+  stem_clashes_.clear();
   for (auto& [name, e] : images_) {
     const auto& same = by_stem[fs::path(name).stem().string()];
     if (same.size() > 1) {
+      stem_clashes_.insert(name);
       e.error = same[0] + " and " + same[1] + " would share the annotation files " +
                 fs::path(name).stem().string() + ".asf/.pts: rename one";
       e.version = "none";
@@ -504,7 +506,7 @@ AnnotationRead AnnotatedFolder::Read(const std::string& name) const {
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = images_.find(name);
   if (it == images_.end()) throw FolderError(404, "no image '" + name + "' in the folder");
-  if (!it->second.error.empty() && it->second.error.find("would share") != std::string::npos)
+  if (stem_clashes_.count(name))
     return {std::nullopt, it->second.version, it->second.error};
   return ReadLocked(name);
 }
@@ -555,7 +557,7 @@ std::string AnnotatedFolder::Write(const std::string& name, const Shape& points,
   auto it = images_.find(name);
   if (it == images_.end()) throw FolderError(404, "no image '" + name + "' in the folder");
   ImageEntry& entry = it->second;
-  if (!entry.error.empty() && entry.error.find("would share") != std::string::npos)
+  if (stem_clashes_.count(name))
     throw FolderError(409, entry.error + "; nothing was written");
   const AnnotationRead current = ReadLocked(name);
   if (!current.error.empty())

@@ -8,6 +8,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -137,6 +138,7 @@ class AnnotatedFolder {
   LandmarkTemplate template_;
   bool template_unsaved_ = false;  // adopted, not yet in aam-template.json
   std::map<std::string, ImageEntry> images_;
+  std::set<std::string> stem_clashes_;  // images sharing a stem (a.jpg, a.png): never written
   std::vector<std::string> warnings_;
   std::vector<std::string> scan_warnings_;
 };
