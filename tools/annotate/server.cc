@@ -95,6 +95,14 @@ std::vector<std::array<int, 3>> Delaunay(const Shape& shape) {
   return triangles;
 }
 
+// "every frame", "every 2nd frame", "every 25th frame".
+std::string EveryNth(int n) {
+  if (n == 1) return "every frame";
+  const int last = n % 10, tens = n % 100;
+  const char* suffix = tens >= 11 && tens <= 13 ? "th" : last == 1 ? "st" : last == 2 ? "nd" : last == 3 ? "rd" : "th";
+  return "every " + std::to_string(n) + suffix + " frame";
+}
+
 json PointsJson(const Shape& s) {
   json pts = json::array();
   for (int i = 0; i < s.cols(); ++i) pts.push_back({s(0, i), s(1, i)});
@@ -197,9 +205,9 @@ Server::Server(const ServerOptions& options) : options_(options) {
       std::fprintf(stderr, "aam-annotate: extracting frames of %s into %s ...\n", options_.input.c_str(), folder.c_str());
       extraction_ = ExtractFrames(options_.input, folder, options_.selection);
       if (extraction_.every > 0)
-        std::fprintf(stderr, "aam-annotate: %d frames decoded (%.3g fps); every %d%s frame: %zu new\n",
-                     extraction_.frames_decoded, extraction_.fps, extraction_.every,
-                     options_.selection.every > 0 ? "th" : "th (one a second)", extraction_.written.size());
+        std::fprintf(stderr, "aam-annotate: %d frames decoded (%.3g fps); %s%s: %zu new\n",
+                     extraction_.frames_decoded, extraction_.fps, EveryNth(extraction_.every).c_str(),
+                     options_.selection.every > 0 ? "" : " (one a second)", extraction_.written.size());
       else
         std::fprintf(stderr, "aam-annotate: %d frames decoded; %zu picked frames new\n", extraction_.frames_decoded,
                      extraction_.written.size());
