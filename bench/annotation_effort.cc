@@ -192,7 +192,9 @@ void DrawCurve(const std::string& path, const std::vector<CurvePoint>& curve, co
     auto lost = [&](const CurvePoint& c) { return specific ? c.specific.lost : c.score.lost; };
     for (size_t k = 0; k < curve.size(); ++k) {
       const cv::Point p = px(curve[k].clicks, err(curve[k]));
-      if (k > 0) cv::line(img, px(curve[k - 1].clicks, err(curve[k - 1])), p, colour, 2, cv::LINE_AA);
+      // Lines join only points where every frame was tracked.
+      if (k > 0 && lost(curve[k]) == 0 && lost(curve[k - 1]) == 0)
+        cv::line(img, px(curve[k - 1].clicks, err(curve[k - 1])), p, colour, 2, cv::LINE_AA);
       // A hollow dot: the tracker lost some of frames 100-199 (the mean is over the rest).
       cv::circle(img, p, 4, colour, lost(curve[k]) > 0 ? 1 : cv::FILLED, cv::LINE_AA);
     }
@@ -203,7 +205,7 @@ void DrawCurve(const std::string& path, const std::vector<CurvePoint>& curve, co
   };
   series(false, cv::Scalar(0, 140, 0), "model: aam-build defaults", 0);
   series(true, cv::Scalar(200, 80, 0), "model: --shape/combined-variance 0.99 --texture-variance 0.98", 1);
-  cv::putText(img, "squares: frames 0,10,...,90 by hand (680 clicks); hollow: some frames lost",
+  cv::putText(img, "squares: frames 0,10,...,90 by hand (680 clicks); hollow: frames lost, mean of the rest",
               cv::Point(left + 10, top + 15 + 18 * 2), cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
   cv::putText(img, "clicks (points > 2 px from the truth)", cv::Point(w / 2 - 150, h - 12),
               cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1, cv::LINE_AA);
@@ -373,7 +375,8 @@ int RunImm(const fs::path& data, const fs::path& out) {
   // The person-specific model: each image left out in turn, the model of the
   // person's five others (as annotated) against the shipped seed on it.
   std::printf("\nleave-one-out per person (model of the 5 other images vs the seed), mean point error / "
-              "inter-ocular distance:\n| person | person-specific | seed (face.aam) |\n|---|---|---|\n");
+              "inter-ocular distance, on the images where the person's model passes its quality test:\n"
+              "| person | passed | person-specific | seed (face.aam) |\n|---|---|---|---|\n");
   double all_specific = 0, all_seed = 0;
   int n_all = 0;
   for (int person = 25; person <= 30; ++person) {
@@ -391,7 +394,7 @@ int RunImm(const fs::path& data, const fs::path& out) {
       }
     }
     double specific = 0, seeded = 0;
-    int n = 0;
+    int n = 0;  // images where the person's model passes its quality test from the seed's start
     for (size_t h = 0; h < paths.size(); ++h) {
       std::vector<Annotated> others;
       for (size_t k = 0; k < paths.size(); ++k)
@@ -404,20 +407,22 @@ int RunImm(const fs::path& data, const fs::path& out) {
       const Proposal a = proposer.ProposeFrom(paths[h], ProposalSource::kInterimModel);
       const Proposal b = proposer.ProposeFrom(paths[h], ProposalSource::kSeedModel);
       if (a.shape.cols() != t.cols() || b.shape.cols() != t.cols()) {
-        std::printf("(%s: %s found nothing)\n", paths[h].c_str(), a.shape.cols() ? "the seed" : "the person's model");
         continue;
       }
       specific += Mean(PointErrors(a.shape, t)) / iod;
       seeded += Mean(PointErrors(b.shape, t)) / iod;
       ++n;
     }
-    std::printf("| %02d | %.3f | %.3f |\n", person, n ? specific / n : 0.0, n ? seeded / n : 0.0);
+    if (n > 0)
+      std::printf("| %02d | %d of %zu | %.3f | %.3f |\n", person, n, paths.size(), specific / n, seeded / n);
+    else
+      std::printf("| %02d | 0 of %zu | — | — |\n", person, paths.size());
     std::fflush(stdout);
     all_specific += specific;
     all_seed += seeded;
     n_all += n;
   }
-  std::printf("| all (%d images) | %.3f | %.3f |\n", n_all, n_all ? all_specific / n_all : 0.0,
+  std::printf("| all | %d of 36 | %.3f | %.3f |\n", n_all, n_all ? all_specific / n_all : 0.0,
               n_all ? all_seed / n_all : 0.0);
   return 0;
 }

@@ -33,10 +33,10 @@ const char* ProposalSourceName(ProposalSource s) {
 
 namespace {
 
-// Lucas-Kanade settings: a 21x21 window over 4 pyramid levels follows a
-// face that moves tens of pixels between the frames compared; a point whose
-// backward flow lands farther than kMaxForwardBackwardPx from where it
-// started is not trusted (Kalal et al.'s forward-backward error).
+// Lucas-Kanade settings: a 21x21 window over 4 pyramid levels (each level
+// halves the motion, so a jump from a frame further away is still caught);
+// a point whose backward flow lands farther than kMaxForwardBackwardPx from
+// where it started is not trusted (Kalal et al.'s forward-backward error).
 const cv::Size kFlowWindow(21, 21);
 constexpr int kFlowLevels = 4;
 constexpr double kMaxForwardBackwardPx = 1.0;
@@ -46,8 +46,8 @@ constexpr double kMinTrustedFraction = 0.5;
 // Suggest fits at most this many candidates (spread evenly over them), so a
 // suggestion over a long video costs seconds.
 constexpr size_t kMaxSuggestFits = 60;
-// Flow is chained through at most this many frames of a video (about 5 ms a
-// frame at 720x576); farther, one jump from the nearest annotated frame.
+// Flow is chained through at most this many frames of a video (each one is
+// decoded); farther, one jump from the nearest annotated frame.
 constexpr long kMaxChain = 150;
 
 // An image's place in a video: the number its file stem ends with, and the
