@@ -294,7 +294,9 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
     std::cout << "norm " << static_cast<int>(norm) << ": " << g_allocations.load() << " heap allocations in Fit ("
               << r.total_iterations() << " iterations)\n";
     EXPECT_GT(r.total_iterations(), 0);
-    if (pass == 3) EXPECT_GT(r.project_out.iterations, 0) << "the project-out stage did not run";
+    if (pass == 3) {
+      EXPECT_GT(r.project_out.iterations, 0) << "the project-out stage did not run";
+    }
   }
   // The counter does count: a fresh workspace must allocate.
   g_allocations = 0;
@@ -361,7 +363,6 @@ TEST(Fitter, ProjectOutStageConvergesFromASmallOffset) {
 TEST(Fitter, ProjectOutResultIsNestedAndTheSearchErrorIsItsOwn) {
   const OffsetStart t;
   const Model& model = t.model;
-  const synth::SyntheticImage& img = t.img;
   const ImagePyramid& pyramid = t.pyramid;
   const FitState& start = t.start;
   FitOptions o;

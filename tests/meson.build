@@ -65,11 +65,15 @@ annotate_tests = {
   'annotate_headless_test' : [300, 'core'],
   'annotate_realdata_test' : [600, 'realdata'],
 }
+# The headless subcommands are run through the real aam-annotate when it is
+# built (it needs GStreamer and libsoup), else through the test-only
+# aam-annotate-headless that dispatches to the same functions.
+annotate_tool = is_variable('aam_annotate') ? aam_annotate : aam_annotate_headless
 foreach name, spec : annotate_tests
   env = test_env
-  env.set('AAM_ANNOTATE_TOOL', aam_annotate_headless.full_path())
+  env.set('AAM_ANNOTATE_TOOL', annotate_tool.full_path())
   test(name, executable(name, name + '.cc', dependencies : [test_util_dep, annotate_lib_dep]),
-       env : env, timeout : spec[0], suite : spec[1], is_parallel : true, depends : [aam_annotate_headless])
+       env : env, timeout : spec[0], suite : spec[1], is_parallel : true, depends : [annotate_tool])
 endforeach
 
 if gst_found

@@ -22,6 +22,11 @@ export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
 # The instrumented plugin loads only into an instrumented process: no
 # gst-plugin-scanner (it is not), the registry is built in the test itself.
 export GST_REGISTRY_FORK=no
+# Only our plugin: the system's (OpenCV's pulls in libOpenNI2, whose own
+# locking TSan reports) are not needed by these tests.
+export GST_PLUGIN_SYSTEM_PATH_1_0=""
+# (A registry written by a forked scanner lists the plugin as unloadable.)
+rm -f "$dir/tests/gst/registry.bin"
 # The tests that run more than one thread (the budget's and the offline
 # ones are single-threaded and slow under TSan).
 meson test -C "$dir" --no-rebuild --print-errorlogs --timeout-multiplier 6 search_policy_test \

@@ -395,9 +395,10 @@ void ExpectColourAt(const GstVideoFrame* out, const ColourCase& c, int x,
         << "G at (" << x << ", " << y << ")";
     EXPECT_NEAR(Comp(out, GST_VIDEO_COMP_B, x, y), c.argb & 0xff, kColourTol)
         << "B at (" << x << ", " << y << ")";
-    if (GST_VIDEO_FORMAT_INFO_HAS_ALPHA(finfo))
+    if (GST_VIDEO_FORMAT_INFO_HAS_ALPHA(finfo)) {
       EXPECT_EQ(Comp(out, GST_VIDEO_COMP_A, x, y), 255)
           << "A at (" << x << ", " << y << ")";
+    }
   } else if (GST_VIDEO_FORMAT_INFO_IS_GRAY(finfo)) {
     EXPECT_NEAR(Comp(out, 0, x, y), c.grey, kColourTol)
         << "grey at (" << x << ", " << y << ")";
@@ -444,7 +445,7 @@ TEST_P(AamOverlayColour, LineHasTheColourAndTheRestIsUntouched) {
                                   60 + 2 * kUntouchedMargin));
   for (int y = 84; y < 96; y++)
     for (int x = 78; x < 92; x++)
-      for (int k = 0; k < GST_VIDEO_FRAME_N_COMPONENTS(&run.out); k++)
+      for (int k = 0; k < static_cast<int>(GST_VIDEO_FRAME_N_COMPONENTS(&run.out)); k++)
         ASSERT_EQ(Comp(&run.in, k, x, y), Comp(&run.out, k, x, y))
             << "component " << k << " inside the triangle at (" << x << ", "
             << y << ")";

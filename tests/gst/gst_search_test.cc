@@ -39,7 +39,9 @@ cv::Mat SceneFrame(int i, bool with_object, Shape* truth = nullptr) {
   }
   cv::Mat frame = background.clone();
   if (!with_object) return frame;
-  const synth::SyntheticImage& s = SequenceFrame(i);
+  // Forwards then backwards through the 300 frames: no jump however long.
+  const int k = i % 600;
+  const synth::SyntheticImage& s = SequenceFrame(k < 300 ? k : 599 - k);
   const cv::Point at(300, 200);
   s.image.copyTo(frame(cv::Rect(at, s.image.size())));
   if (truth != nullptr) {
