@@ -237,7 +237,7 @@ GstElement* LivePipeline(const std::string& model, int w, int h, int fps_n, int 
   std::snprintf(description, sizeof description,
                 "appsrc name=src is-live=true format=time do-timestamp=false max-buffers=8 "
                 "caps=video/x-raw,format=I420,width=%d,height=%d,framerate=%d/%d ! "
-                "aamtrack name=t model=\"%s\" ! fakesink sync=false",
+                "aamtrack name=t model=\"%s\" ! fakesink sync=false async=false",
                 w, h, fps_n, fps_d, model.c_str());
   GstElement* p = Launch(description);
   feed->src = gst_bin_get_by_name(GST_BIN(p), "src");
@@ -440,6 +440,7 @@ int Streams(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // each line as it is measured
   gst_init(&argc, &argv);
   const Args a = Parse(argc, argv);
   if (a.mode == "nothing") return Nothing(a);
