@@ -12,8 +12,10 @@ if [ ! -f "$dir/build.ninja" ]; then
   meson setup "$dir" --buildtype=plain -Doptimization=1 -Db_sanitize=address,undefined -Db_lundef=false \
     -Dgstreamer=disabled -Dbenchmarks=disabled >/dev/null
 fi
-# The core tests run under the sanitizers, with the tools tools_test runs.
-targets=(tools/aam-synth tools/aam-build tools/aam-fit tools/aam-score tools/aam-modes tools/aam-info)
+# The core tests run under the sanitizers, with the tools tools_test and
+# annotate_headless_test run.
+targets=(tools/aam-synth tools/aam-build tools/aam-fit tools/aam-score tools/aam-modes tools/aam-info
+  tools/annotate/aam-annotate-headless)
 for f in tests/*_test.cc; do
   name=$(basename "$f" .cc)
   case "$name" in imm_test|talking_face_test) continue ;; esac
