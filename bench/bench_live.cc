@@ -13,6 +13,11 @@
 //     frames/s after N empty (mid-grey) frames: the frames from the first
 //     frame of DIR to the first object reported, per run (runs shift N by a
 //     few frames so the face appears at another point of the search cycle).
+//   bench_live roi --model M [--boxes N] [--budget MS] [--frames F]
+//     init=roi with N upstream boxes on every 640x480 frame (added by a pad
+//     probe, spread over the frame, nothing in them): the time per frame
+//     inside aamtrack with search-budget=MS against the unbounded sync
+//     search (search-budget=0) in the same run.
 //   bench_live streams --model M --image IMG [--max N] [--seconds S]
 //     k = 1, 2, 4, ... live 640x480 30 fps streams in one process, each
 //     `appsrc is-live=true ! aamtrack ! fakesink` fed the face of IMG moving
@@ -150,8 +155,8 @@ struct ElementTimer {
 
 struct Args {
   std::string mode, model, frames_dir, image;
-  int width = 640, height = 480, frames = 300, empty = 75, runs = 10, max_streams = 64;
-  double fps = 25, seconds = 6;
+  int width = 640, height = 480, frames = 300, empty = 75, runs = 10, max_streams = 64, boxes = 256;
+  double fps = 25, seconds = 6, budget = 20;
 };
 
 Args Parse(int argc, char** argv) {
@@ -171,6 +176,8 @@ Args Parse(int argc, char** argv) {
     else if (k == "--fps") a.fps = std::stod(v);
     else if (k == "--max") a.max_streams = std::stoi(v);
     else if (k == "--seconds") a.seconds = std::stod(v);
+    else if (k == "--boxes") a.boxes = std::stoi(v);
+    else if (k == "--budget") a.budget = std::stod(v);
     else if (k == "--size") {
       if (std::sscanf(v.c_str(), "%dx%d", &a.width, &a.height) != 2) Die("--size WxH");
     } else Die("unknown option " + k);
@@ -202,6 +209,52 @@ int Nothing(const Args& a) {
     std::printf("%-7s %8.2f %14.2f %14.2f %9d %9d %9d\n", search, wall, Percentile(timer.ms, 0.5),
                 Percentile(timer.ms, 0.99), timer.search_counts[GST_AAM_FIT_SEARCH_SEARCHED],
                 timer.search_counts[GST_AAM_FIT_SEARCH_SKIPPED], timer.objects);
+    gst_object_unref(t);
+    gst_object_unref(p);
+  }
+  return 0;
+}
+
+// Adds `boxes` ROI metas of type "face" to every buffer reaching the pad
+// (a grid over a 640x480 frame).
+GstPadProbeReturn AddBoxes(GstPad*, GstPadProbeInfo* info, gpointer data) {
+  const int boxes = *static_cast<const int*>(data);
+  GstBuffer* b = gst_buffer_make_writable(GST_PAD_PROBE_INFO_BUFFER(info));
+  GST_PAD_PROBE_INFO_DATA(info) = b;
+  for (int k = 0; k < boxes; k++) {
+    const guint x = static_cast<guint>((k * 37) % 540), y = static_cast<guint>((k * 53) % 380);
+    gst_buffer_add_video_region_of_interest_meta(b, "face", x, y, 100, 100)->id = k;
+  }
+  return GST_PAD_PROBE_OK;
+}
+
+int Roi(const Args& a) {
+  std::printf("machine: %s, %u cores\n", Machine().c_str(), std::thread::hardware_concurrency());
+  std::printf("init=roi, %d boxes on each of %d frames of 640x480 (videotestsrc pattern=snow), model %s, search=sync\n",
+              a.boxes, a.frames, a.model.c_str());
+  std::printf("%-14s %14s %14s %14s %10s %10s\n", "search-budget", "median ms/fr", "p99 ms/frame", "max ms/frame",
+              "searched", "truncated");
+  for (double budget : {0.0, a.budget}) {
+    char description[1024];
+    std::snprintf(description, sizeof description,
+                  "videotestsrc pattern=snow num-buffers=%d ! video/x-raw,format=I420,width=640,height=480,"
+                  "framerate=30/1 ! aamtrack name=t model=\"%s\" init=roi search=sync search-budget=%g ! "
+                  "fakesink sync=false",
+                  budget == 0 ? std::min(a.frames, 10) : a.frames, a.model.c_str(), budget);
+    GstElement* p = Launch(description);
+    GstElement* t = gst_bin_get_by_name(GST_BIN(p), "t");
+    GstPad* sink = gst_element_get_static_pad(t, "sink");
+    gst_pad_add_probe(sink, GST_PAD_PROBE_TYPE_BUFFER, AddBoxes, const_cast<int*>(&a.boxes), nullptr);
+    gst_object_unref(sink);
+    ElementTimer timer;  // after AddBoxes: its probe runs second
+    timer.Attach(t);
+    double wall = 0;
+    if (!RunToEos(p, &wall)) return 1;
+    char label[32];
+    std::snprintf(label, sizeof label, budget == 0 ? "0 (unbounded)" : "%g ms", budget);
+    std::printf("%-14s %14.2f %14.2f %14.2f %10d %10d\n", label, Percentile(timer.ms, 0.5),
+                Percentile(timer.ms, 0.99), Percentile(timer.ms, 1), timer.search_counts[GST_AAM_FIT_SEARCH_SEARCHED],
+                timer.search_counts[GST_AAM_FIT_SEARCH_TRUNCATED]);
     gst_object_unref(t);
     gst_object_unref(p);
   }
@@ -448,6 +501,7 @@ int main(int argc, char** argv) {
     if (a.frames_dir.empty()) Die("acquire needs --frames DIR");
     return Acquire(a);
   }
+  if (a.mode == "roi") return Roi(a);
   if (a.mode == "streams") {
     if (a.image.empty()) Die("streams needs --image IMG");
     return Streams(a);

@@ -30,5 +30,7 @@ echo "== live, nothing in view"
 "$b" nothing --model "$out/talking.aam" --size 720x576
 echo "== acquisition: the talking face after 3 s of empty frames"
 "$b" acquire --model "$out/talking.aam" --frames "$out/frames" --empty 75 --runs 10 --fps 25
+echo "== init=roi, 256 boxes per frame, search-budget=20"
+"$b" roi --model face --boxes 256 --budget 20 --frames 100
 echo "== many streams"
 "$b" streams --model face --image "$data/imm_face_db/25-1m.jpg" --max "$max"
