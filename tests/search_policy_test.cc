@@ -361,7 +361,10 @@ TEST(SearchBudget, ATinyBudgetStillSearchesABoxPerFrame) {
 // stopped, so an object anywhere is found within about |Psi| / (what fits
 // in a budget) frames; nothing is reported that is not there.
 TEST(SearchBudget, AWholeFrameSearchResumesAcrossFrames) {
-  const Scene scene = MakeScene({1280, 720}, {1000, 520});
+  // 640x480 with the object in the bottom-right corner (late in Psi): a
+  // whole search takes several budgets even in a fast build, and not too
+  // many in a sanitizer build.
+  const Scene scene = MakeScene({640, 480}, {440, 320});
   TrackerOptions options;
   options.init.max_configurations = 0;
   options.search_budget_ms = 15;
@@ -380,7 +383,7 @@ TEST(SearchBudget, AWholeFrameSearchResumesAcrossFrames) {
       error = MeanError(out[0].fit.shape_in_image, truth);
     }
   }
-  std::cout << "1280x720, 15 ms budget: found after " << found_at + 1 << " frames (" << truncated
+  std::cout << "640x480, 15 ms budget: found after " << found_at + 1 << " frames (" << truncated
             << " truncated), error " << error << " px\n";
   ASSERT_GE(found_at, 1);
   EXPECT_GE(truncated, found_at);  // every frame before it searched part of Psi
