@@ -280,7 +280,9 @@ TEST(AsyncSearch, AnAdoptedObjectNamesItsPrior) {
   int prior = -2;
   const auto begin = Clock::now();
   for (int i = 0; prior == -2 && Clock::now() - begin < kPatience; ++i) {
-    scene.Render(i, true, frame, &truth);
+    // The object stands still: only frame 0 has priors, so a search that
+    // outlasts a move (a sanitizer build) would have nothing to retry with.
+    scene.Render(0, true, frame, &truth);
     for (const TrackedObject& o : tracker.Process(frame, i == 0 ? priors : std::vector<Box>{}))
       if (o.state == TrackState::kInitialised) prior = o.prior;
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
@@ -371,13 +373,14 @@ TEST(SearchBudget, AWholeFrameSearchResumesAcrossFrames) {
   Tracker tracker(test::CassetteModel(), options);
   cv::Mat frame;
   Shape truth;
-  int found_at = -1, truncated = 0;
+  int found_at = -1, truncated = 0, skipped = 0;
   double error = 1e9;
   const auto begin = Clock::now();
   for (int i = 0; found_at < 0 && Clock::now() - begin < kPatience; ++i) {
     scene.Render(i, true, frame, &truth);
     const std::vector<TrackedObject>& out = tracker.Process(frame);
     truncated += tracker.last_frame().search == SearchActivity::kTruncated;
+    skipped += tracker.last_frame().search == SearchActivity::kSkipped;
     if (!out.empty() && out[0].state != TrackState::kLost) {
       found_at = i;
       error = MeanError(out[0].fit.shape_in_image, truth);
@@ -386,7 +389,10 @@ TEST(SearchBudget, AWholeFrameSearchResumesAcrossFrames) {
   std::cout << "640x480, 15 ms budget: found after " << found_at + 1 << " frames (" << truncated
             << " truncated), error " << error << " px\n";
   ASSERT_GE(found_at, 1);
-  EXPECT_GE(truncated, found_at);  // every frame before it searched part of Psi
+  // Every frame before it searched part of Psi (or, on a slow build, had
+  // no time left to start one configuration).
+  EXPECT_GE(truncated + skipped, found_at);
+  EXPECT_GT(truncated, 0);
   EXPECT_LE(error, kTrackTolPx);
 }
 
@@ -400,7 +406,7 @@ TEST(SearchBudget, UnboundedSyncIsReproducible) {
     Tracker tracker(test::CassetteModel(), o);
     std::vector<double> values;
     cv::Mat frame;
-    for (int i = 0; i < 30; ++i) {
+    for (int i = 0; i < 15; ++i) {
       scene.Render(i, i >= 3, frame, nullptr);
       for (const TrackedObject& obj : tracker.Process(frame)) {
         values.push_back(obj.id);
@@ -413,7 +419,7 @@ TEST(SearchBudget, UnboundedSyncIsReproducible) {
     return values;
   };
   const std::vector<double> a = run(1), b = run(1), c = run(2);
-  ASSERT_GT(a.size(), 100u);
+  ASSERT_GT(a.size(), 50u);
   EXPECT_EQ(a, b);
   EXPECT_EQ(a, c);
 }

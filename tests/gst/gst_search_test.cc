@@ -261,7 +261,7 @@ TEST_F(Search, FlushAndSegmentCancelTheRunningSearch) {
 // A state change to NULL (or READY) in the middle of a long search stops it
 // at once; the element then starts again cleanly.
 TEST_F(Search, StateChangesInTheMiddleOfASearchStopIt) {
-  const int w = 1920, h = 1080;
+  const int w = 1280, h = 720;
   cv::Mat big;
   cv::resize(SceneFrame(0, false), big, cv::Size(w, h));
   // How long the whole search of this frame takes, synchronously.
@@ -292,7 +292,7 @@ TEST_F(Search, StateChangesInTheMiddleOfASearchStopIt) {
     to_null = std::max(to_null, std::chrono::duration<double>(Clock::now() - t0).count());
     Stop();
   }
-  std::cout << "whole search of 1920x1080: " << full * 1e3 << " ms; to READY mid-search " << to_ready * 1e3
+  std::cout << "whole search of 1280x720: " << full * 1e3 << " ms; to READY mid-search " << to_ready * 1e3
             << " ms, to NULL " << to_null * 1e3 << " ms\n";
   EXPECT_LT(to_ready, full / 5);
   EXPECT_LT(to_null, full / 5);
