@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 #include <system_error>
@@ -130,6 +131,26 @@ std::optional<Model> LoadSeed(const std::string& name, const AnnotatedDir& dir) 
   return seed;
 }
 
+// The proposer for `annotated` (the images of --annotated `dir`) with the
+// seed model --model names, its interim model built. Throws InputError when
+// there is neither an annotation nor a seed, or the annotations cannot build
+// a model.
+std::unique_ptr<Proposer> MakeProposer(const std::string& dir, const std::string& model_name,
+                                       const AnnotatedDir& annotated) {
+  std::optional<Model> seed = LoadSeed(model_name, annotated);
+  if (annotated.annotated.empty() && !seed)
+    throw InputError("--annotated " + dir +
+                     ": no annotated images (an image with a .pts or .asf of the same stem "
+                     "beside it); annotate one, or give a seed model with --model");
+  auto proposer = std::make_unique<Proposer>(std::move(seed));
+  try {
+    proposer->Update(annotated.annotated);
+  } catch (const Error& e) {
+    throw InputError(e.what());
+  }
+  return proposer;
+}
+
 void CheckImage(const std::string& path) {
   try {
     tools::CheckRegularFile(path);
@@ -229,17 +250,8 @@ int RunPropose(int argc, char** argv) {
     CheckImage(image);
 
     const AnnotatedDir annotated = LoadAnnotatedDir(dir);
-    std::optional<Model> seed = LoadSeed(model_name, annotated);
-    if (annotated.annotated.empty() && !seed)
-      throw InputError("--annotated " + dir +
-                       ": no annotated images (an image with a .pts or .asf of the same stem "
-                       "beside it); annotate one, or give a seed model with --model");
-    Proposer proposer(std::move(seed));
-    try {
-      proposer.Update(annotated.annotated);
-    } catch (const Error& e) {
-      throw InputError(e.what());
-    }
+    const std::unique_ptr<Proposer> proposer_owner = MakeProposer(dir, model_name, annotated);
+    Proposer& proposer = *proposer_owner;
     Proposal proposal;
     try {
       proposal = proposer.Propose(image);
@@ -293,17 +305,8 @@ int RunSuggest(int argc, char** argv) {
     }
     for (const std::string& f : frames) CheckImage(f);
     const AnnotatedDir annotated = LoadAnnotatedDir(dir);
-    std::optional<Model> seed = LoadSeed(model_name, annotated);
-    if (annotated.annotated.empty() && !seed)
-      throw InputError("--annotated " + dir +
-                       ": no annotated images (an image with a .pts or .asf of the same stem "
-                       "beside it); annotate one, or give a seed model with --model");
-    Proposer proposer(std::move(seed));
-    try {
-      proposer.Update(annotated.annotated);
-    } catch (const Error& e) {
-      throw InputError(e.what());
-    }
+    const std::unique_ptr<Proposer> proposer_owner = MakeProposer(dir, model_name, annotated);
+    Proposer& proposer = *proposer_owner;
     std::vector<std::string> picked;
     try {
       picked = proposer.Suggest(frames, count);
