@@ -821,7 +821,20 @@ TEST_F(ModelIoTest, FieldsThePerFrameCodeDividesOrAllocatesByAreRejected) {
       {"negative combined eigenvalue", [&](std::string& b) { Patch<double>(b, At("level0.combined_eigenvalues[0]") + 16, -0.5); },
        "level 0 combined eigenvalue 2 is -0.5"},
       {"zero mean size", [&](std::string& b) { Patch<double>(b, At("mean_size"), 0.0); },
-       "mean_size = 0 is not a finite value >= 1 pixel"},
+       "mean_size = 0 is not in [1, 1e+06] pixels"},
+      // Found by fuzz_model_fields (CI, stop 19): the initialiser's widest
+      // scale, mean_size x max_scale, overflowed to inf and its count of
+      // search scales was cast to int (UBSan, initialiser.cc:92).
+      {"mean size 1e308", [&](std::string& b) { Patch<double>(b, At("mean_size"), 1e308); },
+       "mean_size = 1e+308 is not in [1, 1e+06] pixels"},
+      // A mean shape spanning 2e308 units has an infinite extent, so every
+      // scale taken from a box is 0.
+      {"astronomic mean shape",
+       [&](std::string& b) {
+         Patch<double>(b, At("shape.mean[0]"), 1e308);
+         Patch<double>(b, At("shape.mean[0]") + 16, -1e308);
+       },
+       "shape mean spans inf x"},
       {"flat mean shape",
        [&](std::string& b) {
          for (size_t i = 0; i < 5; ++i) {

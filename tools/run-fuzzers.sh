@@ -5,6 +5,10 @@
 # small valid model, at run time). Prints executions and coverage per target;
 # exits non-zero when any target crashes, leaks or times out (the input is
 # kept as build-fuzz/<target>-crash-* etc.).
+# AAM_FUZZ_SEED=N fixes libFuzzer's random seed, so that a run repeats the
+# same inputs in the same order (CI does: a finding there is then one any
+# longer local run with that seed meets first); unset, each run explores
+# afresh.
 #   tools/run-fuzzers.sh [seconds]
 set -euo pipefail
 seconds=${1:-60}
@@ -39,7 +43,7 @@ for target in asf pts model model_fields; do
   rc=0
   "$build/tests/fuzz/fuzz_$target" "$corpus" -max_total_time="$seconds" \
     -max_len="${max_len[$target]}" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
-    -artifact_prefix="$build/fuzz_$target-" >"$log" 2>&1 || rc=$?
+    -artifact_prefix="$build/fuzz_$target-" ${AAM_FUZZ_SEED:+-seed="$AAM_FUZZ_SEED"} >"$log" 2>&1 || rc=$?
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -n 1 | cut -d' ' -f2)
   if [ "$rc" -ne 0 ]; then

@@ -85,11 +85,20 @@ std::vector<Config> Populate(const Model& model, int width, int height, const In
   double s_lo = o.min_scale * s_train, s_hi = o.max_scale * s_train;
   if (region) {
     const double s_box = 0.5 * (region->width / mb.width + region->height / mb.height);
+    // A region of a denormal or astronomic size has no scale to search at.
+    if (!(s_box > 0 && std::isfinite(s_box * ratio) && s_box / ratio > 0)) return {};
     s_lo = s_box / ratio;
     s_hi = s_box * ratio;
   }
+  // The model validator bounds mean_size and the options bound the scale
+  // range, so the count is finite; the check keeps a cast of inf or NaN
+  // (undefined behaviour) out even so.
+  const double steps = std::log(s_hi / s_lo) / std::log(ratio);
+  if (!(steps >= 0 && steps < 1e4))
+    throw Error("Initialiser: the scale range [" + std::to_string(s_lo) + ", " + std::to_string(s_hi) +
+                "] pixels per model unit cannot be searched");
   std::vector<double> scales;
-  const int ns = std::max(1, static_cast<int>(std::ceil(std::log(s_hi / s_lo) / std::log(ratio) - 1e-9)) + 1);
+  const int ns = std::max(1, static_cast<int>(std::ceil(steps - 1e-9)) + 1);
   for (int i = 0; i < ns; ++i)
     scales.push_back(ns == 1 ? std::sqrt(s_lo * s_hi) : s_lo * std::pow(s_hi / s_lo, static_cast<double>(i) / (ns - 1)));
   // Rotations, spaced by the rotation convergence range.

@@ -67,10 +67,16 @@ constexpr int64_t kMaxReferencePixels = int64_t{1} << 24;
 // The builder refuses objects below 2 px RMS radius (CheckTrainingSet); the
 // initialiser divides by and takes logarithms of scales made from it.
 constexpr double kMinMeanSize = 1.0;
+// An object of a million pixels' RMS radius is far beyond any frame; the
+// initialiser multiplies mean_size by its scale range, which must stay finite.
+constexpr double kMaxMeanSize = 1e6;
 // The mean shape is Procrustes-normalised (RMS radius about 1); a bounding
 // box thinner than this in x or y is degenerate, and the fitter divides by
 // its sides to place a box.
 constexpr double kMinMeanExtent = 1e-3;
+// ... and one wider than this is not normalised (its extent may even
+// overflow to inf), which would make every scale taken from a box zero.
+constexpr double kMaxMeanExtent = 1e3;
 
 
 // Unsigned integer of the same width as T, for byte-order handling.
@@ -538,14 +544,16 @@ void Validate(const std::string& path, const ModelData& d) {
   {
     const Eigen::Map<const Eigen::Matrix2Xd> mean(d.shape.mean.data(), 2, n);
     const Eigen::Vector2d extent = mean.rowwise().maxCoeff() - mean.rowwise().minCoeff();
-    if (!(extent.x() >= kMinMeanExtent && extent.y() >= kMinMeanExtent))
+    if (!(extent.x() >= kMinMeanExtent && extent.y() >= kMinMeanExtent && extent.x() <= kMaxMeanExtent &&
+          extent.y() <= kMaxMeanExtent))
       v.Fail("shape mean spans " + Validator::Text(extent.x()) + " x " + Validator::Text(extent.y()) +
-             " model units, a degenerate shape (each side must be >= " + Validator::Text(kMinMeanExtent) + ")");
+              " model units, a degenerate shape (each side must be in [" + Validator::Text(kMinMeanExtent) + ", " +
+             Validator::Text(kMaxMeanExtent) + "])");
   }
   v.Positive("ws", d.ws);
-  if (!(std::isfinite(d.mean_size) && d.mean_size >= kMinMeanSize))
-    v.Fail("mean_size = " + Validator::Text(d.mean_size) + " is not a finite value >= " + Validator::Text(kMinMeanSize) +
-           " pixel");
+  if (!(std::isfinite(d.mean_size) && d.mean_size >= kMinMeanSize && d.mean_size <= kMaxMeanSize))
+    v.Fail("mean_size = " + Validator::Text(d.mean_size) + " is not in [" + Validator::Text(kMinMeanSize) + ", " +
+           Validator::Text(kMaxMeanSize) + "] pixels");
   if (d.levels.empty() || d.levels.size() > static_cast<size_t>(kMaxLevels))
     v.Fail("level count " + std::to_string(d.levels.size()) + " is outside [1, " + std::to_string(kMaxLevels) + "]");
   for (size_t i = 0; i < d.levels.size(); ++i)
