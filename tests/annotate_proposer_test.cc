@@ -24,7 +24,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 std::string FramePath(const std::string& dir, int i) {
   char name[64];

@@ -45,7 +45,7 @@ constexpr double kMaxRotationDeg = 10.0;
 // Internal consistency of a result: pure double arithmetic on pixels.
 constexpr double kConsistencyTolPx = 1e-9;
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 // A similarity about the point `centre` (image pixels): rotate and scale
 // about it, then translate by (dx, dy).

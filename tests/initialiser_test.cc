@@ -24,7 +24,7 @@ constexpr double kFoundTolPx = 0.5;
 // Each of two objects in one frame within this mean landmark error.
 constexpr double kTwoObjectsTolPx = 1.0;
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 // Independent of aam::Iou, which the library uses for the same decision.
 double ReferenceIou(const Box& a, const Box& b) {

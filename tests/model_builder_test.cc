@@ -186,6 +186,41 @@ TEST(BuildModel, AllModesReconstructTrainingSamplesExactly) {
   EXPECT_LT(b.max_texture_e, a.max_texture_e);
 }
 
+// A model of a few training images reproduces each of them almost exactly,
+// so a threshold learnt from their own fits alone rejects every new view of
+// the object (the talking face from 4 frames lost 83 of 100 frames that it
+// fitted within 2.3 px). Three cassette views: the object in new frames of
+// the test sequence, fitted from the truth, passes the presence test; the
+// same fit on the object-free background does not.
+TEST(BuildModel, AModelOfThreeImagesKnowsTheObjectInNewFramesFromTheBackground) {
+  synth::CassetteOptions co;
+  co.train_views = 3;
+  TrainingSet ts;
+  for (const synth::SyntheticImage& v : synth::RenderCassetteTrainingSet(co))
+    ts.samples.push_back({"view", v.image, v.points});
+  ts.topology = synth::CassetteTopology();
+  const Model model = BuildModel(ts, BuildOptions{});
+  const Fitter fitter(model);
+  FitWorkspace ws;
+  int present = 0, background_passed = 0, frames = 0;
+  for (int f = 0; f < co.frames; f += 15, ++frames) {
+    const synth::SyntheticImage frame = synth::RenderCassetteFrame(co, f);
+    ImagePyramid pyramid;
+    pyramid.Build(frame.image, model.num_levels(), model.channels());
+    FitResult r;
+    const FitState truth = StartFromShape(model, frame.points);
+    fitter.Fit(pyramid, truth, ws, &r);
+    present += r.passed_quality && test::MeanError(r.shape_in_image, frame.points) < 1.0;
+    pyramid.Build(synth::RenderBackground(co, f), model.num_levels(), model.channels());
+    fitter.Fit(pyramid, truth, ws, &r);
+    background_passed += r.passed_quality;
+  }
+  std::cout << "3 views: object present in " << present << " of " << frames << " frames, background passed in "
+            << background_passed << "\n";
+  EXPECT_GE(present, frames * 9 / 10);
+  EXPECT_EQ(background_passed, 0);
+}
+
 // Expects BuildModel to throw aam::Error whose message contains `needle`.
 void ExpectBuildError(const TrainingSet& ts, const BuildOptions& o, const std::string& needle) {
   try {

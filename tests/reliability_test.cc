@@ -97,7 +97,7 @@ void ExpectFinite(const FitResult& r, const std::string& where) {
   EXPECT_EQ(r.shape_in_image.cols(), test::CassetteModel().num_points()) << where;
 }
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 TEST(BadFrames, FitterResultsAreFiniteAndFailTheQualityTest) {
   const Model& model = test::CassetteModel();

@@ -33,7 +33,7 @@ constexpr auto kPatience = std::chrono::seconds(60);
 // The mean landmark error a found and tracked cassette is within.
 constexpr double kTrackTolPx = 0.5;
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 const std::vector<synth::SyntheticImage>& Sequence() {
   static std::vector<synth::SyntheticImage> frames;

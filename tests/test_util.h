@@ -26,6 +26,9 @@ const Model& CassetteModel();
 Shape SquareWithInnerSquare();
 std::vector<LandmarkInfo> TwoClosedPaths(int inner_flags);
 
+// Mean point-to-point distance between two shapes of the same size.
+inline double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+
 // Returns the aam::Error message thrown by f, or fails the test.
 template <typename F>
 std::string ErrorOf(F&& f) {

@@ -47,7 +47,7 @@ std::string FitsLine(long frame, const Shape& points) {
   return line + "]}\n";
 }
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
 

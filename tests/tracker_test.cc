@@ -38,7 +38,7 @@ constexpr int kReacquireFrames = 3;
 // A robust fit with a tenth of the object blanked lands this close.
 constexpr double kOccludedConvergedTolPx = 0.5;
 
-double MeanError(const Shape& a, const Shape& b) { return (a - b).colwise().norm().mean(); }
+using test::MeanError;
 
 // The sequence, rendered once per process (300 QCIF frames, ~8 MB).
 const std::vector<synth::SyntheticImage>& Sequence(bool leaves_frame) {

@@ -81,6 +81,9 @@ constexpr char kUsage[] =
     "Error = mean point-to-point distance in pixels.\n"
     "  --train LIST          training frames (default 0,10,...,90)\n"
     "  --frames LIST         tracked frames, in order (default 100-199)\n"
+    "  --track-iterations N  the tracker's iterations per level (default 3)\n"
+    "  --refine N, --refine-prior W  the tracker's project-out stage, as for imm\n"
+    "                        (default off)\n"
     "  --predictor P         jacobian | regression (default jacobian)\n"
     "  --ced OUT.png, --csv OUT.csv, --model-out M, --model M, --verbose: as for imm\n"
     "\n"
@@ -556,9 +559,15 @@ aam::TrainingSample LoadTalkingFrame(const std::string& dir, int i) {
 int RunTalking(int argc, char** argv) {
   Common c;
   std::string train_text = "0,10,...,90", frames_text = "100-199";
+  aam::TrackerOptions tracker_options;
   for (aam::tools::ArgList args(argc, argv, 2); args.Next();) {
     if (ParseCommon(args, c)) continue;
     if (args.Is("--train")) train_text = args.Value();
+    else if (args.Is("--refine")) tracker_options.fit.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
+    else if (args.Is("--refine-prior"))
+      tracker_options.fit.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    else if (args.Is("--track-iterations"))
+      tracker_options.fit.max_iterations = ParseInt(args.arg(), args.Value(), 1, 1000);
     else if (args.Is("--frames")) frames_text = args.Value();
     else throw UsageError("talking: unknown option or argument '" + args.arg() + "'");
   }
@@ -584,7 +593,7 @@ int RunTalking(int argc, char** argv) {
   bo.seed = c.seed;
   const aam::Model model = BuildTimed(training, bo, c);
 
-  aam::Tracker tracker(model);
+  aam::Tracker tracker(model, tracker_options);
   struct Row {
     int frame = 0;
     bool tracked = false;
@@ -650,8 +659,8 @@ int RunTalking(int argc, char** argv) {
     over6 += r.error > 6.0;
     reinit += k > 0 && r.state == aam::TrackState::kInitialised;
   }
-  std::printf("tracker (default options: %d iterations per level, automatic initialisation):\n",
-              aam::TrackerOptions().fit.max_iterations);
+  std::printf("tracker (%d iterations per level, project-out stage %d, automatic initialisation):\n",
+              tracker_options.fit.max_iterations, tracker_options.fit.refine_iterations);
   std::printf("  frames %zu, tracked %zu, losses (no tracked object) %d, re-initialisations %d\n", rows.size(),
               errors.size(), losses, reinit);
   std::printf("  point error (px, mean over 68 points per frame): mean %.2f, median %.2f, max %.2f; "

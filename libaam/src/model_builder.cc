@@ -108,6 +108,36 @@ double Percentile(std::vector<double> v, double q) {
   return v[k];
 }
 
+// The texture error E / m that an image outside the training set leaves
+// under the texture model, estimated by cross-validation: each fold of
+// samples (at most 10 folds) is reconstructed by the PCA of the others,
+// kept to the same variance fraction. Training fits are of the very images
+// the model was built from, and with a few of them the model reproduces
+// each almost exactly, so their own errors say little about a new frame.
+std::vector<double> HeldOutTextureErrors(const Eigen::MatrixXf& textures, double variance_fraction) {
+  const int N = static_cast<int>(textures.cols());
+  std::vector<double> errors;
+  if (N < 2) return errors;
+  const int folds = std::min(N, 10);
+  const double m = static_cast<double>(textures.rows());
+  for (int f = 0; f < folds; ++f) {
+    std::vector<int> in, out;
+    for (int i = 0; i < N; ++i) (i % folds == f ? out : in).push_back(i);
+    Eigen::MatrixXd train(textures.rows(), static_cast<Eigen::Index>(in.size()));
+    for (size_t k = 0; k < in.size(); ++k) train.col(static_cast<Eigen::Index>(k)) = textures.col(in[k]).cast<double>();
+    // One sample left in: a model of its texture alone, no modes.
+    internal::Pca pca;
+    if (in.size() >= 2) pca = internal::ComputePca(train, variance_fraction);
+    else pca.mean = train.col(0);
+    for (int i : out) {
+      Eigen::VectorXd r = textures.col(i).cast<double>() - pca.mean;
+      if (pca.modes.cols() > 0) r -= pca.modes * (pca.modes.transpose() * r);
+      errors.push_back(r.squaredNorm() / m);
+    }
+  }
+  return errors;
+}
+
 // Measures, for one level, how far the fitter converges from (translation,
 // scale, rotation), and learns the E threshold between converged fits and
 // fits that ended off the object.
@@ -115,7 +145,7 @@ double Percentile(std::vector<double> v, double q) {
 // `lm`, the same level of the data that is frozen at the end.
 void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& pyramids,
                const std::vector<Similarity>& poses, const std::vector<Eigen::VectorXd>& params_level0,
-               uint32_t seed, int threads, LevelModel& lm) {
+               uint32_t seed, int threads, const std::vector<double>& held_out, LevelModel& lm) {
   FitOptions fo;
   fo.coarsest_level = level;
   fo.finest_level = level;
@@ -189,7 +219,11 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
     if (errors[i] < kTol) good.push_back(final_e[i]);
     else if (errors[i] > 0.5) bad.push_back(final_e[i]);
   }
-  const double e_good = std::max(Percentile(good, 0.95), 1e-4);
+  // A converged fit on a new image leaves at least the texture error of an
+  // image the model has not seen (the held-out estimate), which with a few
+  // training images is far above their own fits' (5 frames of a face: 1e-4
+  // against 0.08).
+  const double e_good = std::max({Percentile(good, 0.95), Percentile(held_out, 0.95), 1e-4});
   const double e_bad = bad.empty() ? 1.0 : Percentile(bad, 0.05);
   // Training fits are noise-free and of the very images the model was built
   // from; new images fit worse. The threshold therefore leans towards the
@@ -265,6 +299,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
 
   std::vector<std::vector<Eigen::VectorXd>> level_params(static_cast<size_t>(o.levels));
   std::vector<Similarity> poses(static_cast<size_t>(N));
+  std::vector<std::vector<double>> held_out(static_cast<size_t>(o.levels));
   for (int level = 0; level < o.levels; ++level) {
     const double lf = static_cast<double>(level) / o.levels;
     LevelModel& lm = d.levels[static_cast<size_t>(level)];
@@ -285,6 +320,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
                               textures.col(i).data());
     });
     internal::NormaliseTrainingTextures(textures);
+    held_out[static_cast<size_t>(level)] = HeldOutTextureErrors(textures, o.texture_variance);
     internal::Pca tex_pca = internal::ComputePca(textures.cast<double>(), o.texture_variance);
     lm.texture_mean = tex_pca.mean.cast<float>();
     lm.texture_modes = tex_pca.modes.cast<float>();
@@ -341,7 +377,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   const Model draft = internal::Freeze(d);
   for (int level = 0; level < o.levels; ++level) {
     report("calibration", 0.8 + 0.2 * level / o.levels);
-    Calibrate(draft, level, pyramids, poses, level_params[0], o.seed, threads, d.levels[static_cast<size_t>(level)]);
+    Calibrate(draft, level, pyramids, poses, level_params[0], o.seed, threads, held_out[static_cast<size_t>(level)], d.levels[static_cast<size_t>(level)]);
   }
   report("done", 1.0);
   return internal::Freeze(std::move(d));
