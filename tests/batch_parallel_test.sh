@@ -89,7 +89,11 @@ echo "sshd on port $PORT (set-up took $(( $(date +%s) - t0 )) s)" >&2
 SSH="ssh -p $PORT -i $T/user_key -o StrictHostKeyChecking=no -o UserKnownHostsFile=/dev/null -o BatchMode=yes -o LogLevel=ERROR"
 LOGIN="2/$(id -un)@127.0.0.1"
 REMOTE_TMP="$(eval echo "~$(id -un)")/.parallel/tmp"
-before="$( { ls -A "$REMOTE_TMP" 2>/dev/null || true; } | wc -l)"
+# Job directories only: GNU parallel also keeps a per-host cache there
+# (sshlogin/HOST/linelen, setpgrp_func), made on the first remote run of a
+# fresh machine, which --cleanup rightly keeps.
+jobs_in() { { ls -A "$1" 2>/dev/null || true; } | grep -vx sshlogin || true; }
+before="$(jobs_in "$REMOTE_TMP" | wc -l)"
 
 # --- the recipe: all three inputs over ssh ----------------------------------
 "$AAM_PIPELINES_DIR/batch_parallel.sh" --model "$T/model.aam" --out-dir "$T/remote" \
@@ -101,8 +105,8 @@ for k in 0 1 2; do
     fail "clip $k.json over ssh differs from the local run"
 done
 # --cleanup: the remote job directories are gone.
-after="$( { ls -A "$REMOTE_TMP" 2>/dev/null || true; } | wc -l)"
-[ "$after" -le "$before" ] || fail "remote job directories left in $REMOTE_TMP: $(ls -A "$REMOTE_TMP")"
+after="$(jobs_in "$REMOTE_TMP" | wc -l)"
+[ "$after" -le "$before" ] || fail "remote job directories left in $REMOTE_TMP: $(jobs_in "$REMOTE_TMP")"
 
 # --- --resume skips what was returned; a failing job fails the run --------
 touch -d '2000-01-01' "$T/remote/clip 0.json"

@@ -273,15 +273,17 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
   FitResult r;
   fitter.Fit(pyramid, start, ws, &r);  // warm-up: sizes the buffers
   const FitResult first = r;
-  // The last pass is L2 with the project-out stage.
-  const ErrorNorm norms[] = {ErrorNorm::kL2, ErrorNorm::kHuber, ErrorNorm::kLorentzian, ErrorNorm::kL2};
-  for (int pass = 0; pass < 4; ++pass) {
+  // The last two passes are L2 with the project-out stage: inverse
+  // compositional, then finite differences.
+  const ErrorNorm norms[] = {ErrorNorm::kL2, ErrorNorm::kHuber, ErrorNorm::kLorentzian, ErrorNorm::kL2, ErrorNorm::kL2};
+  for (int pass = 0; pass < 5; ++pass) {
     const ErrorNorm norm = norms[pass];
     FitOptions o = fitter.options();
     o.norm = norm;
-    if (pass == 3) {
+    if (pass >= 3) {
       o.refine_iterations = 3;
       o.refine_shape_prior = 10;
+      if (pass == 4) o.refine_method = FitOptions::RefineMethod::kFiniteDifference;
     }
     fitter.Fit(pyramid, start, o, ws, &r);  // warm-up for this norm (no new buffers expected)
     g_allocations = 0;
@@ -294,7 +296,7 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
     std::cout << "norm " << static_cast<int>(norm) << ": " << g_allocations.load() << " heap allocations in Fit ("
               << r.total_iterations() << " iterations)\n";
     EXPECT_GT(r.total_iterations(), 0);
-    if (pass == 3) {
+    if (pass >= 3) {
       EXPECT_GT(r.project_out.iterations, 0) << "the project-out stage did not run";
     }
   }
@@ -326,6 +328,49 @@ struct OffsetStart {
   ImagePyramid pyramid;
   FitState start;
 };
+
+// The convergence basin of the project-out stage alone, inverse
+// compositional against finite differences, on cassette test frames: starts
+// displaced by 1-8 px in eight directions (plus 3 % scale, 2 degrees);
+// converged = within 0.5 px of the truth. The inverse-compositional stage
+// differentiates the model's (smoothed) mean texture once, not the image
+// at every iteration, so it may lose a little of the basin, not most of it.
+TEST(Fitter, InverseCompositionalBasinAgainstFiniteDifferences) {
+  constexpr double kConvergedPx = 0.5;
+  const Model& model = test::CassetteModel();
+  synth::CassetteOptions so;
+  int converged[2] = {0, 0}, trials = 0;
+  FitWorkspace ws;
+  for (int f = 0; f < 40; f += 8) {
+    const synth::SyntheticImage img = synth::RenderCassetteFrame(so, f);
+    ImagePyramid pyramid;
+    pyramid.Build(img.image, model.num_levels(), model.channels());
+    const FitState truth = StartFromShape(model, img.points);
+    for (double r = 1; r <= 8; r += 1)
+      for (int d = 0; d < 8; ++d, ++trials) {
+        const double a = d * std::numbers::pi / 4;
+        const FitState start{AboutCentre(img.points.rowwise().mean(), 1.03, 2 * std::numbers::pi / 180,
+                                         r * std::cos(a), r * std::sin(a)) * truth.image_from_model,
+                             truth.params};
+        for (int method = 0; method < 2; ++method) {
+          FitOptions o;
+          o.max_iterations = 0;
+          o.refine_iterations = 20;
+          o.refine_method = method == 0 ? FitOptions::RefineMethod::kInverseCompositional
+                                        : FitOptions::RefineMethod::kFiniteDifference;
+          FitResult r_fit;
+          Fitter(model, o).Fit(pyramid, start, ws, &r_fit);
+          converged[method] += MeanError(r_fit.shape_in_image, img.points) < kConvergedPx;
+        }
+      }
+  }
+  std::cout << "project-out basin (1-8 px starts): inverse compositional " << converged[0] << "/" << trials
+            << ", finite differences " << converged[1] << "/" << trials << "\n";
+  // Measured: 200 and 215 of 320 (without the smoothed gradient the
+  // inverse-compositional stage converged in 122).
+  EXPECT_GE(converged[0], trials / 2);
+  EXPECT_GE(converged[0], converged[1] * 85 / 100);
+}
 
 // The project-out stage alone (no combined iterations): from a start 2 px
 // and 3 % off, Gauss-Newton on the projected-out residual brings the

@@ -49,6 +49,8 @@ void Offset(const ModelData& model, Similarity& pose, Eigen::VectorXd& b) {
 
 TEST(ProjectOutRefiner, RecoversAKnownSmallPoseAndShapeOffset) {
   const ModelData model = test::ToyModel(2);
+  for (const ProjectOutOptions::Method method :
+       {ProjectOutOptions::Method::kInverseCompositional, ProjectOutOptions::Method::kFiniteDifference})
   for (int level = 0; level < 2; ++level) {
     SCOPED_TRACE("level " + std::to_string(level));
     const cv::Mat img =
@@ -61,13 +63,20 @@ TEST(ProjectOutRefiner, RecoversAKnownSmallPoseAndShapeOffset) {
     refiner.Reset(model, level);
     ProjectOutOptions o;
     o.max_iterations = 20;
+    o.method = method;
     double error = -1;
     const int iterations = refiner.Refine(img, o, pose, b, &error);
     const double end = LandmarkError(model, pose, b);
-    std::cout << "project-out, level " << level << ": landmark error " << start << " px -> " << end << " px in "
+    std::cout << (method == ProjectOutOptions::Method::kFiniteDifference ? "finite differences" : "inverse compositional")
+              << ", level " << level << ": landmark error " << start << " px -> " << end << " px in "
               << iterations << " iterations, E/m " << error << "\n";
     EXPECT_GT(start, 2.0) << "the start must be well off";
-    EXPECT_LT(end, level == 0 ? kTolPx : kTolPxPerLevelPixel * std::ldexp(1.0, level));
+    // The inverse-compositional stage descends along the smoothed mean
+    // texture's gradient, a little off the exact one on this 8-px-per-unit
+    // level-1 frame, so it converges more slowly there (measured 0.14 px
+    // after 20 iterations; 0.03 px with the exact gradient).
+    const bool smoothed = method == ProjectOutOptions::Method::kInverseCompositional && level > 0;
+    EXPECT_LT(end, level == 0 ? kTolPx : (smoothed ? 2 : 1) * kTolPxPerLevelPixel * std::ldexp(1.0, level));
     EXPECT_GE(iterations, 1);
     EXPECT_LE(iterations, o.max_iterations);
     EXPECT_GE(error, 0.0);
@@ -80,6 +89,48 @@ TEST(ProjectOutRefiner, RecoversAKnownSmallPoseAndShapeOffset) {
       worst = std::max(worst, (refiner.shape_in_level().segment<2>(2 * i) - p).norm());
     }
     EXPECT_LT(worst, 1e-9);
+  }
+}
+
+// The inverse-compositional parts against finite differences on the image:
+// composing the warp at the truth with W(+h e_j) and W(-h e_j) (through
+// ComposeInverseIncrement with k = -/+h) changes the sampled texture by
+// +-h times steepest-descent image j, once both are projected onto what the
+// stage sees. Checks the analytic warp Jacobian (vertex directions blended
+// by barycentric weights), the gradient of the mean texture and the
+// composition together.
+TEST(ProjectOutRefiner, SteepestDescentImagesAgreeWithFiniteDifferences) {
+  const ModelData model = test::ToyModel(1);
+  const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, Eigen::Vector2d::Zero(), test::ToyPattern);
+  ProjectOutRefiner refiner;
+  refiner.Reset(model, 0, /*gradient_sigma=*/0);  // the exact derivative
+  const Eigen::MatrixXf sd = refiner.steepest_descent();
+  const Eigen::MatrixXf basis = refiner.projected_out_basis();
+  ASSERT_EQ(sd.cols(), 4 + 2);
+  // Measured: cosines >= 0.997, relative norm errors <= 3.4 % (the analytic
+  // side differentiates the sampled mean texture between pixels).
+  constexpr double kMinCosine = 0.99, kMaxNormError = 0.1;
+  const double h = 1e-3;
+  for (Eigen::Index j = 0; j < sd.cols(); ++j) {
+    SCOPED_TRACE("parameter " + std::to_string(j));
+    Eigen::VectorXd delta = Eigen::VectorXd::Zero(sd.cols());
+    delta(j) = j < 4 ? 1.0 : 1.0 / test::kToyRefScale;  // comparable vertex motion
+    Eigen::VectorXf texture[2];
+    for (int side = 0; side < 2; ++side) {
+      Similarity pose = kTruePose;
+      Eigen::VectorXd b = Eigen::Vector2d::Zero();
+      refiner.ComposeInverseIncrement(img, delta, side == 0 ? -h : h, pose, b);
+      texture[side] = refiner.SampledTexture(img, pose, b);
+    }
+    Eigen::VectorXf fd = (texture[0] - texture[1]) / static_cast<float>(2 * h);
+    fd -= basis * (basis.transpose() * fd);
+    const Eigen::VectorXf analytic = sd.col(j) * static_cast<float>(delta(j));
+    const double cosine = fd.dot(analytic) / (fd.norm() * analytic.norm());
+    const double norm_error = std::abs(fd.norm() - analytic.norm()) / analytic.norm();
+    std::cout << "parameter " << j << ": cosine " << cosine << ", norm error " << norm_error << "\n";
+    EXPECT_GT(analytic.norm(), 0.0);
+    EXPECT_GT(cosine, kMinCosine);
+    EXPECT_LT(norm_error, kMaxNormError);
   }
 }
 

@@ -64,6 +64,10 @@ constexpr char kUsage[] =
     "                        at most N Gauss-Newton iterations (default 0 = off)\n"
     "  --refine-modes K      texture modes projected out (default -1 = all of level 0)\n"
     "  --refine-prior W      weight of the shape prior in the refinement (default 0)\n"
+    "  --refine-method M     ic (inverse compositional, default) | fd (finite\n"
+    "                        differences on the image, the slower reference)\n"
+    "  --refine-method M     ic (inverse compositional, default) | fd (finite\n"
+    "                        differences on the image, the slower reference)\n"
     "  --auto                also run Algorithm 1 over the whole image, without a box\n"
     "  --auto-stride K       ... on every Kth test image only (default 1; the whole-image\n"
     "                        search can take minutes per image when the model's\n"
@@ -100,6 +104,12 @@ constexpr char kUsage[] =
     "  --help                show this text\n"
     "\n"
     "LIST: comma-separated numbers and ranges, e.g. 1-24 or 0,10,...,90.\n";
+
+aam::FitOptions::RefineMethod ParseRefineMethod(const std::string& v) {
+  if (v == "ic") return aam::FitOptions::RefineMethod::kInverseCompositional;
+  if (v == "fd") return aam::FitOptions::RefineMethod::kFiniteDifference;
+  throw UsageError("--refine-method: expected ic or fd, got '" + v + "'");
+}
 
 // ---------------------------------------------------------------------------
 // Statistics and the cumulative error distribution plot.
@@ -365,6 +375,7 @@ int RunImm(int argc, char** argv) {
     else if (args.Is("--refine")) fit_options.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-modes")) fit_options.refine_texture_modes = ParseInt(args.arg(), args.Value(), -1, 100000);
     else if (args.Is("--refine-prior")) fit_options.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    else if (args.Is("--refine-method")) fit_options.refine_method = ParseRefineMethod(args.Value());
     else if (args.Is("--auto-stride")) auto_stride = ParseInt(args.arg(), args.Value(), 1, 100000);
     else throw UsageError("imm: unknown option or argument '" + args.arg() + "'");
   }
@@ -566,6 +577,7 @@ int RunTalking(int argc, char** argv) {
     else if (args.Is("--refine")) tracker_options.fit.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-prior"))
       tracker_options.fit.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    else if (args.Is("--refine-method")) tracker_options.fit.refine_method = ParseRefineMethod(args.Value());
     else if (args.Is("--track-iterations"))
       tracker_options.fit.max_iterations = ParseInt(args.arg(), args.Value(), 1, 1000);
     else if (args.Is("--frames")) frames_text = args.Value();

@@ -296,6 +296,9 @@ void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws
   po.texture_modes = o.refine_texture_modes;
   po.shape_prior = o.refine_shape_prior;
   po.shape_limit_sigma = o.param_limit_sigma;
+  po.method = o.refine_method == FitOptions::RefineMethod::kFiniteDifference
+                  ? internal::ProjectOutOptions::Method::kFiniteDifference
+                  : internal::ProjectOutOptions::Method::kInverseCompositional;
   ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
   ProjectOutResult& r = result->project_out;
   r.ran = true;

@@ -4,11 +4,14 @@
 #include <cmath>
 #include <limits>
 
+#include <opencv2/imgproc.hpp>
+
 #include "level_evaluator.h"
+#include "model_data.h"
 
 namespace aam::internal {
 
-void ProjectOutRefiner::Reset(const ModelData& model, int level) {
+void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient_sigma) {
   model_ = &model;
   lm_ = &model.levels.at(static_cast<size_t>(level));
   level_ = level;
@@ -36,6 +39,304 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level) {
   // Sized by a first factorisation (not by assigning LDLT(np): that copies
   // its not-yet-computed status field, which UBSan rightly flags).
   ldlt_.compute(Eigen::MatrixXd::Identity(np, np));
+
+  // Inverse compositional, part 1: what does not depend on the texture
+  // modes projected out. The gradient of the mean texture on the reference
+  // frame (central differences between samples of the frame, one-sided at
+  // its edge), per sample and channel.
+  const WarpTable& warp = lm_->warp;
+  const int ch = model.channels;
+  const int w = warp.width, h = warp.height, npix = warp.num_pixels();
+  // The mean texture as an image of the frame, smoothed within its mask
+  // (Gaussian, normalised by the blurred mask): the
+  // gradient of a sharp texture between neighbouring pixels linearises it
+  // over less than a pixel, which shrinks the basin; the image side is
+  // sampled bilinearly, which blurs about as much.
+  cv::Mat mask = cv::Mat::zeros(h, w, CV_32F);
+  std::vector<cv::Mat> planes(static_cast<size_t>(ch));
+  for (cv::Mat& p : planes) p = cv::Mat::zeros(h, w, CV_32F);
+  for (int i = 0; i < npix; ++i) {
+    const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
+    mask.at<float>(y, x) = 1.f;
+    for (int k = 0; k < ch; ++k) planes[static_cast<size_t>(k)].at<float>(y, x) = lm_->texture_mean(i * ch + k);
+  }
+  if (gradient_sigma > 0) {
+    cv::Mat blurred_mask;
+    cv::GaussianBlur(mask, blurred_mask, cv::Size(0, 0), gradient_sigma, gradient_sigma, cv::BORDER_CONSTANT);
+    for (cv::Mat& p : planes) {
+      cv::Mat b;
+      cv::GaussianBlur(p, b, cv::Size(0, 0), gradient_sigma, gradient_sigma, cv::BORDER_CONSTANT);
+      cv::divide(b, cv::max(blurred_mask, 1e-6f), p);
+    }
+  }
+  auto inside = [&](int x, int y) { return x >= 0 && y >= 0 && x < w && y < h && mask.at<float>(y, x) > 0; };
+  gradient_.setZero(2, m);
+  for (int i = 0; i < npix; ++i) {
+    const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
+    for (int axis = 0; axis < 2; ++axis) {
+      const int dx = axis == 0 ? 1 : 0, dy = 1 - dx;
+      const bool lo = inside(x - dx, y - dy), hi = inside(x + dx, y + dy);
+      for (int k = 0; k < ch; ++k) {
+        const cv::Mat& p = planes[static_cast<size_t>(k)];
+        const float c = p.at<float>(y, x);
+        double g = 0;
+        if (lo && hi) g = 0.5 * (p.at<float>(y + dy, x + dx) - p.at<float>(y - dy, x - dx));
+        else if (hi) g = p.at<float>(y + dy, x + dx) - c;
+        else if (lo) g = c - p.at<float>(y - dy, x - dx);
+        gradient_(axis, i * ch + k) = g;
+      }
+    }
+  }
+  // How each vertex moves per unit of each parameter at the identity warp:
+  // the similarity about the reference centroid (a - 1, b, tx, ty), then
+  // the shape modes in reference pixels.
+  const Eigen::Index n = model.num_points;
+  const Eigen::Vector2d centre = warp.vertices.rowwise().mean();
+  directions_.resize(n2, np);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double rx = warp.vertices(0, k) - centre.x(), ry = warp.vertices(1, k) - centre.y();
+    const double cols[4][2] = {{rx, ry}, {-ry, rx}, {1, 0}, {0, 1}};
+    for (int j = 0; j < 4; ++j) {
+      directions_(2 * k, j) = cols[j][0];
+      directions_(2 * k + 1, j) = cols[j][1];
+    }
+  }
+  directions_.rightCols(ts) = lm_->ref_scale * model.shape.modes;
+  // Per triangle, the inverse of its reference edge matrix; per vertex, the
+  // triangles it belongs to (the composition averages over them).
+  const size_t nt = model.triangles.size();
+  ref_inverse_.assign(nt, {0, 0, 0, 0});
+  std::vector<std::vector<int>> of_vertex(static_cast<size_t>(n));
+  for (size_t t = 0; t < nt; ++t) {
+    const std::array<int, 3>& tri = model.triangles[t];
+    const Eigen::Vector2d r0 = warp.vertices.col(tri[0]);
+    const Eigen::Vector2d e1 = warp.vertices.col(tri[1]) - r0, e2 = warp.vertices.col(tri[2]) - r0;
+    const double det = e1.x() * e2.y() - e2.x() * e1.y();
+    if (std::abs(det) > 1e-12) ref_inverse_[t] = {e2.y() / det, -e2.x() / det, -e1.y() / det, e1.x() / det};
+    for (int v : tri) of_vertex[static_cast<size_t>(v)].push_back(static_cast<int>(t));
+  }
+  vertex_triangles_.clear();
+  vertex_triangle_begin_.assign(1, 0);
+  for (const std::vector<int>& list : of_vertex) {
+    vertex_triangles_.insert(vertex_triangles_.end(), list.begin(), list.end());
+    vertex_triangle_begin_.push_back(static_cast<int>(vertex_triangles_.size()));
+  }
+  delta_.resize(np);
+  y_.resize(n2);
+  composed_.resize(n2);
+  aligned_.resize(n2);
+  sd_modes_ = -2;
+  PrepareSteepestDescent(static_cast<int>(lm_->texture_modes.cols()));
+}
+
+void ProjectOutRefiner::PrepareSteepestDescent(int modes) {
+  const WarpTable& warp = lm_->warp;
+  const int ch = model_->channels;
+  const Eigen::Index m = lm_->texture_mean.size();
+  const Eigen::Index np = directions_.cols();
+  // Steepest descent: grad A0 . dW/dp, with dW/dp at a sample the
+  // barycentric blend of its triangle's vertex directions.
+  sd_.resize(m, np);
+  for (size_t t = 0; t + 1 < warp.triangle_begin.size(); ++t) {
+    const std::array<int, 3>& tri = model_->triangles[t];
+    for (int i = warp.triangle_begin[t]; i < warp.triangle_begin[t + 1]; ++i) {
+      const float* wgt = &warp.barycentric[3 * static_cast<size_t>(i)];
+      for (Eigen::Index j = 0; j < np; ++j) {
+        double jx = 0, jy = 0;
+        for (int v = 0; v < 3; ++v) {
+          jx += wgt[v] * directions_(2 * tri[static_cast<size_t>(v)], j);
+          jy += wgt[v] * directions_(2 * tri[static_cast<size_t>(v)] + 1, j);
+        }
+        for (int k = 0; k < ch; ++k)
+          sd_(i * ch + k, j) = static_cast<float>(gradient_(0, i * ch + k) * jx + gradient_(1, i * ch + k) * jy);
+      }
+    }
+  }
+  // Project out what the residual cannot show or the texture model
+  // explains: the constant and the mean texture (the normalisation removes
+  // bias and gain) and the modes. Gram-Schmidt, twice for accuracy.
+  const Eigen::Index q = 2 + modes;
+  basis_.resize(m, q);
+  basis_.col(0).setConstant(1.0f);
+  basis_.col(1) = lm_->texture_mean;
+  if (modes > 0) basis_.rightCols(modes) = lm_->texture_modes.leftCols(modes);
+  Eigen::Index kept = 0;
+  for (Eigen::Index c = 0; c < q; ++c) {
+    Eigen::VectorXf v = basis_.col(c);
+    for (int pass = 0; pass < 2; ++pass)
+      for (Eigen::Index k = 0; k < kept; ++k) v -= basis_.col(k).dot(v) * basis_.col(k);
+    const float norm = v.norm();
+    if (!(norm > 1e-3f)) continue;  // dependent on the earlier columns
+    basis_.col(kept++) = v / norm;
+  }
+  for (Eigen::Index j = 0; j < np; ++j)
+    for (int pass = 0; pass < 2; ++pass)
+      sd_.col(j) -= basis_.leftCols(kept) * (basis_.leftCols(kept).transpose() * sd_.col(j));
+  hessian_sd_.resize(np, np);
+  for (Eigen::Index i = 0; i < np; ++i)
+    for (Eigen::Index k = i; k < np; ++k)
+      hessian_sd_(i, k) = hessian_sd_(k, i) = static_cast<double>(sd_.col(i).dot(sd_.col(k)));
+  sd_modes_ = modes;
+}
+
+void ProjectOutRefiner::Compose(const Eigen::VectorXd& delta, double k, Similarity& pose, Eigen::VectorXd& b) {
+  const WarpTable& warp = lm_->warp;
+  const Eigen::Index n = model_->num_points;
+  // The reference vertices moved by the inverse increment, W(x; -k delta)...
+  y_.noalias() = -k * (directions_ * delta);
+  // ... carried through the current warp: each vertex by the affine map of
+  // every triangle it belongs to, averaged (Matthews & Baker, section 4.1).
+  const Eigen::VectorXd& x = shape_level_;
+  for (Eigen::Index v = 0; v < n; ++v) {
+    const double yx = warp.vertices(0, v) + y_(2 * v), yy = warp.vertices(1, v) + y_(2 * v + 1);
+    double sx = 0, sy = 0;
+    int count = 0;
+    for (int it = vertex_triangle_begin_[static_cast<size_t>(v)]; it < vertex_triangle_begin_[static_cast<size_t>(v) + 1];
+         ++it) {
+      const int t = vertex_triangles_[static_cast<size_t>(it)];
+      const std::array<int, 3>& tri = model_->triangles[static_cast<size_t>(t)];
+      const std::array<double, 4>& inv = ref_inverse_[static_cast<size_t>(t)];
+      const double dx = yx - warp.vertices(0, tri[0]), dy = yy - warp.vertices(1, tri[0]);
+      const double u = inv[0] * dx + inv[1] * dy, w = inv[2] * dx + inv[3] * dy;
+      const double x0 = x(2 * tri[0]), y0 = x(2 * tri[0] + 1);
+      sx += x0 + u * (x(2 * tri[1]) - x0) + w * (x(2 * tri[2]) - x0);
+      sy += y0 + u * (x(2 * tri[1] + 1) - y0) + w * (x(2 * tri[2] + 1) - y0);
+      ++count;
+    }
+    if (count == 0) {  // a vertex of no triangle: it moves with the pose alone
+      sx = x(2 * v);
+      sy = x(2 * v + 1);
+      count = 1;
+    }
+    composed_(2 * v) = sx / count;
+    composed_(2 * v + 1) = sy / count;
+  }
+  // Back to (pose, b): the similarity from the model instance to the new
+  // shape (in level-0 pixels), then b from the shape in the model frame;
+  // twice, as the two depend on each other.
+  const double up = std::ldexp(1.0, level_);
+  composed_ *= up;
+  for (int pass = 0; pass < 2; ++pass) {
+    aligned_ = model_->shape.mean;
+    if (b.size() > 0) aligned_.noalias() += model_->shape.modes * b;
+    double mx = 0, my = 0, cx = 0, cy = 0;
+    for (Eigen::Index v = 0; v < n; ++v) {
+      mx += aligned_(2 * v);
+      my += aligned_(2 * v + 1);
+      cx += composed_(2 * v);
+      cy += composed_(2 * v + 1);
+    }
+    mx /= n; my /= n; cx /= n; cy /= n;
+    double saa = 0, sa = 0, sb = 0;
+    for (Eigen::Index v = 0; v < n; ++v) {
+      const double ax = aligned_(2 * v) - mx, ay = aligned_(2 * v + 1) - my;
+      const double bx = composed_(2 * v) - cx, by = composed_(2 * v + 1) - cy;
+      saa += ax * ax + ay * ay;
+      sa += ax * bx + ay * by;
+      sb += ax * by - ay * bx;
+    }
+    if (!(saa > 0)) return;
+    Similarity s{sa / saa, sb / saa, 0, 0};
+    s.tx = cx - (s.a * mx - s.b * my);
+    s.ty = cy - (s.b * mx + s.a * my);
+    pose = s;
+    if (b.size() == 0) break;
+    // The new shape in the model frame, minus the mean, onto the modes.
+    const Similarity inv = Inverse(s);
+    for (Eigen::Index v = 0; v < n; ++v) {
+      const Eigen::Vector2d p = inv * Eigen::Vector2d(composed_(2 * v), composed_(2 * v + 1));
+      aligned_(2 * v) = p.x() - model_->shape.mean(2 * v);
+      aligned_(2 * v + 1) = p.y() - model_->shape.mean(2 * v + 1);
+    }
+    b.noalias() = model_->shape.modes.transpose() * aligned_;
+  }
+}
+
+int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
+                                                  Eigen::VectorXd& b, double* error) {
+  const Eigen::Index ts = b.size();
+  const Eigen::Index np = 4 + ts;
+  if (!Start(img, o, pose, b, error)) return 0;
+  if (modes_ != sd_modes_) PrepareSteepestDescent(modes_);
+  // The Hessian is fixed: factorised once per call (the prior's weight
+  // depends on the start's residual).
+  hessian_ = hessian_sd_;
+  for (Eigen::Index i = 0; i < ts; ++i) hessian_(4 + i, 4 + i) += prior_ * inv_lambda_(i);
+  hessian_.diagonal().array() += 1e-9 * hessian_.diagonal().maxCoeff() + 1e-300;
+  ldlt_.compute(hessian_);
+  int it = 0;
+  for (; it < o.max_iterations; ++it) {
+    // sd_ is orthogonal to the projected-out subspace, so sd_^T r_ sees
+    // only the residual the texture model cannot explain.
+    for (Eigen::Index j = 0; j < np; ++j) grad_(j) = static_cast<double>(sd_.col(j).dot(r_));
+    // The prior pulls b - delta_b towards 0.
+    for (Eigen::Index i = 0; i < ts; ++i) grad_(4 + i) += prior_ * inv_lambda_(i) * b(i);
+    step_ = ldlt_.solve(grad_);
+    if (!step_.allFinite()) break;
+    const double rel = LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
+      Compose(step_, k, trial_pose, trial_b);
+    });
+    if (rel < 0) break;
+    if (rel < o.min_relative_decrease) { ++it; break; }
+  }
+  if (error) *error = e_;
+  return it;
+}
+
+bool ProjectOutRefiner::Start(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose, Eigen::VectorXd& b,
+                              double* error) {
+  const int tg = static_cast<int>(lm_->texture_modes.cols());
+  modes_ = o.texture_modes < 0 ? tg : std::min(o.texture_modes, tg);
+  limit_sigma_ = o.shape_limit_sigma;
+  ClampShape(b);
+  e_ = Residual(img, pose, b, r_);
+  if (!std::isfinite(e_)) {
+    if (error) *error = e_;
+    return false;
+  }
+  shape_level_ = ev_.shape_in_level();
+  // The prior's weight in units of the residual: k s^2 with s^2 = E / m at
+  // the start (what the texture model leaves unexplained per sample).
+  prior_ = o.shape_prior * e_;
+  cost_ = Cost(e_, b);
+  return true;
+}
+
+void ProjectOutRefiner::ClampShape(Eigen::VectorXd& v) const {
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    const double lim = limit_sigma_ * std::sqrt(std::max(0.0, model_->shape.eigenvalues(i)));
+    v(i) = std::isfinite(v(i)) ? std::clamp(v(i), -lim, lim) : 0.0;
+  }
+}
+
+double ProjectOutRefiner::Cost(double e_per_sample, const Eigen::VectorXd& b) const {
+  double p = 0;
+  for (Eigen::Index i = 0; i < b.size(); ++i) p += b(i) * b(i) * inv_lambda_(i);
+  return e_per_sample * static_cast<double>(r_.size()) + prior_ * p;
+}
+
+template <typename MakeTrial>
+double ProjectOutRefiner::LineSearch(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b, MakeTrial make_trial) {
+  double k = 1.0;
+  for (int s = 0; s < 4; ++s, k *= 0.5) {
+    Similarity trial_pose = pose;
+    b_trial_ = b;
+    make_trial(k, trial_pose, b_trial_);
+    ClampShape(b_trial_);
+    const double et = Residual(img, trial_pose, b_trial_, r_plus_);
+    const double ct = Cost(et, b_trial_);
+    if (std::isfinite(ct) && ct < cost_) {
+      const double rel = (cost_ - ct) / std::max(cost_, 1e-300);
+      pose = trial_pose;
+      b.swap(b_trial_);
+      r_.swap(r_plus_);
+      cost_ = ct;
+      e_ = et;
+      shape_level_ = ev_.shape_in_level();
+      return rel;
+    }
+  }
+  return -1;
 }
 
 double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b,
@@ -56,34 +357,15 @@ double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, c
 
 int ProjectOutRefiner::Refine(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
                               Eigen::VectorXd& b, double* error) {
+  return o.method == ProjectOutOptions::Method::kFiniteDifference ? RefineFiniteDifference(img, o, pose, b, error)
+                                                                  : RefineInverseCompositional(img, o, pose, b, error);
+}
+
+int ProjectOutRefiner::RefineFiniteDifference(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
+                                              Eigen::VectorXd& b, double* error) {
   const Eigen::Index ts = b.size();
   const Eigen::Index np = 4 + ts;
-  const Eigen::Index m = r_.size();
-  const int tg = static_cast<int>(lm_->texture_modes.cols());
-  modes_ = o.texture_modes < 0 ? tg : std::min(o.texture_modes, tg);
-  auto clamp_b = [&](Eigen::VectorXd& v) {
-    for (Eigen::Index i = 0; i < v.size(); ++i) {
-      const double lim = o.shape_limit_sigma * std::sqrt(std::max(0.0, model_->shape.eigenvalues(i)));
-      v(i) = std::isfinite(v(i)) ? std::clamp(v(i), -lim, lim) : 0.0;
-    }
-  };
-  clamp_b(b);
-  const double md = static_cast<double>(m);
-  double e = Residual(img, pose, b, r_);
-  if (!std::isfinite(e)) {
-    if (error) *error = e;
-    return 0;
-  }
-  shape_level_ = ev_.shape_in_level();
-  // The prior's weight in units of the residual: k s^2 with s^2 = E / m at
-  // the start (what the texture model leaves unexplained per sample).
-  const double prior = o.shape_prior * e;
-  auto total = [&](double e_per_sample, const Eigen::VectorXd& bb) {
-    double p = 0;
-    for (Eigen::Index i = 0; i < bb.size(); ++i) p += bb(i) * bb(i) * inv_lambda_(i);
-    return e_per_sample * md + prior * p;
-  };
-  double cost = total(e, b);
+  if (!Start(img, o, pose, b, error)) return 0;
   // Differences of about one pixel of this level per parameter: small enough
   // for the linearisation, large enough to average over the image's noise.
   int it = 0;
@@ -122,38 +404,22 @@ int ProjectOutRefiner::Refine(const cv::Mat& img, const ProjectOutOptions& o, Si
         hessian_(i, k) = hessian_(k, i) = static_cast<double>(jacobian_.col(i).dot(jacobian_.col(k)));
     }
     for (Eigen::Index i = 0; i < ts; ++i) {
-      hessian_(4 + i, 4 + i) += prior * inv_lambda_(i);
-      grad_(4 + i) += prior * inv_lambda_(i) * b(i);
+      hessian_(4 + i, 4 + i) += prior_ * inv_lambda_(i);
+      grad_(4 + i) += prior_ * inv_lambda_(i) * b(i);
     }
     hessian_.diagonal().array() += 1e-9 * hessian_.diagonal().maxCoeff() + 1e-300;
     ldlt_.compute(hessian_);
     step_ = ldlt_.solve(grad_);
     if (!step_.allFinite()) break;
-    bool accepted = false;
-    double rel = 0;
-    double k = 1.0;
-    for (int s = 0; s < 4 && !accepted; ++s, k *= 0.5) {
+    const double rel = LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
       double inc[4] = {-step_(0), -step_(1), -step_(2), -step_(3)};
-      const Similarity trial_pose = pose * PoseIncrement(inc, k);
-      b_trial_ = b - k * step_.tail(ts);
-      clamp_b(b_trial_);
-      const double et = Residual(img, trial_pose, b_trial_, r_plus_);
-      const double ct = total(et, b_trial_);
-      if (std::isfinite(ct) && ct < cost) {
-        rel = (cost - ct) / std::max(cost, 1e-300);
-        pose = trial_pose;
-        b.swap(b_trial_);
-        r_.swap(r_plus_);
-        cost = ct;
-        e = et;
-        shape_level_ = ev_.shape_in_level();
-        accepted = true;
-      }
-    }
-    if (!accepted) break;
+      trial_pose = pose * PoseIncrement(inc, k);
+      trial_b -= k * step_.tail(ts);
+    });
+    if (rel < 0) break;
     if (rel < o.min_relative_decrease) { ++it; break; }
   }
-  if (error) *error = e;
+  if (error) *error = e_;
   return it;
 }
 

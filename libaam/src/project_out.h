@@ -8,6 +8,9 @@
 // the combined model's coupling of shape and texture.
 #pragma once
 
+#include <array>
+#include <vector>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -27,15 +30,30 @@ struct ProjectOutOptions {
   double shape_prior = 0;
   double shape_limit_sigma = 3.0;     // clamp |b_i| <= limit sqrt(lambda_i)
   double min_relative_decrease = 1e-4;
+  // The update: kInverseCompositional (the default) solves for the
+  // increment with steepest-descent images computed once per model on the
+  // reference frame, and composes its inverse with the current warp
+  // (Matthews & Baker's project-out inverse compositional): one texture
+  // sampling and one (4 + t_s) x m product per iteration.
+  // kFiniteDifference differentiates the residual on the image at every
+  // iteration (2 (4 + t_s) samplings), the stage's first form, kept as the
+  // reference it is measured against.
+  enum class Method { kInverseCompositional, kFiniteDifference };
+  Method method = Method::kInverseCompositional;
 };
 
 // Gauss-Newton on E over the 4 pose increments and the t_s shape
-// parameters, with the Jacobian by central differences at every iteration
-// (2 (4 + t_s) texture samplings). Scratch memory is sized by Reset();
-// Refine() allocates nothing.
+// parameters (ProjectOutOptions::method says how). Scratch memory and the
+// steepest-descent images are made by Reset(); Refine() allocates nothing
+// unless the count of texture modes projected out changes between calls.
 class ProjectOutRefiner {
  public:
-  void Reset(const ModelData& model, int level);
+  // `gradient_sigma`: the Gaussian (reference pixels) that smooths the mean
+  // texture before its gradient is taken for the steepest-descent images;
+  // 0 = none, the exact derivative of the sampled mean texture. Smoothing
+  // widens the basin on sharp textures (cassette frames started 4-6 px off:
+  // 69 of 120 converge, against 35 without; fitter_test measures it).
+  void Reset(const ModelData& model, int level, double gradient_sigma = 1.0);
 
   // Refines `pose` (model frame -> level-0 pixels) and `shape_params` (b_s)
   // in place on one level's image. Returns the iterations taken (0 when no
@@ -46,21 +64,72 @@ class ProjectOutRefiner {
   // The shape of the last accepted state in this level's pixels.
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }
 
+  // For the tests of the inverse-compositional parts: the steepest-descent
+  // images (m x (4 + t_s), projected), and the state whose shape is the
+  // warp of (pose, b) composed with the inverse of k * delta; `pose` and
+  // `b` are replaced by it. Samples `img` at (pose, b) first.
+  const Eigen::MatrixXf& steepest_descent() const { return sd_; }
+  const Eigen::MatrixXf& projected_out_basis() const { return basis_; }
+  void ComposeInverseIncrement(const cv::Mat& img, const Eigen::VectorXd& delta, double k, Similarity& pose,
+                               Eigen::VectorXd& b) {
+    Residual(img, pose, b, r_);
+    shape_level_ = ev_.shape_in_level();
+    Compose(delta, k, pose, b);
+  }
+  // The normalised texture sampled at (pose, b), for the same tests.
+  const Eigen::VectorXf& SampledTexture(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b) {
+    Residual(img, pose, b, r_);
+    return ev_.image_texture();
+  }
+
  private:
   // E / m (without the prior) at (pose, b); leaves the residual in `out`.
   double Residual(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b,
                   Eigen::VectorXf& out);
+  int RefineFiniteDifference(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
+                             Eigen::VectorXd& b, double* error);
+  int RefineInverseCompositional(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
+                                 Eigen::VectorXd& b, double* error);
+  // Clamps b, samples the start, sets the prior's weight and the cost;
+  // false (with *error = inf) when the start is outside the image.
+  bool Start(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose, Eigen::VectorXd& b, double* error);
+  void ClampShape(Eigen::VectorXd& b) const;           // |b_i| <= limit sqrt(lambda_i)
+  double Cost(double e_per_sample, const Eigen::VectorXd& b) const;  // E + prior
+  // Tries 1, 1/2, 1/4 and 1/8 of the step that make_trial(k, pose, b)
+  // applies and takes the first that lowers the cost: returns its relative
+  // decrease, or -1 (state unchanged) when none does.
+  template <typename MakeTrial>
+  double LineSearch(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b, MakeTrial make_trial);
+  // The steepest-descent images of the reference frame with the constant,
+  // the mean texture and the first `modes` texture modes projected out, and
+  // their Gauss-Newton Hessian.
+  void PrepareSteepestDescent(int modes);
+  // The state whose shape is the current warp composed with the inverse of
+  // the increment k * delta (reference-frame parameters).
+  void Compose(const Eigen::VectorXd& delta, double k, Similarity& pose, Eigen::VectorXd& b);
 
   const ModelData* model_ = nullptr;
   const LevelModel* lm_ = nullptr;
   int level_ = 0;
   LevelEvaluator ev_;
   int modes_ = 0;                    // texture modes projected out (this call)
+  double limit_sigma_ = 3, prior_ = 0, e_ = 0, cost_ = 0;  // this call's limit, prior weight, E / m, cost
   Eigen::VectorXd shape_model_, shape_level_, b_trial_, x_, grad_, step_, inv_lambda_;
   Eigen::VectorXf r_, r_plus_, r_minus_, proj_, d_;
   Eigen::MatrixXf jacobian_;         // m x (4 + t_s)
   Eigen::MatrixXd hessian_;
   Eigen::LDLT<Eigen::MatrixXd> ldlt_;
+
+  // Inverse compositional: fixed per model level.
+  Eigen::Matrix2Xd gradient_;        // 2 x (m) image gradient of the mean texture, per sample and channel
+  Eigen::MatrixXd directions_;       // 2n x (4 + t_s): vertex motion per unit parameter, reference pixels
+  Eigen::MatrixXf sd_;               // m x (4 + t_s) steepest-descent images (projected)
+  Eigen::MatrixXf basis_;            // m x q orthonormal: constant, mean texture, modes
+  Eigen::MatrixXd hessian_sd_;       // sd_^T sd_
+  int sd_modes_ = -2;                // modes projected out of sd_ (-2: not prepared)
+  std::vector<std::array<double, 4>> ref_inverse_;   // per triangle: inverse of [r1-r0, r2-r0]
+  std::vector<int> vertex_triangles_, vertex_triangle_begin_;
+  Eigen::VectorXd delta_, y_, composed_, aligned_;
 };
 
 }  // namespace aam::internal

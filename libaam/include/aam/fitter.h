@@ -82,6 +82,13 @@ struct FitOptions {
   // minimises E + k s^2 sum_i b_i^2 / lambda_i, s^2 the start's per-sample
   // residual variance (k = 1: the MAP estimate for independent pixel noise).
   double refine_shape_prior = 0;
+  // How the stage solves: kInverseCompositional (Matthews & Baker's
+  // project-out inverse compositional: steepest-descent images computed
+  // once per model on the reference frame, one texture sampling per
+  // iteration) or kFiniteDifference (the residual differentiated on the
+  // image at every iteration: 2 (4 + shape modes) samplings; a reference).
+  enum class RefineMethod { kInverseCompositional, kFiniteDifference };
+  RefineMethod refine_method = RefineMethod::kInverseCompositional;
   void Validate() const;
 };
 
