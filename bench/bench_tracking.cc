@@ -158,7 +158,9 @@ BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecon
 
 // The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
-// (no jump) at 720x576.
+// (no jump) at 720x576. Arg: 0 = the tracker's defaults (the baseline),
+// 1 = with a 3-iteration project-out stage, inverse compositional, 2 = the
+// same stage by finite differences.
 void BM_TrackTalking720x576(benchmark::State& state) {
   const char* env = std::getenv("AAM_DATA_DIR");
   const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
@@ -185,7 +187,13 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   std::vector<cv::Mat> frames;
   for (int i = 100; i < 200; ++i) frames.push_back(sample(i).image);
   for (int i = 198; i > 100; --i) frames.push_back(frames[static_cast<size_t>(i - 100)]);
-  aam::Tracker tracker(model);
+  aam::TrackerOptions to;
+  if (state.range(0) > 0) {
+    to.fit.refine_iterations = 3;
+    to.fit.refine_method = state.range(0) == 1 ? aam::FitOptions::RefineMethod::kInverseCompositional
+                                               : aam::FitOptions::RefineMethod::kFiniteDifference;
+  }
+  aam::Tracker tracker(model, to);
   tracker.Process(frames[0]);  // Algorithm 1 over the first frame
   size_t i = 1;
   for (auto _ : state) {
@@ -193,7 +201,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
     i = i + 1 < frames.size() ? i + 1 : 0;
   }
 }
-BENCHMARK(BM_TrackTalking720x576);
+BENCHMARK(BM_TrackTalking720x576)->Arg(0)->Arg(1)->Arg(2);
 
 }  // namespace
 
