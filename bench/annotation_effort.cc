@@ -308,6 +308,22 @@ int RunTalking(const fs::path& data, const fs::path& out, int max_frames, int fi
   return 0;
 }
 
+// IMM person `person`'s images (NN-K{m,f}.jpg, K = 1..6) and their
+// annotated points, in that order.
+void PersonImages(const fs::path& dir, int person, std::vector<std::string>& paths, std::vector<Shape>& truths) {
+  for (int k = 1; k <= 6; ++k) {
+    for (const char* sex : {"m", "f"}) {
+      char name[32];
+      std::snprintf(name, sizeof name, "%02d-%d%s", person, k, sex);
+      const fs::path image = dir / (std::string(name) + ".jpg");
+      if (!fs::exists(image)) continue;
+      const cv::Mat m = aam::ReadImage(image.string());
+      paths.push_back(image.string());
+      truths.push_back(aam::ReadAsf((dir / (std::string(name) + ".asf")).string(), m.cols, m.rows).points);
+    }
+  }
+}
+
 int RunImm(const fs::path& data, const fs::path& out) {
   const fs::path dir = data / "imm_face_db";
   const aam::Model seed = aam::Model::Load(aam::ResolveModelPath("face"));
@@ -320,18 +336,10 @@ int RunImm(const fs::path& data, const fs::path& out) {
   std::vector<int> by_order(6, 0);
   for (int person = 25; person <= 30; ++person) {
     std::vector<std::string> paths;
+    std::vector<Shape> truths;
+    PersonImages(dir, person, paths, truths);
     std::map<std::string, Shape> truth;
-    for (int k = 1; k <= 6; ++k) {
-      for (const char* sex : {"m", "f"}) {
-        char name[32];
-        std::snprintf(name, sizeof name, "%02d-%d%s", person, k, sex);
-        const fs::path image = dir / (std::string(name) + ".jpg");
-        if (!fs::exists(image)) continue;
-        const cv::Mat m = aam::ReadImage(image.string());
-        paths.push_back(image.string());
-        truth[image.string()] = aam::ReadAsf((dir / (std::string(name) + ".asf")).string(), m.cols, m.rows).points;
-      }
-    }
+    for (size_t i = 0; i < paths.size(); ++i) truth[paths[i]] = truths[i];
     Proposer proposer(seed);
     std::vector<Annotated> annotated;
     std::string row;
@@ -382,17 +390,7 @@ int RunImm(const fs::path& data, const fs::path& out) {
   for (int person = 25; person <= 30; ++person) {
     std::vector<std::string> paths;
     std::vector<Shape> truths;
-    for (int k = 1; k <= 6; ++k) {
-      for (const char* sex : {"m", "f"}) {
-        char name[32];
-        std::snprintf(name, sizeof name, "%02d-%d%s", person, k, sex);
-        const fs::path image = dir / (std::string(name) + ".jpg");
-        if (!fs::exists(image)) continue;
-        const cv::Mat m = aam::ReadImage(image.string());
-        paths.push_back(image.string());
-        truths.push_back(aam::ReadAsf((dir / (std::string(name) + ".asf")).string(), m.cols, m.rows).points);
-      }
-    }
+    PersonImages(dir, person, paths, truths);
     double specific = 0, seeded = 0;
     int n = 0;  // images where the person's model passes its quality test from the seed's start
     for (size_t h = 0; h < paths.size(); ++h) {

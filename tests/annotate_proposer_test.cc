@@ -174,6 +174,30 @@ TEST(AnnotateProposer, InterimModelBeatsFlowFarFromTheAnnotatedFrames) {
   EXPECT_LT(model_sum, 0.5 * flow_sum);
 }
 
+// A model of three images passes its own quality test on new frames (its
+// threshold allows a held-out image's texture error), but on the talking
+// face it places the points worse than flow until four images are
+// annotated: with three, a frame next to an annotated one keeps the flow's
+// points.
+TEST(AnnotateProposer, AnInterimModelOfThreeImagesLeavesTrustedFlowPointsAlone) {
+  const std::vector<int> annotated_frames = {0, 60, 120};
+  const int target = 62;
+  std::vector<int> all = annotated_frames;
+  all.push_back(61);
+  all.push_back(target);
+  const CassetteFrames c = WriteCassette(all);
+  std::vector<Annotated> annotated;
+  for (int i : annotated_frames) annotated.push_back({FramePath(c.dir, i), c.truth[i]});
+  Proposer proposer;
+  proposer.Update(annotated);
+  ASSERT_TRUE(proposer.interim_model().has_value());
+  const Proposal chosen = proposer.Propose(FramePath(c.dir, target));
+  const Proposal flow = proposer.ProposeFrom(FramePath(c.dir, target), ProposalSource::kFlow);
+  ASSERT_EQ(flow.shape.cols(), synth::kCassettePoints);
+  EXPECT_EQ(chosen.source, ProposalSource::kFlow);
+  EXPECT_LT(MeanError(chosen.shape, flow.shape), 1e-9);
+}
+
 TEST(AnnotateProposer, SuggestSkipsAnnotatedFramesAndRanksABadFitFirst) {
   const std::vector<int> annotated_frames = {0, 30, 60, 90, 120};
   std::vector<int> candidates;

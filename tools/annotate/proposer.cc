@@ -43,6 +43,13 @@ constexpr double kMaxForwardBackwardPx = 1.0;
 // The flow is taken as failed when fewer than this fraction of the points
 // pass the forward-backward check (e.g. a different person's photo).
 constexpr double kMinTrustedFraction = 0.5;
+// An interim model of fewer annotated images proposes only the points the
+// flow lost (or, on stills, leaves the answer to the seed model): on the
+// talking face's frames 0-99 its fits of 2 and 3 frames pass their quality
+// test but place the points worse than flow (2.99 and 2.87 px against 2.34
+// and 2.09), from 4 on better (1.38 against 1.68; bench_annotation_effort
+// --part proposals).
+constexpr int kMinTrustedInterimImages = 4;
 // Suggest fits at most this many candidates (spread evenly over them), so a
 // suggestion over a long video costs seconds.
 constexpr size_t kMaxSuggestFits = 60;
@@ -438,12 +445,10 @@ ProposalContext MakeContext(const InterimState& state, const std::string& image_
 }
 
 // The interim model, fitted from the flow proposal (or found by a search
-// when there is none or it fails there). A fit that passes the model's
-// quality test is taken as it is: from four or five annotated frames on it
-// places the points better than flow (bench_annotation_effort, "proposals").
-// One that fails it (typical of a model of two or three frames, whose
-// quality threshold comes from those frames alone) only fills in the points
-// the flow lost.
+// when there is none or it fails there). A fit of a model of four or more
+// images that passes the model's quality test is taken as it is: it places
+// the points better than flow (bench_annotation_effort, "proposals"). Any
+// other only fills in the points the flow lost.
 std::optional<Proposal> InterimProposal(const InterimState& state, const ProposalContext& c,
                                        const std::optional<Proposal>& seed) {
   if (!state.model) return std::nullopt;
@@ -453,12 +458,13 @@ std::optional<Proposal> InterimProposal(const InterimState& state, const Proposa
   // seconds.)
   const Shape* start = c.flow ? &c.flow->shape : (seed && seed->shape.cols() > 0 ? &seed->shape : nullptr);
   const ModelFit fit = FitModel(*state.model, FitOptions(), c.image, start, std::nullopt, start == nullptr);
-  if (!fit.found || (!fit.passed && !c.flow) || !Inside(fit.shape, c.image)) return std::nullopt;
+  const bool trusted = fit.passed && state.model->Summary().num_samples >= kMinTrustedInterimImages;
+  if (!fit.found || (!trusted && !c.flow) || !Inside(fit.shape, c.image)) return std::nullopt;
   Proposal p;
   p.shape = fit.shape;
   p.source = ProposalSource::kInterimModel;
   p.fit_error = fit.error;
-  if (!fit.passed) {
+  if (!trusted) {
     int from_model = 0;
     for (Eigen::Index i = 0; i < p.shape.cols(); ++i) {
       if (c.flow->trusted[i])
