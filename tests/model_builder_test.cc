@@ -221,6 +221,49 @@ TEST(BuildModel, AModelOfThreeImagesKnowsTheObjectInNewFramesFromTheBackground) 
   EXPECT_EQ(background_passed, 0);
 }
 
+// Left to the builder, the reference scale keeps the level-0 frame within
+// the texture budget (a small object keeps its own resolution), and the
+// levels keep 400 pixels and a 10-px radius at the coarsest; given, both
+// are used as they are.
+TEST(BuildModel, ChoosesTheReferenceScaleAndLevelsFromTheObjectsSize) {
+  const TrainingSet small = CassetteSet();  // RMS radius 31 px, 3315 pixels at scale 1
+  BuildOptions o;
+  o.texture_pixel_budget = 2000;
+  const Model within = BuildModel(small, o);
+  const ModelSummary::Level l0 = within.Summary().levels[0];
+  std::cout << "budget 2000: " << l0.texture_pixels << " pixels, " << within.num_levels() << " levels\n";
+  EXPECT_LE(l0.texture_pixels, 2000);
+  EXPECT_GE(l0.texture_pixels, 1800) << "the largest scale within the budget";
+  EXPECT_EQ(within.num_levels(), 2) << "2000 / 4 >= 400 > 2000 / 16";
+
+  o.texture_pixel_budget = 8000;  // the default: the cassette keeps every pixel
+  const Model full = BuildModel(small, o);
+  BuildOptions given;
+  given.reference_scale = 1;
+  given.levels = 2;
+  const Model at_one = BuildModel(small, given);
+  EXPECT_EQ(full.Summary().levels[0].texture_pixels, at_one.Summary().levels[0].texture_pixels);
+  EXPECT_EQ(full.num_levels(), 2) << "3315 / 16 < 400";
+
+  // The same views at three times the size: 9 x the pixels at scale 1.
+  TrainingSet large = small;
+  for (TrainingSample& t : large.samples) {
+    cv::resize(t.image, t.image, cv::Size(), 3, 3, cv::INTER_CUBIC);
+    t.points = 3 * t.points.array() + 1.0;  // pixel centres: x' = 3 x + 1
+  }
+  const Model big = BuildModel(large, BuildOptions{});
+  const ModelSummary::Level b0 = big.Summary().levels[0];
+  std::cout << "3x: " << b0.texture_pixels << " pixels, " << big.num_levels() << " levels\n";
+  EXPECT_LE(b0.texture_pixels, 8000);
+  EXPECT_GE(b0.texture_pixels, 7200);
+  EXPECT_EQ(big.num_levels(), 3) << "8000 / 16 >= 400 > 8000 / 64";
+  given.levels = 4;
+  given.reference_scale = 0.6;
+  const Model overridden = BuildModel(large, given);
+  EXPECT_EQ(overridden.num_levels(), 4);
+  EXPECT_GT(overridden.Summary().levels[0].texture_pixels, 8000) << "0.36 of 9 x 3315 pixels";
+}
+
 // Expects BuildModel to throw aam::Error whose message contains `needle`.
 void ExpectBuildError(const TrainingSet& ts, const BuildOptions& o, const std::string& needle) {
   try {
@@ -239,7 +282,8 @@ TEST(BuildOptions, InvalidOptionsAreRejectedNamingTheField) {
     void (*set)(BuildOptions&);
   };
   const Case cases[] = {
-      {"levels", [](BuildOptions& o) { o.levels = 0; }},
+      {"levels", [](BuildOptions& o) { o.levels = -1; }},
+      {"texture_pixel_budget", [](BuildOptions& o) { o.texture_pixel_budget = 100; }},
       {"levels", [](BuildOptions& o) { o.levels = 7; }},
       {"shape_variance", [](BuildOptions& o) { o.shape_variance = 1.5; }},
       {"shape_variance", [](BuildOptions& o) { o.shape_variance = 0; }},

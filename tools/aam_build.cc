@@ -30,7 +30,9 @@ constexpr char kUsage[] =
     "  --out MODEL              model file to write (atomically)\n"
     "  --name NAME              the object class, e.g. face: the roi-type of aamtrack's\n"
     "                           boxes; letters, digits, _ . - (default aam)\n"
-    "  --levels N               pyramid levels, 1-6 (default 2)\n"
+    "  --levels N               pyramid levels, 1-6 (default: from the object's size,\n"
+    "                           as many as keep 400 texture pixels and a 10-px radius\n"
+    "                           at the coarsest, at most 4)\n"
     "  --shape-variance F       fraction of shape variance kept, (0, 1] (default 0.95)\n"
     "  --texture-variance F     fraction of texture variance kept (default 0.95)\n"
     "  --combined-variance F    fraction of combined variance kept (default 0.95)\n"
@@ -39,7 +41,10 @@ constexpr char kUsage[] =
     "  --surface S              auto | hull | annotated: the triangulated model surface\n"
     "                           (default auto: the annotated outline when the .asf has\n"
     "                           closed outer paths, else the convex hull)\n"
-    "  --reference-scale F      reference frame size / mean object size, 0.05-8 (default 1)\n"
+    "  --reference-scale F      reference frame size / mean object size, 0.05-8\n"
+    "                           (default: the largest <= 1 within the texture budget)\n"
+    "  --texture-budget N       texture pixels of the level-0 reference frame that the\n"
+    "                           default reference scale keeps within (default 8000)\n"
     "  --threads N              worker threads, 0 = all cores (default 0)\n"
     "  --seed N                 seed of the perturbation experiments (default 1)\n"
     "  --exclude PATTERN        drop images whose file name contains PATTERN; repeatable\n"
@@ -111,6 +116,8 @@ int Run(int argc, char** argv) {
       else throw UsageError("--surface: expected auto, hull or annotated, got '" + v + "'");
     } else if (args.Is("--reference-scale")) {
       options.reference_scale = ParseDouble(a, args.Value(), 0.05, 8);
+    } else if (args.Is("--texture-budget")) {
+      options.texture_pixel_budget = ParseInt(a, args.Value(), 400, 4000000);
     } else if (args.Is("--threads")) {
       options.threads = ParseInt(a, args.Value(), 0, 256);
     } else if (args.Is("--seed")) {
@@ -169,6 +176,16 @@ int Run(int argc, char** argv) {
   model.Save(out_path);
 
   aam::tools::PrintModelSummary(stdout, model.Summary());
+  // What the builder chose where the options left it to it.
+  const aam::ModelSummary summary = model.Summary();
+  if (options.levels == 0 || options.reference_scale == 0) {
+    std::printf("chosen:");
+    if (options.reference_scale == 0)
+      std::printf(" reference frame %dx%d (%d texture pixels, budget %d)", summary.levels[0].reference_width,
+                  summary.levels[0].reference_height, summary.levels[0].texture_pixels, options.texture_pixel_budget);
+    if (options.levels == 0) std::printf("%s %d levels", options.reference_scale == 0 ? ";" : "", model.num_levels());
+    std::printf(" (--reference-scale, --texture-budget and --levels override)\n");
+  }
   const int threads = aam::EffectiveThreads(options.threads);
   std::printf("build time: %.1f s (%zu images, %d thread%s); wrote %s\n", build_seconds,
               training.samples.size(), threads, threads == 1 ? "" : "s", out_path.c_str());

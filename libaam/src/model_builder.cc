@@ -29,12 +29,17 @@ void BuildOptions::Validate() const {
     if (!(v > 0 && v <= 1))
       throw Error(std::string("BuildOptions.") + name + " must be in (0, 1], got " + std::to_string(v));
   };
-  if (levels < 1 || levels > 6) throw Error("BuildOptions.levels must be in [1, 6], got " + std::to_string(levels));
+  if (levels < 0 || levels > 6)
+    throw Error("BuildOptions.levels must be 0 (automatic) or in [1, 6], got " + std::to_string(levels));
   fraction("shape_variance", shape_variance);
   fraction("texture_variance", texture_variance);
   fraction("combined_variance", combined_variance);
-  if (!(reference_scale >= 0.05 && reference_scale <= 8))
-    throw Error("BuildOptions.reference_scale must be in [0.05, 8], got " + std::to_string(reference_scale));
+  if (!(reference_scale == 0 || (reference_scale >= 0.05 && reference_scale <= 8)))
+    throw Error("BuildOptions.reference_scale must be 0 (automatic) or in [0.05, 8], got " +
+                std::to_string(reference_scale));
+  if (texture_pixel_budget < 400 || texture_pixel_budget > 4000000)
+    throw Error("BuildOptions.texture_pixel_budget must be in [400, 4000000], got " +
+                std::to_string(texture_pixel_budget));
   if (threads < 0 || threads > 256) throw Error("BuildOptions.threads must be in [0, 256]");
   if (const std::string problem = ModelNameProblem(name); !problem.empty())
     throw Error("BuildOptions.name '" + name + "' " + problem);
@@ -90,7 +95,7 @@ void CheckTrainingSet(const TrainingSet& t) {
 
 
 // Per level: map the mean shape into a reference frame with a 1-pixel margin.
-void SetupReferenceFrame(ModelData& d, LevelModel& lm, double ref_scale) {
+void SetupReferenceFrame(const ModelData& d, LevelModel& lm, double ref_scale) {
   Shape mean = Eigen::Map<const Shape>(d.shape.mean.data(), 2, d.num_points);
   Box b = BoundingBox(mean);
   lm.ref_scale = ref_scale;
@@ -136,6 +141,37 @@ std::vector<double> HeldOutTextureErrors(const Eigen::MatrixXf& textures, double
     }
   }
   return errors;
+}
+
+// The options with reference_scale and levels chosen where they are 0: the
+// scale from the texture-pixel budget (pixels scale with its square), the
+// levels from what the coarsest level keeps, both from the mean shape.
+BuildOptions ChooseScaleAndLevels(const ModelData& d, const BuildOptions& options) {
+  constexpr int kMinCoarsestPixels = 400, kMaxAutoLevels = 4;
+  constexpr double kMinCoarsestRadiusPx = 10;
+  BuildOptions o = options;
+  auto pixels_at = [&](double reference_scale) {
+    LevelModel probe;
+    SetupReferenceFrame(d, probe, d.mean_size * reference_scale);
+    return probe.warp.num_pixels();
+  };
+  if (o.reference_scale == 0) {
+    const int full = pixels_at(1.0);
+    o.reference_scale = full <= o.texture_pixel_budget
+                            ? 1.0
+                            : std::max(0.05, std::sqrt(static_cast<double>(o.texture_pixel_budget) / full));
+    // The frame's margin and rounding: step down until the budget holds.
+    while (o.reference_scale > 0.05 && pixels_at(o.reference_scale) > o.texture_pixel_budget)
+      o.reference_scale = std::max(0.05, o.reference_scale * 0.98);
+  }
+  if (o.levels == 0) {
+    const int level0 = pixels_at(o.reference_scale);
+    o.levels = 1;
+    while (o.levels < kMaxAutoLevels && level0 / std::pow(4.0, o.levels) >= kMinCoarsestPixels &&
+           d.mean_size * std::ldexp(1.0, -o.levels) >= kMinCoarsestRadiusPx)
+      ++o.levels;
+  }
+  return o;
 }
 
 // Measures, for one level, how far the fitter converges from (translation,
@@ -235,18 +271,18 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
 
 }  // namespace
 
-Model BuildModel(const TrainingSet& training, const BuildOptions& o, const BuildProgress& progress) {
-  o.Validate();
+Model BuildModel(const TrainingSet& training, const BuildOptions& options, const BuildProgress& progress) {
+  options.Validate();
   CheckTrainingSet(training);
   auto report = [&](const std::string& stage, double f) { if (progress) progress(stage, f); };
-  const int threads = internal::ResolveThreads(o.threads);
+  const int threads = internal::ResolveThreads(options.threads);
   const int N = static_cast<int>(training.samples.size());
   ModelData d;
   d.num_points = static_cast<int>(training.samples[0].points.cols());
-  d.channels = o.colour ? 3 : 1;
+  d.channels = options.colour ? 3 : 1;
   d.num_samples = N;
-  d.predictor = o.predictor;
-  d.name = o.name;
+  d.predictor = options.predictor;
+  d.name = options.name;
   if (training.topology.size() == static_cast<size_t>(d.num_points)) d.topology = training.topology;
 
   // Section 2.1: Procrustes alignment, then the shape PCA of Eq. (2).
@@ -259,7 +295,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   }
   d.mean_size = size_sum / N;
   internal::ProcrustesResult gpa = internal::GeneralisedProcrustes(shapes);
-  internal::Pca shape_pca = internal::ComputePca(gpa.aligned, o.shape_variance);
+  internal::Pca shape_pca = internal::ComputePca(gpa.aligned, options.shape_variance);
   // Identical shapes (after alignment) give no shape mode: a model that
   // cannot deform, whose predictor has nothing to learn from.
   if (shape_pca.modes.cols() == 0 || !(shape_pca.total_variance > kMinShapeVariance))
@@ -276,7 +312,10 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& o, const Build
   // Section 2.2: the reference frame and its triangulation.
   Shape mean = Eigen::Map<const Shape>(d.shape.mean.data(), 2, d.num_points);
   d.triangles = internal::ModelSurfaceTriangles(mean, internal::DelaunayTriangulation(mean), d.topology,
-                                                o.surface);
+                                                options.surface);
+
+  // The reference scale and the level count, when left to the builder.
+  const BuildOptions o = ChooseScaleAndLevels(d, options);
 
   std::vector<ImagePyramid> pyramids(static_cast<size_t>(N));
   internal::ParallelFor(N, threads, [&](int i, int) {

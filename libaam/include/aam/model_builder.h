@@ -38,7 +38,10 @@ enum class ModelSurface {
 };
 
 struct BuildOptions {
-  int levels = 2;                    // pyramid levels, as the paper
+  // Pyramid levels; 0 = chosen from the object's size: as many as keep at
+  // least 400 texture pixels and a 10-pixel RMS radius at the coarsest
+  // level, at most 4 (BuildModel reports the choice: Model::num_levels()).
+  int levels = 0;
   double shape_variance = 0.95;      // fraction kept, as the paper
   double texture_variance = 0.95;
   double combined_variance = 0.95;
@@ -47,7 +50,15 @@ struct BuildOptions {
   // images (see README, "Regression or Jacobian").
   Predictor predictor = Predictor::kJacobian;
   ModelSurface surface = ModelSurface::kAuto;
-  double reference_scale = 1.0;      // reference frame size / mean object size
+  // Reference frame size / mean object size; 0 = chosen from
+  // texture_pixel_budget: the largest scale <= 1 whose level-0 frame holds
+  // at most that many texture pixels (a large object is sampled more
+  // sparsely; a small one at its own resolution).
+  double reference_scale = 0;
+  // 8000: the IMM faces' 4-fold cross-validation on the training persons
+  // chose a reference scale of 0.5 for their 75-px RMS radius, 7374 pixels
+  // (README, "The IMM face model"); fitting costs O(pixels).
+  int texture_pixel_budget = 8000;
   int threads = 0;                   // 0 = all cores (see EffectiveThreads)
   uint32_t seed = 1;                 // perturbation experiments
   // The object class stored in the model (Model::name): 1 to 64 characters
