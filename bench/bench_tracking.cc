@@ -55,9 +55,17 @@ void BM_PyramidQcif(benchmark::State& state) {
 }
 BENCHMARK(BM_PyramidQcif);
 
+// Arg (here and for the face): 0 = without the project-out stage (the
+// paper's tracker, the baseline), 1 = the tracker's defaults (with it).
+aam::TrackerOptions TrackerOptionsFor(int64_t arg) {
+  aam::TrackerOptions to;
+  if (arg == 0) to.fit.refine_iterations = 0;
+  return to;
+}
+
 void BM_TrackCassetteQcif(benchmark::State& state) {
   const auto& frames = Frames();
-  aam::Tracker tracker(Cassette());
+  aam::Tracker tracker(Cassette(), TrackerOptionsFor(state.range(0)));
   tracker.Process(frames[0].image);
   size_t i = 1;
   for (auto _ : state) {
@@ -73,7 +81,7 @@ void BM_TrackCassetteQcif(benchmark::State& state) {
   }
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_TrackCassetteQcif);
+BENCHMARK(BM_TrackCassetteQcif)->Arg(0)->Arg(1);
 
 void BM_InitialiseQcif(benchmark::State& state) {
   const auto& frames = Frames();
@@ -130,14 +138,13 @@ void BM_TrackFace640x480(benchmark::State& state) {
   // Start from the annotation and keep tracking the same frame: the cost of
   // a steady-state frame (3 iterations per level, 3 levels).
   aam::FitState start = aam::StartFromShape(*model, test.samples[0].points);
-  aam::TrackerOptions to;
-  tracker.set_options(to);
+  tracker.set_options(TrackerOptionsFor(state.range(0)));
   std::vector<aam::Box> prior = {aam::BoundingBox(test.samples[0].points)};
   tracker.Process(test.samples[0].image, prior);
   (void)start;
   for (auto _ : state) benchmark::DoNotOptimize(tracker.Process(test.samples[0].image).data());
 }
-BENCHMARK(BM_TrackFace640x480);
+BENCHMARK(BM_TrackFace640x480)->Arg(0)->Arg(1);
 
 // Algorithm 1 over a whole 640x480 IMM image with the face model (no prior).
 void BM_InitialiseFace640x480(benchmark::State& state) {
@@ -158,9 +165,9 @@ BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecon
 
 // The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
-// (no jump) at 720x576. Arg: 0 = the tracker's defaults (the baseline),
-// 1 = with a 3-iteration project-out stage, inverse compositional, 2 = the
-// same stage by finite differences.
+// (no jump) at 720x576. Arg: 0 = without the project-out stage (the
+// paper's tracker, the baseline), 1 = the tracker's defaults (a 3-iteration
+// stage, inverse compositional), 2 = the same stage by finite differences.
 void BM_TrackTalking720x576(benchmark::State& state) {
   const char* env = std::getenv("AAM_DATA_DIR");
   const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
@@ -188,11 +195,8 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   for (int i = 100; i < 200; ++i) frames.push_back(sample(i).image);
   for (int i = 198; i > 100; --i) frames.push_back(frames[static_cast<size_t>(i - 100)]);
   aam::TrackerOptions to;
-  if (state.range(0) > 0) {
-    to.fit.refine_iterations = 3;
-    to.fit.refine_method = state.range(0) == 1 ? aam::FitOptions::RefineMethod::kInverseCompositional
-                                               : aam::FitOptions::RefineMethod::kFiniteDifference;
-  }
+  if (state.range(0) == 0) to.fit.refine_iterations = 0;
+  if (state.range(0) == 2) to.fit.refine_method = aam::FitOptions::RefineMethod::kFiniteDifference;
   aam::Tracker tracker(model, to);
   tracker.Process(frames[0]);  // Algorithm 1 over the first frame
   size_t i = 1;

@@ -11,6 +11,12 @@
 
 namespace aam::internal {
 
+namespace {
+constexpr double kMinStepReferencePx = 0.01;
+// A step is tried whole, then halved up to this many times.
+constexpr int kMaxHalvings = 3;
+}  // namespace
+
 void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient_sigma) {
   model_ = &model;
   lm_ = &model.levels.at(static_cast<size_t>(level));
@@ -273,6 +279,11 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
     for (Eigen::Index i = 0; i < ts; ++i) grad_(4 + i) += prior_ * inv_lambda_(i) * b(i);
     step_ = ldlt_.solve(grad_);
     if (!step_.allFinite()) break;
+    // Converged when no vertex would move by a hundredth of a reference
+    // pixel: the trial sampling would be wasted (and on a steady track it
+    // is most of the stage's cost).
+    y_.noalias() = directions_ * step_;
+    if (y_.cwiseAbs().maxCoeff() < kMinStepReferencePx) break;
     const double rel = LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
       Compose(step_, k, trial_pose, trial_b);
     });
@@ -318,7 +329,7 @@ double ProjectOutRefiner::Cost(double e_per_sample, const Eigen::VectorXd& b) co
 template <typename MakeTrial>
 double ProjectOutRefiner::LineSearch(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b, MakeTrial make_trial) {
   double k = 1.0;
-  for (int s = 0; s < 4; ++s, k *= 0.5) {
+  for (int s = 0; s < kMaxHalvings + 1; ++s, k *= 0.5) {
     Similarity trial_pose = pose;
     b_trial_ = b;
     make_trial(k, trial_pose, b_trial_);

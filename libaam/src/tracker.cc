@@ -48,7 +48,10 @@ const char* SearchActivityName(SearchActivity a) {
   return "?";
 }
 
-TrackerOptions::TrackerOptions() { fit.max_iterations = 3; }
+TrackerOptions::TrackerOptions() {
+  fit.max_iterations = 3;
+  fit.refine_iterations = 3;
+}
 
 void TrackerOptions::Validate() const {
   fit.Validate();

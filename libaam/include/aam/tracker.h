@@ -60,7 +60,10 @@ struct FrameReport {
 
 struct TrackerOptions {
   TrackerOptions();
-  FitOptions fit;                 // fit.max_iterations defaults to 3, as the paper
+  // fit.max_iterations defaults to 3, as the paper, and fit.refine_iterations
+  // to 3: the inverse-compositional project-out stage after each frame's fit
+  // (talking face: 2.99 -> 2.55 px at 0.51 -> 0.81 ms per frame, README).
+  FitOptions fit;
   InitOptions init;               // init.max_objects is not read: max_objects below is
   NewObjects new_objects = NewObjects::kSearchFrame;
   int max_objects = 1;
