@@ -4,8 +4,6 @@
 #include <cmath>
 #include <limits>
 
-#include <opencv2/imgproc.hpp>
-
 #include "level_evaluator.h"
 #include "model_data.h"
 
@@ -13,6 +11,27 @@ namespace aam::internal {
 
 namespace {
 constexpr double kMinStepReferencePx = 0.01;
+
+// Separable Gaussian of standard deviation `sigma` (pixels), zero outside.
+template <typename Plane>
+Plane GaussianBlur(const Plane& in, double sigma) {
+  const int r = std::max(1, static_cast<int>(std::ceil(3 * sigma)));
+  std::vector<float> k(static_cast<size_t>(2 * r + 1));
+  float sum = 0;
+  for (int i = -r; i <= r; ++i) sum += k[static_cast<size_t>(i + r)] = static_cast<float>(std::exp(-0.5 * i * i / (sigma * sigma)));
+  for (float& v : k) v /= sum;
+  const Eigen::Index h = in.rows(), w = in.cols();
+  Plane rows = Plane::Zero(h, w), out = Plane::Zero(h, w);
+  for (Eigen::Index y = 0; y < h; ++y)
+    for (Eigen::Index x = 0; x < w; ++x)
+      for (int i = -r; i <= r; ++i)
+        if (x + i >= 0 && x + i < w) rows(y, x) += k[static_cast<size_t>(i + r)] * in(y, x + i);
+  for (Eigen::Index y = 0; y < h; ++y)
+    for (Eigen::Index x = 0; x < w; ++x)
+      for (int i = -r; i <= r; ++i)
+        if (y + i >= 0 && y + i < h) out(y, x) += k[static_cast<size_t>(i + r)] * rows(y + i, x);
+  return out;
+}
 // A step is tried whole, then halved up to this many times.
 constexpr int kMaxHalvings = 3;
 }  // namespace
@@ -58,24 +77,21 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
   // gradient of a sharp texture between neighbouring pixels linearises it
   // over less than a pixel, which shrinks the basin; the image side is
   // sampled bilinearly, which blurs about as much.
-  cv::Mat mask = cv::Mat::zeros(h, w, CV_32F);
-  std::vector<cv::Mat> planes(static_cast<size_t>(ch));
-  for (cv::Mat& p : planes) p = cv::Mat::zeros(h, w, CV_32F);
+  // (Plain arrays, not cv::Mat: Reset runs on the tracker's search thread,
+  // and OpenCV's lazily made globals are not synchronised visibly to TSan.)
+  using Plane = Eigen::Array<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Plane mask = Plane::Zero(h, w);
+  std::vector<Plane> planes(static_cast<size_t>(ch), Plane::Zero(h, w));
   for (int i = 0; i < npix; ++i) {
     const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
-    mask.at<float>(y, x) = 1.f;
-    for (int k = 0; k < ch; ++k) planes[static_cast<size_t>(k)].at<float>(y, x) = lm_->texture_mean(i * ch + k);
+    mask(y, x) = 1.f;
+    for (int k = 0; k < ch; ++k) planes[static_cast<size_t>(k)](y, x) = lm_->texture_mean(i * ch + k);
   }
   if (gradient_sigma > 0) {
-    cv::Mat blurred_mask;
-    cv::GaussianBlur(mask, blurred_mask, cv::Size(0, 0), gradient_sigma, gradient_sigma, cv::BORDER_CONSTANT);
-    for (cv::Mat& p : planes) {
-      cv::Mat b;
-      cv::GaussianBlur(p, b, cv::Size(0, 0), gradient_sigma, gradient_sigma, cv::BORDER_CONSTANT);
-      cv::divide(b, cv::max(blurred_mask, 1e-6f), p);
-    }
+    const Plane blurred_mask = GaussianBlur(mask, gradient_sigma);
+    for (Plane& p : planes) p = GaussianBlur(p, gradient_sigma) / blurred_mask.max(1e-6f);
   }
-  auto inside = [&](int x, int y) { return x >= 0 && y >= 0 && x < w && y < h && mask.at<float>(y, x) > 0; };
+  auto inside = [&](int x, int y) { return x >= 0 && y >= 0 && x < w && y < h && mask(y, x) > 0; };
   gradient_.setZero(2, m);
   for (int i = 0; i < npix; ++i) {
     const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
@@ -83,12 +99,12 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
       const int dx = axis == 0 ? 1 : 0, dy = 1 - dx;
       const bool lo = inside(x - dx, y - dy), hi = inside(x + dx, y + dy);
       for (int k = 0; k < ch; ++k) {
-        const cv::Mat& p = planes[static_cast<size_t>(k)];
-        const float c = p.at<float>(y, x);
+        const Plane& p = planes[static_cast<size_t>(k)];
+        const float c = p(y, x);
         double g = 0;
-        if (lo && hi) g = 0.5 * (p.at<float>(y + dy, x + dx) - p.at<float>(y - dy, x - dx));
-        else if (hi) g = p.at<float>(y + dy, x + dx) - c;
-        else if (lo) g = c - p.at<float>(y - dy, x - dx);
+        if (lo && hi) g = 0.5 * (p(y + dy, x + dx) - p(y - dy, x - dx));
+        else if (hi) g = p(y + dy, x + dx) - c;
+        else if (lo) g = c - p(y - dy, x - dx);
         gradient_(axis, i * ch + k) = g;
       }
     }
