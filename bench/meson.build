@@ -1,5 +1,13 @@
 # The annotation-effort benchmark of aam-annotate (a plain program, real data).
 executable('bench_annotation_effort', 'annotation_effort.cc', dependencies : annotate_lib_dep)
+# dlib as a peer on the talking face (a plain program, real data); built
+# when Debian's libdlib-dev is installed (tools/setup-deps.sh installs it).
+dlib_dep = dependency('dlib-1', required : false)
+if dlib_dep.found()
+  executable('bench_dlib', 'bench_dlib.cc', dependencies : [libaam_dep, opencv_dep, dlib_dep])
+else
+  message('bench_dlib: dlib (libdlib-dev) not found; the dlib peer benchmark is not built')
+endif
 benchmark_dep = dependency('benchmark', required : get_option('benchmarks'))
 if not benchmark_dep.found()
   subdir_done()

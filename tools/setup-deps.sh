@@ -13,6 +13,7 @@ pkgs=(
   gir1.2-gst-plugins-base-1.0 python3-gi python3-gst-1.0
   parallel openssh-server openssh-client rsync
   libsoup-3.0-dev nlohmann-json3-dev chromium chromium-driver python3-selenium
+  libdlib-dev libdlib-data
 )
 missing=()
 for p in "${pkgs[@]}"; do
