@@ -74,8 +74,9 @@ struct FitOptions {
   // parameters alone, by Gauss-Newton on the texture residual with the
   // texture model's subspace projected out (Matthews & Baker's
   // "project-out"), which does not tie the shape to the texture of the
-  // training faces. Costs 2 (4 + shape modes) texture samplings per
-  // iteration. 0 = off.
+  // training faces. Costs about one texture sampling per iteration with
+  // the default refine_method (below). 0 = off (the default for single
+  // fits; TrackerOptions turns it on for tracking).
   int refine_iterations = 0;
   int refine_texture_modes = -1;     // texture modes projected out; -1 = all
   // Weight k of a Gaussian prior on the shape parameters b: the stage
