@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -139,20 +140,33 @@ CassetteFrames WriteCassette(const std::vector<int>& frames, int corrupt = -1) {
   return c;
 }
 
+// The cassette frames `annotated` plus `others` on disk, and a proposer
+// updated with the annotated ones at their truth.
+struct AnnotatedCassette {
+  CassetteFrames frames;
+  Proposer proposer;
+};
+
+std::unique_ptr<AnnotatedCassette> Annotate(const std::vector<int>& annotated_frames, const std::vector<int>& others) {
+  auto a = std::make_unique<AnnotatedCassette>();
+  std::vector<int> all = annotated_frames;
+  all.insert(all.end(), others.begin(), others.end());
+  a->frames = WriteCassette(all);
+  std::vector<Annotated> annotated;
+  for (int i : annotated_frames) annotated.push_back({FramePath(a->frames.dir, i), a->frames.truth[i]});
+  a->proposer.Update(annotated);
+  return a;
+}
+
 TEST(AnnotateProposer, InterimModelBeatsFlowFarFromTheAnnotatedFrames) {
   // Annotated every 30th frame; the frames between are not on disk, so flow
   // has to jump 10-15 frames of a moving, rotating, out-of-plane-turning
   // object over clutter. The interim model of the annotated frames, fitted
   // from the flow proposal, finds the object.
-  const std::vector<int> annotated_frames = {0, 30, 60, 90, 120};
   const std::vector<int> targets = {12, 45, 75, 103};
-  std::vector<int> all = annotated_frames;
-  all.insert(all.end(), targets.begin(), targets.end());
-  const CassetteFrames c = WriteCassette(all);
-  std::vector<Annotated> annotated;
-  for (int i : annotated_frames) annotated.push_back({FramePath(c.dir, i), c.truth[i]});
-  Proposer proposer;
-  proposer.Update(annotated);
+  const std::unique_ptr<AnnotatedCassette> a = Annotate({0, 30, 60, 90, 120}, targets);
+  const CassetteFrames& c = a->frames;
+  Proposer& proposer = a->proposer;
   ASSERT_TRUE(proposer.interim_model().has_value());
   double model_sum = 0, flow_sum = 0;
   for (int i : targets) {
@@ -180,16 +194,10 @@ TEST(AnnotateProposer, InterimModelBeatsFlowFarFromTheAnnotatedFrames) {
 // annotated: with three, a frame next to an annotated one keeps the flow's
 // points.
 TEST(AnnotateProposer, AnInterimModelOfThreeImagesLeavesTrustedFlowPointsAlone) {
-  const std::vector<int> annotated_frames = {0, 60, 120};
   const int target = 62;
-  std::vector<int> all = annotated_frames;
-  all.push_back(61);
-  all.push_back(target);
-  const CassetteFrames c = WriteCassette(all);
-  std::vector<Annotated> annotated;
-  for (int i : annotated_frames) annotated.push_back({FramePath(c.dir, i), c.truth[i]});
-  Proposer proposer;
-  proposer.Update(annotated);
+  const std::unique_ptr<AnnotatedCassette> a = Annotate({0, 60, 120}, {61, target});
+  const CassetteFrames& c = a->frames;
+  Proposer& proposer = a->proposer;
   ASSERT_TRUE(proposer.interim_model().has_value());
   const Proposal chosen = proposer.Propose(FramePath(c.dir, target));
   const Proposal flow = proposer.ProposeFrom(FramePath(c.dir, target), ProposalSource::kFlow);

@@ -186,12 +186,13 @@ TEST(BuildModel, AllModesReconstructTrainingSamplesExactly) {
   EXPECT_LT(b.max_texture_e, a.max_texture_e);
 }
 
-// A model of a few training images reproduces each of them almost exactly,
-// so a threshold learnt from their own fits alone rejects every new view of
-// the object (the talking face from 4 frames lost 83 of 100 frames that it
-// fitted within 2.3 px). Three cassette views: the object in new frames of
-// the test sequence, fitted from the truth, passes the presence test; the
-// same fit on the object-free background does not.
+// The presence threshold of a model of a few images allows a held-out
+// image's texture error (talking_face_test shows what that fixed); this
+// checks it stays tight enough. Three cassette views: the object in new
+// frames of the test sequence, fitted from the truth, passes the presence
+// test; the same fit on the object-free background never does. (The old
+// threshold passed this too: on the cassette its own fits already left
+// E 0.03.)
 TEST(BuildModel, AModelOfThreeImagesKnowsTheObjectInNewFramesFromTheBackground) {
   synth::CassetteOptions co;
   co.train_views = 3;

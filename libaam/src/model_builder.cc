@@ -257,7 +257,7 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
   }
   // A converged fit on a new image leaves at least the texture error of an
   // image the model has not seen (the held-out estimate), which with a few
-  // training images is far above their own fits' (5 frames of a face: 1e-4
+  // training images is far above their own fits' (4 frames of a face: 1e-4
   // against 0.08).
   const double e_good = std::max({Percentile(good, 0.95), Percentile(held_out, 0.95), 1e-4});
   const double e_bad = bad.empty() ? 1.0 : Percentile(bad, 0.05);

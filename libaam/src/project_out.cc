@@ -143,10 +143,9 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
     vertex_triangles_.insert(vertex_triangles_.end(), list.begin(), list.end());
     vertex_triangle_begin_.push_back(static_cast<int>(vertex_triangles_.size()));
   }
-  delta_.resize(np);
-  y_.resize(n2);
-  composed_.resize(n2);
-  aligned_.resize(n2);
+  motion_.resize(n2);
+  composed_.resize(2, n);
+  instance_.resize(2, n);
   sd_modes_ = -2;
   PrepareSteepestDescent(static_cast<int>(lm_->texture_modes.cols()));
 }
@@ -201,16 +200,17 @@ void ProjectOutRefiner::PrepareSteepestDescent(int modes) {
   sd_modes_ = modes;
 }
 
-void ProjectOutRefiner::Compose(const Eigen::VectorXd& delta, double k, Similarity& pose, Eigen::VectorXd& b) {
+void ProjectOutRefiner::Compose(double k, Similarity& pose, Eigen::VectorXd& b) {
   const WarpTable& warp = lm_->warp;
   const Eigen::Index n = model_->num_points;
-  // The reference vertices moved by the inverse increment, W(x; -k delta)...
-  y_.noalias() = -k * (directions_ * delta);
-  // ... carried through the current warp: each vertex by the affine map of
-  // every triangle it belongs to, averaged (Matthews & Baker, section 4.1).
+  // The reference vertices moved by the inverse increment, W(x; -k delta)
+  // (motion_ = the vertex motion of delta), carried through the current
+  // warp: each vertex by the affine map of every triangle it belongs to,
+  // averaged (Matthews & Baker, section 4.1).
   const Eigen::VectorXd& x = shape_level_;
+  const double up = std::ldexp(1.0, level_);  // into level-0 pixels
   for (Eigen::Index v = 0; v < n; ++v) {
-    const double yx = warp.vertices(0, v) + y_(2 * v), yy = warp.vertices(1, v) + y_(2 * v + 1);
+    const double yx = warp.vertices(0, v) - k * motion_(2 * v), yy = warp.vertices(1, v) - k * motion_(2 * v + 1);
     double sx = 0, sy = 0;
     int count = 0;
     for (int it = vertex_triangle_begin_[static_cast<size_t>(v)]; it < vertex_triangle_begin_[static_cast<size_t>(v) + 1];
@@ -230,47 +230,26 @@ void ProjectOutRefiner::Compose(const Eigen::VectorXd& delta, double k, Similari
       sy = x(2 * v + 1);
       count = 1;
     }
-    composed_(2 * v) = sx / count;
-    composed_(2 * v + 1) = sy / count;
+    composed_(0, v) = up * sx / count;
+    composed_(1, v) = up * sy / count;
   }
   // Back to (pose, b): the similarity from the model instance to the new
-  // shape (in level-0 pixels), then b from the shape in the model frame;
-  // twice, as the two depend on each other.
-  const double up = std::ldexp(1.0, level_);
-  composed_ *= up;
+  // shape, then b from the shape in the model frame; twice, as the two
+  // depend on each other. (Shape buffers: 2 x n with x, y interleaved in
+  // memory, as the 2n vectors of the shape model.)
+  Eigen::Map<Eigen::VectorXd> instance(instance_.data(), 2 * n);
   for (int pass = 0; pass < 2; ++pass) {
-    aligned_ = model_->shape.mean;
-    if (b.size() > 0) aligned_.noalias() += model_->shape.modes * b;
-    double mx = 0, my = 0, cx = 0, cy = 0;
-    for (Eigen::Index v = 0; v < n; ++v) {
-      mx += aligned_(2 * v);
-      my += aligned_(2 * v + 1);
-      cx += composed_(2 * v);
-      cy += composed_(2 * v + 1);
-    }
-    mx /= n; my /= n; cx /= n; cy /= n;
-    double saa = 0, sa = 0, sb = 0;
-    for (Eigen::Index v = 0; v < n; ++v) {
-      const double ax = aligned_(2 * v) - mx, ay = aligned_(2 * v + 1) - my;
-      const double bx = composed_(2 * v) - cx, by = composed_(2 * v + 1) - cy;
-      saa += ax * ax + ay * ay;
-      sa += ax * bx + ay * by;
-      sb += ax * by - ay * bx;
-    }
-    if (!(saa > 0)) return;
-    Similarity s{sa / saa, sb / saa, 0, 0};
-    s.tx = cx - (s.a * mx - s.b * my);
-    s.ty = cy - (s.b * mx + s.a * my);
-    pose = s;
+    instance = model_->shape.mean;
+    if (b.size() > 0) instance.noalias() += model_->shape.modes * b;
+    // AlignSimilarity throws for coincident points; leave the state then.
+    if (!((instance_.colwise() - instance_.rowwise().mean()).squaredNorm() > 0)) return;
+    pose = AlignSimilarity(instance_, composed_);
     if (b.size() == 0) break;
     // The new shape in the model frame, minus the mean, onto the modes.
-    const Similarity inv = Inverse(s);
-    for (Eigen::Index v = 0; v < n; ++v) {
-      const Eigen::Vector2d p = inv * Eigen::Vector2d(composed_(2 * v), composed_(2 * v + 1));
-      aligned_(2 * v) = p.x() - model_->shape.mean(2 * v);
-      aligned_(2 * v + 1) = p.y() - model_->shape.mean(2 * v + 1);
-    }
-    b.noalias() = model_->shape.modes.transpose() * aligned_;
+    const Similarity inv = Inverse(pose);
+    for (Eigen::Index v = 0; v < n; ++v) instance_.col(v) = inv * Eigen::Vector2d(composed_.col(v));
+    instance -= model_->shape.mean;
+    b.noalias() = model_->shape.modes.transpose() * instance;
   }
 }
 
@@ -298,10 +277,10 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
     // Converged when no vertex would move by a hundredth of a reference
     // pixel: the trial sampling would be wasted (and on a steady track it
     // is most of the stage's cost).
-    y_.noalias() = directions_ * step_;
-    if (y_.cwiseAbs().maxCoeff() < kMinStepReferencePx) break;
+    motion_.noalias() = directions_ * step_;
+    if (motion_.cwiseAbs().maxCoeff() < kMinStepReferencePx) break;
     const double rel = LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
-      Compose(step_, k, trial_pose, trial_b);
+      Compose(k, trial_pose, trial_b);
     });
     if (rel < 0) break;
     if (rel < o.min_relative_decrease) { ++it; break; }

@@ -74,7 +74,8 @@ class ProjectOutRefiner {
                                Eigen::VectorXd& b) {
     Residual(img, pose, b, r_);
     shape_level_ = ev_.shape_in_level();
-    Compose(delta, k, pose, b);
+    motion_.noalias() = directions_ * delta;
+    Compose(k, pose, b);
   }
   // The normalised texture sampled at (pose, b), for the same tests.
   const Eigen::VectorXf& SampledTexture(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b) {
@@ -105,8 +106,8 @@ class ProjectOutRefiner {
   // their Gauss-Newton Hessian.
   void PrepareSteepestDescent(int modes);
   // The state whose shape is the current warp composed with the inverse of
-  // the increment k * delta (reference-frame parameters).
-  void Compose(const Eigen::VectorXd& delta, double k, Similarity& pose, Eigen::VectorXd& b);
+  // the increment k * delta, delta the step whose vertex motion is motion_.
+  void Compose(double k, Similarity& pose, Eigen::VectorXd& b);
 
   const ModelData* model_ = nullptr;
   const LevelModel* lm_ = nullptr;
@@ -129,7 +130,8 @@ class ProjectOutRefiner {
   int sd_modes_ = -2;                // modes projected out of sd_ (-2: not prepared)
   std::vector<std::array<double, 4>> ref_inverse_;   // per triangle: inverse of [r1-r0, r2-r0]
   std::vector<int> vertex_triangles_, vertex_triangle_begin_;
-  Eigen::VectorXd delta_, y_, composed_, aligned_;
+  Eigen::VectorXd motion_;           // 2n: vertex motion of this iteration's step, reference pixels
+  Shape composed_, instance_;        // 2 x n: the composed shape (level-0 pixels); a model instance
 };
 
 }  // namespace aam::internal

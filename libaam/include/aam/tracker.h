@@ -62,7 +62,7 @@ struct TrackerOptions {
   TrackerOptions();
   // fit.max_iterations defaults to 3, as the paper, and fit.refine_iterations
   // to 3: the inverse-compositional project-out stage after each frame's fit
-  // (talking face: 2.99 -> 2.55 px at 0.51 -> 0.81 ms per frame, README).
+  // (talking face: 2.99 -> 2.55 px at 0.46 -> 0.73 ms per frame, README "Speed").
   FitOptions fit;
   InitOptions init;               // init.max_objects is not read: max_objects below is
   NewObjects new_objects = NewObjects::kSearchFrame;
