@@ -34,6 +34,7 @@ unit_tests = {
   'fitter_test' : [300, 'core'],
   'initialiser_test' : [600, 'core'],
   'tracker_test' : [600, 'core'],
+  'occlusion_test' : [600, 'core'],
   'search_policy_test' : [300, 'core'],
   'kalman_test' : [60, 'core'],
   'reliability_test' : [120, 'core'],

@@ -2,6 +2,7 @@
 // section 4 experiment): training views with .asf annotations and a test
 // sequence with ground truth.
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -13,7 +14,8 @@ namespace {
 
 constexpr char kUsage[] =
     "usage: aam-synth --out DIR [--seed N] [--frames N] [--views N] [--max-yaw DEG]\n"
-    "                 [--noise SD] [--leaves-frame]\n"
+    "                 [--noise SD] [--leaves-frame] [--occluder KIND] [--occluded F]\n"
+    "                 [--lighting KIND]\n"
     "\n"
     "Renders a planar DAT cassette seen in perspective (QCIF 176x144 greyscale) and\n"
     "writes DIR/train/cassette_NN.{png,asf} (views rotated about the vertical axis,\n"
@@ -28,6 +30,16 @@ constexpr char kUsage[] =
     "  --noise SD       Gaussian noise of the sequence, grey levels (default 4)\n"
     "  --leaves-frame   the object leaves the frame over [0.4, 0.55) of the sequence;\n"
     "                   while it slides out and in, points may lie outside the image\n"
+    "  --occluder KIND  none (default), black (a band over the left side), clutter (a\n"
+    "                   textured band over the top) or hand (a moving palm and forearm),\n"
+    "                   over frames [0.35, 0.65) of the sequence; writes\n"
+    "                   DIR/sequence/occlusion.csv (frame,area,o0,...,o11: the hidden\n"
+    "                   fraction of the object and 1 per hidden landmark)\n"
+    "  --occluded F     fraction of the object's area the occluder hides, in\n"
+    "                   [0.05, 0.6] (default 0.3)\n"
+    "  --lighting KIND  none (default), shadow (a soft shadow edge sweeping across the\n"
+    "                   object) or highlight (a saturating specular highlight), over the\n"
+    "                   same frames\n"
     "  --help           show this text\n";
 
 int UsageError(const std::string& message) {
@@ -66,6 +78,21 @@ int main(int argc, char** argv) {
         options.noise_sd = aam::tools::ParseDouble(arg, value());
       } else if (arg == "--leaves-frame") {
         options.leaves_frame = true;
+      } else if (arg == "--occluder") {
+        const std::string v = value();
+        if (v == "none") options.occluder = aam::synth::Occluder::kNone;
+        else if (v == "black") options.occluder = aam::synth::Occluder::kBlack;
+        else if (v == "clutter") options.occluder = aam::synth::Occluder::kClutter;
+        else if (v == "hand") options.occluder = aam::synth::Occluder::kHand;
+        else throw aam::Error("--occluder: expected none, black, clutter or hand, got '" + v + "'");
+      } else if (arg == "--occluded") {
+        options.occluded_fraction = aam::tools::ParseDouble(arg, value());
+      } else if (arg == "--lighting") {
+        const std::string v = value();
+        if (v == "none") options.lighting = aam::synth::Lighting::kNone;
+        else if (v == "shadow") options.lighting = aam::synth::Lighting::kShadowEdge;
+        else if (v == "highlight") options.lighting = aam::synth::Lighting::kHighlight;
+        else throw aam::Error("--lighting: expected none, shadow or highlight, got '" + v + "'");
       } else {
         return UsageError("unknown option '" + arg + "'");
       }
@@ -81,11 +108,19 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "aam-synth: error: %s\n", e.what());
     return 1;
   }
+  std::string extra = options.leaves_frame ? ", object leaves the frame" : "";
+  const aam::synth::FrameRange window = aam::synth::DisturbanceWindow(options);
+  if (options.occluder != aam::synth::Occluder::kNone)
+    extra += std::string(", ") + aam::synth::OccluderName(options.occluder) + " occluder over " +
+             std::to_string(static_cast<int>(std::lround(100 * options.occluded_fraction))) + " %";
+  if (options.lighting != aam::synth::Lighting::kNone)
+    extra += std::string(", ") + aam::synth::LightingName(options.lighting);
+  if (window.end > window.begin)
+    extra += " in frames " + std::to_string(window.begin) + "-" + std::to_string(window.end - 1);
   std::printf(
       "aam-synth: wrote %d training views (yaw -%g..+%g deg) and %d frames (seed %u, noise %g%s) "
       "to %s\n",
       options.train_views, options.max_yaw_degrees, options.max_yaw_degrees, options.frames,
-      options.seed, options.noise_sd, options.leaves_frame ? ", object leaves the frame" : "",
-      out_dir.c_str());
+      options.seed, options.noise_sd, extra.c_str(), out_dir.c_str());
   return 0;
 }

@@ -5,6 +5,7 @@
 #include <limits>
 #include <string>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Dense>
 
 #include "aam/error.h"
@@ -18,7 +19,9 @@ namespace aam {
 namespace {
 // The presence test under robust norms (see Fitter::Fit's end).
 constexpr double kInlierCutoff = 3.5;  // residual cutoff, in threshold sd's
-constexpr double kMinInliers = 0.5;    // fraction of samples
+constexpr double kMinInliers = 0.5;    // fraction of samples (kRobust: visible ones)
+// ErrorNorm::kRobust solves on the inliers when at least this many are.
+constexpr double kMinUpdateInliers = 0.3;
 }  // namespace
 
 using internal::ClampParams;
@@ -80,6 +83,18 @@ struct FitScratch {
   // residual, contiguous and vectorised, instead of a column-major
   // matrix-vector product over thousands of 6-element columns.
   std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> predictors;
+  // ErrorNorm::kRobust: the Jacobian the predictor inverts, J^T = (R R^T)^-1 R
+  // (exact for the fixed Jacobian, R = (J^T J)^-1 J^T; for the regression
+  // predictor the J whose least-squares solution R is), row-major (4 + p) x m,
+  // and J^T J. The weighted step is (J^T W J)^-1 J^T W dg, J^T W J = J^T J
+  // minus the outliers' outer products.
+  std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> jacobian_t;
+  std::vector<Eigen::MatrixXd> jtj;
+  Eigen::MatrixXf gathered;  // (4 + p) x m: the outliers' (or inliers') Jacobian columns
+  Eigen::MatrixXf outer;
+  Eigen::MatrixXd hessian;
+  Eigen::VectorXd rhs;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt;
   // The project-out stage at level 0 works on the shape parameters b_s:
   // b_s = Phi_s^T S c, and back by least squares on the shape.
   ProjectOutRefiner refiner;
@@ -98,6 +113,9 @@ struct FitScratch {
     from_level0.resize(L);
     to_level0.resize(L);
     predictors.resize(L);
+    jacobian_t.resize(L);
+    jtj.resize(L);
+    Eigen::Index max_q = 0, max_m = 0;
     auto shape_map = [](const Eigen::MatrixXd& to, const Eigen::MatrixXd& from) {
       if (to.cols() == 0 || from.cols() == 0) return Eigen::MatrixXd(Eigen::MatrixXd::Zero(to.cols(), from.cols()));
       return Eigen::MatrixXd(to.colPivHouseholderQr().solve(from));
@@ -106,6 +124,15 @@ struct FitScratch {
       const LevelModel& lm = m.levels[l];
       evaluators[l].Reset(m, static_cast<int>(l));
       predictors[l] = lm.predictor;
+      {
+        const Eigen::MatrixXd r = lm.predictor.cast<double>();
+        const Eigen::MatrixXd rrt = r * r.transpose();
+        const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
+        jacobian_t[l] = jt.cast<float>();
+        jtj[l] = jt * jt.transpose();
+        max_q = std::max(max_q, jt.rows());
+        max_m = std::max(max_m, jt.cols());
+      }
       const Eigen::Index np = lm.combined_eigenvalues.size();
       cur[l].setZero(np);
       trial[l].setZero(np);
@@ -114,6 +141,11 @@ struct FitScratch {
       from_level0[l] = shape_map(lm.shape_from_params, m.levels[0].shape_from_params);
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
+    gathered.setZero(max_q, max_m);
+    outer.setZero(max_q, max_q);
+    hessian.setZero(max_q, max_q);
+    rhs.setZero(max_q);
+    ldlt.compute(Eigen::MatrixXd::Identity(max_q, max_q));
     refiner.Reset(m, 0);
     const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
     shape_params.setZero(m.shape.modes.cols());
@@ -222,6 +254,46 @@ struct LevelOutcome {
   int iterations = 0;
 };
 
+// E of the evaluator's last residual under the options' norm.
+// `robust_cut`: kRobust's cell cut, set by the level's first evaluation
+// (when <= 0) and then held.
+double LevelError(LevelEvaluator& ev, const FitOptions& o, double scale, double* robust_cut) {
+  if (o.norm == ErrorNorm::kRobust) return ev.RobustError(robust_cut);
+  return ev.Error(o.norm, scale);
+}
+
+// ErrorNorm::kRobust's update: weighted least squares on the inliers,
+// dp = (J^T W J)^-1 J^T W dg. Without outliers it is R dg exactly.
+void RobustUpdate(const LevelEvaluator& ev, size_t li, FitScratch& ws, Eigen::VectorXf& dp) {
+  const Eigen::VectorXf& w = ev.weights();
+  const Eigen::Index m = w.size(), q = dp.size();
+  const auto& jt = ws.jacobian_t[li];
+  // All in, or too few in to solve on (a fit far off: every cell looks
+  // outlying), the plain update.
+  if (ev.inlier_fraction() >= 1.0 || ev.inlier_fraction() < kMinUpdateInliers || jt.cols() != m) {
+    dp.noalias() = ws.predictors[li] * ev.residual();
+    return;
+  }
+  // J^T W J from whichever set is smaller: J^T J minus the outliers, or
+  // the inliers alone.
+  const bool few_outliers = ev.inlier_fraction() >= 0.5;
+  Eigen::Index n = 0;
+  for (Eigen::Index i = 0; i < m; ++i)
+    if ((w(i) == 0.f) == few_outliers) ws.gathered.col(n++).head(q) = jt.col(i);
+  auto g = ws.gathered.topLeftCorner(q, n);
+  auto outer = ws.outer.topLeftCorner(q, q);
+  outer.noalias() = g * g.transpose();
+  auto h = ws.hessian.topLeftCorner(q, q);
+  if (few_outliers) h = ws.jtj[li] - outer.cast<double>();
+  else h = outer.cast<double>();
+  // A small ridge keeps parameters the inliers do not see at their value.
+  h.diagonal().array() += 1e-6 * h.diagonal().maxCoeff() + 1e-12;
+  auto rhs = ws.rhs.head(q);
+  rhs.noalias() = (jt * ev.weighted_residual()).cast<double>();
+  ws.ldlt.compute(h);
+  dp = ws.ldlt.solve(rhs).cast<float>();
+}
+
 // Phase 2, once per level: the search of section 2.4 from ws.cur[level] and
 // `pose`, both updated in place. The evaluator is left on the accepted state.
 LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions& o, size_t li,
@@ -232,14 +304,16 @@ LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions
   Eigen::VectorXd& trial = ws.trial[li];
   Eigen::VectorXf& dp = ws.dp[li];
   const double scale = o.robust_scale * std::sqrt(std::max(lm.error_threshold, 1e-6));
+  double robust_cut = 0;
   ev.Evaluate(img, pose, cur);
   LevelOutcome out;
-  out.error = ev.Error(o.norm, scale);
+  out.error = LevelError(ev, o, scale, &robust_cut);
   out.inside = ev.inside_fraction();
   while (out.iterations < o.max_iterations) {
     if (out.inside < 0.5) { out.termination = Termination::kOutsideImage; break; }
     // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
-    dp.noalias() = ws.predictors[li] * ev.weighted_residual();
+    if (o.norm == ErrorNorm::kRobust) RobustUpdate(ev, li, ws, dp);
+    else dp.noalias() = ws.predictors[li] * ev.weighted_residual();
     bool accepted = false;
     double rel = 0;
     double k = 1.0;
@@ -249,7 +323,7 @@ LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions
       const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
       const Similarity trial_pose = pose * Inverse(PoseIncrement(inc, k));
       ev.Evaluate(img, trial_pose, trial);
-      const double e = ev.Error(o.norm, scale);
+      const double e = LevelError(ev, o, scale, &robust_cut);
       if (std::isfinite(e) && e < out.error) {
         rel = (out.error - e) / std::max(out.error, 1e-300);
         pose = trial_pose;
@@ -267,7 +341,7 @@ LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions
         ev.PlaceShape(pose, cur);
       } else {
         ev.Evaluate(img, pose, cur);
-        ev.Error(o.norm, scale);
+        LevelError(ev, o, scale, &robust_cut);
       }
       break;
     }
@@ -316,7 +390,10 @@ bool PassesQuality(const LevelModel& lf, LevelEvaluator& ev, const FitOptions& o
                    const FitResult& result) {
   if (result.termination == Termination::kOutsideImage || last.inside < 0.9) return false;
   double presence = last.error;
-  if (o.norm != ErrorNorm::kL2)
+  if (o.norm == ErrorNorm::kRobust) {
+    presence = ev.RobustInlierError(kMinInliers);
+  }
+  else if (o.norm != ErrorNorm::kL2)
     presence = ev.InlierError(kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
   return presence <= result.error_threshold;
 }
@@ -349,8 +426,13 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   result->error_threshold = lf.error_threshold * o.quality_factor;
   ShapeToImage(ws.evaluators[fi].shape_in_level(), levels.finest, result->shape_in_image);
 
+  LevelEvaluator& fe = ws.evaluators[fi];
+  const bool robust = o.norm == ErrorNorm::kRobust;
+  result->visible_fraction = robust ? fe.visible_fraction() : last.inside;
+  fe.PointVisibility(robust, result->point_visible);
+
   if (levels.finest == 0 && o.refine_iterations > 0 && std::isfinite(last.error) &&
-      result->termination != Termination::kOutsideImage)
+      result->termination != Termination::kOutsideImage && (!robust || fe.inlier_fraction() > 0.98))
     RefineProjectOut(pyramid.level(0), o, ws, pose, result);
 
   result->state.image_from_model = pose;

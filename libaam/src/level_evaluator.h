@@ -3,6 +3,9 @@
 // Shared by the fitter and by the model builder's perturbation experiments.
 #pragma once
 
+#include <cstdint>
+#include <vector>
+
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
@@ -48,6 +51,29 @@ class LevelEvaluator {
   // right one; this can, because a wrong fit's inliers still fit badly.
   double InlierError(double cutoff, double min_fraction) const;
 
+  // ErrorNorm::kRobust (see fitter.h): re-aligns the image texture to the
+  // model robustly (dg is replaced), classifies square cells of the
+  // reference frame by their score, mean square residual over what the
+  // cell leaves on a good fit (weights() = 1 / 0 per sample for the
+  // update; visible samples, stricter, for presence and visibility), and
+  // returns the truncated cost: over cells, n_c mse_c up to the cut (and a
+  // tenth of the excess beyond it), over m. `*cut` (a score): when <= 0 it
+  // is set from this residual and written back, else used as is.
+  double RobustError(double* cut);
+  const Eigen::VectorXf& weights() const { return weights_; }
+  // Inliers (the samples the update and the cost use) over all samples,
+  // and visible samples over all (a subset of the inliers: the cells that
+  // fit as well as a good fit's do), after RobustError().
+  double inlier_fraction() const { return inlier_fraction_; }
+  double visible_fraction() const { return visible_fraction_; }
+  // E / m over the visible samples of the last RobustError() (infinity
+  // when fewer than `min_fraction` of the samples are visible).
+  double RobustInlierError(double min_fraction) const;
+  // Per landmark (num_points entries): 1 when most samples near it (its
+  // triangles' samples with barycentric weight >= 0.5 for it) are visible
+  // in the last RobustError(); all 1 when `robust` is false.
+  void PointVisibility(bool robust, std::vector<uint8_t>& visible) const;
+
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }
   const Eigen::VectorXf& image_texture() const { return g_image_; }
   const Eigen::VectorXf& model_texture() const { return g_model_; }
@@ -60,6 +86,16 @@ class LevelEvaluator {
   // shape_level_ from a model-frame shape; the image texture under it.
   void ToLevel(const Similarity& image_from_model, const Eigen::VectorXd& shape_in_model);
   void Sample(const cv::Mat& level_image);
+  // RobustError's parts: g' = a g + b against the model (weighted by the
+  // inliers, or by Huber's weights at huber_k); dg replaced, false (dg
+  // untouched) when degenerate. Outlying cells (score above `cut`), hidden
+  // ones (above `visible_cut`) and the truncated cost; returns the inlier
+  // count.
+  bool AlignPhotometry(bool inliers_only, double huber_k);
+  Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
+  void CellErrors();  // cell_sum_ = each cell's mean square residual
+  // Per cell: its pixels' sum, then mean, square residual; its expected
+  // mean square residual on a good fit (Reset); its flags (1 out, 2 hidden).
 
   const ModelData* model_ = nullptr;
   const LevelModel* lm_ = nullptr;
@@ -69,6 +105,13 @@ class LevelEvaluator {
   Eigen::VectorXf g_image_, g_model_, dg_, weighted_;
   Eigen::VectorXf cf_;
   double inside_ = 0;
+  Eigen::VectorXf weights_, visible_, abs_;
+  double visible_fraction_ = 1;
+  std::vector<int32_t> cell_, cell_count_;  // per sample pixel its cell; per cell its pixels
+  std::vector<double> cell_sum_, cell_expect_;
+  std::vector<uint8_t> cell_out_;
+  double inlier_fraction_ = 1;
+  mutable std::vector<int32_t> near_count_, near_inliers_;  // per landmark: PointVisibility's scratch
 };
 
 // Pose increment dp[0..3] = (a - 1, b, tx, ty) as a similarity, scaled by k.

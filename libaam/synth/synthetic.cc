@@ -102,6 +102,11 @@ void Validate(const CassetteOptions& o) {
                 " must be in [1, 10000000]");
   if (!(o.noise_sd >= 0 && o.noise_sd <= 100))
     throw Error("CassetteOptions: noise_sd = " + Num(o.noise_sd) + " must be in [0, 100]");
+  if (!(o.occluded_fraction >= 0.05 && o.occluded_fraction <= 0.6))
+    throw Error("CassetteOptions: occluded_fraction = " + Num(o.occluded_fraction) +
+                " must be in [0.05, 0.6]");
+  if (o.occluder != Occluder::kNone && o.leaves_frame)
+    throw Error("CassetteOptions: an occluder and leaves_frame cannot be combined");
 }
 
 void CheckIndex(const CassetteOptions& o, int index, const char* who) {
@@ -632,6 +637,159 @@ cv::Mat Finish(const cv::Mat& cif, double gain, double offset, double noise_sd,
   return out;
 }
 
+// ---------------------------------------------------------------------------
+// Occluders and lighting effects, drawn at CIF over the composited frame.
+
+// The object's outline (its 4 outer corners) in CIF pixels.
+std::array<cv::Point2d, 4> OutlineCif(const Pose& pose) {
+  const cv::Matx33d h = CifFromFace(pose);
+  std::array<cv::Point2d, 4> out;
+  for (int i = 0; i < 4; ++i) {
+    cv::Vec3d p = h * cv::Vec3d(kLandmarksMm[i][0] - kFaceWidthMm / 2, kLandmarksMm[i][1] - kFaceHeightMm / 2, 1);
+    out[i] = {p[0] / p[2], p[1] / p[2]};
+  }
+  return out;
+}
+
+// Sub-pixel polygon fill (4 fractional bits).
+constexpr int kShift = 4;
+cv::Point Fixed(cv::Point2d p) {
+  return {static_cast<int>(std::lround(p.x * (1 << kShift))), static_cast<int>(std::lround(p.y * (1 << kShift)))};
+}
+
+cv::Mat OutlineMask(const std::array<cv::Point2d, 4>& outline) {
+  cv::Mat mask(kCifHeight, kCifWidth, CV_8U, cv::Scalar(0));
+  std::array<cv::Point, 4> pts;
+  for (int i = 0; i < 4; ++i) pts[i] = Fixed(outline[i]);
+  cv::fillConvexPoly(mask, pts.data(), 4, cv::Scalar(255), cv::LINE_8, kShift);
+  return mask;
+}
+
+struct Bounds {
+  double x0, y0, x1, y1;
+  double w() const { return x1 - x0; }
+  double h() const { return y1 - y0; }
+};
+
+Bounds BoundsOf(const std::array<cv::Point2d, 4>& outline) {
+  Bounds b{1e9, 1e9, -1e9, -1e9};
+  for (const cv::Point2d& p : outline) {
+    b.x0 = std::min(b.x0, p.x), b.x1 = std::max(b.x1, p.x);
+    b.y0 = std::min(b.y0, p.y), b.y1 = std::max(b.y1, p.y);
+  }
+  return b;
+}
+
+// The occluder's mask at size s in [0, 1] (its coverage grows with s).
+cv::Mat OccluderMask(Occluder kind, const Bounds& b, double progress, double s) {
+  cv::Mat mask(kCifHeight, kCifWidth, CV_8U, cv::Scalar(0));
+  switch (kind) {
+    case Occluder::kNone:
+      break;
+    case Occluder::kBlack: {  // a band from the frame's left edge
+      const double x = b.x0 + s * b.w();
+      cv::fillConvexPoly(mask, std::array<cv::Point, 4>{Fixed({-1, -1}), Fixed({x, -1}), Fixed({x, kCifHeight + 1.0}),
+                                                        Fixed({-1, kCifHeight + 1.0})}.data(),
+                         4, cv::Scalar(255), cv::LINE_8, kShift);
+      break;
+    }
+    case Occluder::kClutter: {  // a band from the frame's top edge
+      const double y = b.y0 + s * b.h();
+      cv::fillConvexPoly(mask, std::array<cv::Point, 4>{Fixed({-1, -1}), Fixed({kCifWidth + 1.0, -1}),
+                                                        Fixed({kCifWidth + 1.0, y}), Fixed({-1, y})}.data(),
+                         4, cv::Scalar(255), cv::LINE_8, kShift);
+      break;
+    }
+    case Occluder::kHand: {  // a palm ellipse and a forearm to the bottom edge, moving left to right
+      const cv::Point2d c(b.x0 + (0.15 + 0.7 * progress) * b.w(), b.y0 + 0.72 * b.h());
+      const double a = 0.9 * s * b.w(), minor = 0.62 * a;
+      cv::ellipse(mask, cv::RotatedRect(cv::Point2f(c), cv::Size2f(static_cast<float>(2 * minor), static_cast<float>(2 * a)), -15.f),
+                  cv::Scalar(255), cv::FILLED, cv::LINE_8);
+      const double arm = 0.8 * minor, lean = 0.25;
+      cv::fillConvexPoly(mask, std::array<cv::Point, 4>{Fixed({c.x - arm, c.y}), Fixed({c.x + arm, c.y}),
+                                                        Fixed({c.x + arm + lean * kCifHeight, kCifHeight + 1.0}),
+                                                        Fixed({c.x - arm + lean * kCifHeight, kCifHeight + 1.0})}.data(),
+                         4, cv::Scalar(255), cv::LINE_8, kShift);
+      break;
+    }
+  }
+  return mask;
+}
+
+double Coverage(const cv::Mat& object, const cv::Mat& occluder, double object_area) {
+  cv::Mat both;
+  cv::bitwise_and(object, occluder, both);
+  return cv::countNonZero(both) / object_area;
+}
+
+// Draws the occluder over `cif` covering `fraction` of the object; returns
+// its mask (CIF) and the coverage reached.
+cv::Mat DrawOccluder(const CassetteOptions& o, const Pose& pose, double progress, cv::Mat& cif, double* coverage) {
+  const std::array<cv::Point2d, 4> outline = OutlineCif(pose);
+  const cv::Mat object = OutlineMask(outline);
+  const double area = std::max(1, cv::countNonZero(object));
+  const Bounds b = BoundsOf(outline);
+  double lo = 0, hi = 1.5;
+  for (int it = 0; it < 30; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (Coverage(object, OccluderMask(o.occluder, b, progress, mid), area) < o.occluded_fraction ? lo : hi) = mid;
+  }
+  cv::Mat mask = OccluderMask(o.occluder, b, progress, hi);
+  *coverage = Coverage(object, mask, area);
+  cv::Mat layer(cif.size(), CV_32F);
+  switch (o.occluder) {
+    case Occluder::kNone:
+      return mask;
+    case Occluder::kBlack:
+      layer.setTo(10.0);
+      break;
+    case Occluder::kClutter: {
+      cv::Mat canvas = ClutterCanvas(o.seed ^ 0x0CC1u);
+      canvas(cv::Rect(kDriftMargin / 2, kDriftMargin / 2, kCifWidth, kCifHeight)).copyTo(layer);
+      break;
+    }
+    case Occluder::kHand: {  // skin grey with a shading gradient and knuckle creases
+      const double cx = b.x0 + (0.15 + 0.7 * progress) * b.w();
+      for (int y = 0; y < layer.rows; ++y)
+        for (int x = 0; x < layer.cols; ++x) {
+          const double crease = 0.5 + 0.5 * std::cos((x - cx) * 0.35 + y * 0.08);
+          layer.at<float>(y, x) = static_cast<float>(150 + 0.25 * (x - cx) - 22 * crease * crease * crease * crease);
+        }
+      break;
+    }
+  }
+  layer.copyTo(cif, mask);
+  return mask;
+}
+
+// A shadow edge (gain 0.45 behind it, a 6 CIF px soft edge) sweeping
+// across the object, or a saturating highlight moving over it.
+void DrawLighting(Lighting kind, const Pose& pose, double progress, cv::Mat& cif) {
+  const Bounds b = BoundsOf(OutlineCif(pose));
+  if (kind == Lighting::kShadowEdge) {
+    const double angle = Radians(20), nx = std::cos(angle), ny = std::sin(angle);
+    const cv::Point2d at(b.x0 + (0.1 + 0.8 * progress) * b.w(), 0.5 * (b.y0 + b.y1));
+    for (int y = 0; y < cif.rows; ++y) {
+      float* row = cif.ptr<float>(y);
+      for (int x = 0; x < cif.cols; ++x) {
+        const double d = (x - at.x) * nx + (y - at.y) * ny;  // < 0: in the shadow
+        const double t = std::clamp(0.5 + d / 6.0, 0.0, 1.0);
+        row[x] *= static_cast<float>(0.45 + 0.55 * t * t * (3 - 2 * t));
+      }
+    }
+  } else if (kind == Lighting::kHighlight) {
+    const cv::Point2d c(b.x0 + (0.2 + 0.6 * progress) * b.w(), b.y0 + (0.25 + 0.5 * progress) * b.h());
+    const double sigma = 0.11 * b.w();
+    for (int y = 0; y < cif.rows; ++y) {
+      float* row = cif.ptr<float>(y);
+      for (int x = 0; x < cif.cols; ++x) {
+        const double d2 = (x - c.x) * (x - c.x) + (y - c.y) * (y - c.y);
+        row[x] += static_cast<float>(300 * std::exp(-d2 / (2 * sigma * sigma)));
+      }
+    }
+  }
+}
+
 // One frame of the sequence, with or without the object.
 SyntheticImage RenderSequence(const CassetteOptions& o, int index, bool with_object) {
   const Motion motion = SequenceMotion(o);
@@ -641,6 +799,22 @@ SyntheticImage RenderSequence(const CassetteOptions& o, int index, bool with_obj
     Pose pose = SequencePose(o, motion, index);
     DrawObject(pose, cif);
     result.points = ProjectLandmarks(pose);
+    result.occluded.assign(kCassettePoints, 0);
+    const FrameRange window = DisturbanceWindow(o);
+    if (window.contains(index)) {
+      const double progress = static_cast<double>(index - window.begin) / std::max(1, window.end - window.begin - 1);
+      if (o.occluder != Occluder::kNone) {
+        const cv::Mat mask = DrawOccluder(o, pose, progress, cif, &result.occluded_area);
+        for (int i = 0; i < kCassettePoints; ++i) {
+          // QCIF q -> CIF c = 2 q + 0.5.
+          const int x = static_cast<int>(std::lround(2 * result.points(0, i) + 0.5));
+          const int y = static_cast<int>(std::lround(2 * result.points(1, i) + 0.5));
+          result.occluded[static_cast<size_t>(i)] =
+              x >= 0 && y >= 0 && x < mask.cols && y < mask.rows && mask.at<uint8_t>(y, x) != 0;
+        }
+      }
+      DrawLighting(o.lighting, pose, progress, cif);
+    }
   } else {
     result.points.resize(2, 0);
   }
@@ -683,6 +857,34 @@ std::string Numbered(const char* format, int n) {
 }
 
 }  // namespace
+
+const char* OccluderName(Occluder o) {
+  switch (o) {
+    case Occluder::kNone: return "none";
+    case Occluder::kBlack: return "black";
+    case Occluder::kClutter: return "clutter";
+    case Occluder::kHand: return "hand";
+  }
+  return "?";
+}
+
+const char* LightingName(Lighting l) {
+  switch (l) {
+    case Lighting::kNone: return "none";
+    case Lighting::kShadowEdge: return "shadow";
+    case Lighting::kHighlight: return "highlight";
+  }
+  return "?";
+}
+
+FrameRange DisturbanceWindow(const CassetteOptions& o) {
+  FrameRange r;
+  if (o.occluder == Occluder::kNone && o.lighting == Lighting::kNone) return r;
+  const int64_t f = o.frames;
+  r.begin = static_cast<int>((7 * f + 19) / 20);   // ceil(0.35 f)
+  r.end = static_cast<int>((13 * f + 19) / 20);    // ceil(0.65 f)
+  return r;
+}
 
 std::vector<LandmarkInfo> CassetteTopology() {
   std::vector<LandmarkInfo> t(kCassettePoints);
@@ -770,6 +972,25 @@ void WriteCassetteDataset(const std::string& dir, const CassetteOptions& options
   }
   csv.close();
   if (!csv) throw Error("WriteCassetteDataset: cannot write '" + csv_path.string() + "'");
+  if (options.occluder == Occluder::kNone) return;
+
+  const fs::path occ_path = sequence_dir / "occlusion.csv";
+  std::ofstream occ(occ_path);
+  if (!occ) throw Error("WriteCassetteDataset: cannot open '" + occ_path.string() + "'");
+  occ << "frame,area";
+  for (int i = 0; i < kCassettePoints; ++i) occ << ",o" << i;
+  occ << '\n';
+  const FrameRange window = DisturbanceWindow(options);
+  for (int f = window.begin; f < window.end; ++f) {
+    SyntheticImage frame = RenderSequence(options, f, true);
+    char area[32];
+    std::snprintf(area, sizeof(area), "%.4f", frame.occluded_area);
+    occ << f << ',' << area;
+    for (uint8_t hidden : frame.occluded) occ << ',' << static_cast<int>(hidden);
+    occ << '\n';
+  }
+  occ.close();
+  if (!occ) throw Error("WriteCassetteDataset: cannot write '" + occ_path.string() + "'");
 }
 
 }  // namespace aam::synth

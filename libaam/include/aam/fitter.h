@@ -1,6 +1,7 @@
 // The AAM search of section 2.4: fitting a model to one image.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -46,8 +47,18 @@ FitState StartFromShape(const Model& model, const Shape& shape_in_image);
 
 enum class ErrorNorm {
   kL2,          // E = ||dg||^2, Eq. (9)
-  kHuber,       // robust to occlusion and highlights
+  kHuber,       // per-sample M-estimator (robust_scale sets its scale)
   kLorentzian,  // as Sclaroff & Isidoro
+  // Occlusion-robust fitting in the spirit of Gross, Matthews & Baker
+  // ("Active appearance models with occlusion", IVC 2006), with spatially
+  // coherent outliers: a sample is an outlier when its residual exceeds 3
+  // robust sd's (the larger of the model's noise and 1.4826 x the median
+  // |dg|), and a triangle of the mesh with more than a quarter of its
+  // samples outlying is dropped whole. The photometric normalisation is
+  // re-estimated on the inliers, the update solved by weighted least
+  // squares on the inliers alone, and the presence test and the visibility
+  // of each landmark (FitResult) read the inliers.
+  kRobust,
 };
 
 enum class Termination {
@@ -120,6 +131,14 @@ struct FitResult {
   int total_iterations() const;
 
   ProjectOutResult project_out;
+
+  // What the fit saw of the object (at the finest level fitted). Under
+  // ErrorNorm::kRobust the inliers; under the other norms every sample
+  // inside the image counts as seen.
+  double visible_fraction = 1;           // fraction of the texture samples
+  // Per landmark: 1 when most samples near it (of the triangles it is a
+  // vertex of) are inliers.
+  std::vector<uint8_t> point_visible;
 };
 
 namespace internal {

@@ -1,0 +1,211 @@
+// Occlusion and lighting (tracker.h, fitter.h's robust path) on aam-synth's
+// disturbed cassette sequences: occluders over 20-40 % of the object for 60
+// frames, a sweeping shadow edge and a moving specular highlight, with
+// per-frame landmark and per-landmark occlusion ground truth.
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "aam/tracker.h"
+#include "synthetic.h"
+#include "test_util.h"
+
+namespace aam {
+namespace {
+
+using synth::Lighting;
+using synth::Occluder;
+using test::MeanError;
+
+constexpr int kFrames = 200;  // window: frames 70-129
+
+struct TrackRun {
+  int lost = 0;            // frames with no tracked object (whole sequence)
+  int lost_in_window = 0;
+  int wrong = 0;           // tracked frames more than 2 px off
+  int tracked_window = 0;
+  double window_sum = 0, window_max = 0;
+  int tracked_outside = 0;
+  double outside_sum = 0;
+  int reacquired_after = -1;  // first frame after the window tracked, if lost in it
+  // Landmark visibility flags on tracked frames against the truth.
+  int hidden = 0, hidden_flagged = 0, shown = 0, shown_flagged = 0;
+  double window_mean() const { return tracked_window ? window_sum / tracked_window : 1e9; }
+  double outside_mean() const { return tracked_outside ? outside_sum / tracked_outside : 1e9; }
+};
+
+synth::CassetteOptions Sequence(Occluder occluder, double fraction, Lighting lighting) {
+  synth::CassetteOptions so;
+  so.frames = kFrames;
+  so.occluder = occluder;
+  so.occluded_fraction = fraction;
+  so.lighting = lighting;
+  return so;
+}
+
+TrackRun TrackUncached(const synth::CassetteOptions& so, const TrackerOptions& to) {
+  Tracker tracker(test::CassetteModel(), to);
+  const synth::FrameRange window = synth::DisturbanceWindow(so);
+  TrackRun r;
+  for (int i = 0; i < so.frames; ++i) {
+    const synth::SyntheticImage f = synth::RenderCassetteFrame(so, i);
+    const TrackedObject* obj = nullptr;
+    for (const TrackedObject& o : tracker.Process(f.image))
+      if (o.state != TrackState::kLost) obj = &o;
+    const bool in = window.contains(i);
+    if (obj && i >= window.end && r.reacquired_after < 0) r.reacquired_after = i;
+    if (!obj) {
+      ++r.lost;
+      r.lost_in_window += in;
+      continue;
+    }
+    const double e = MeanError(obj->fit.shape_in_image, f.points);
+    r.wrong += e > 2.0;
+    for (size_t k = 0; k < f.occluded.size() && k < obj->fit.point_visible.size(); ++k) {
+      const bool flagged = obj->fit.point_visible[k] == 0;
+      if (f.occluded[k]) {
+        ++r.hidden;
+        r.hidden_flagged += flagged;
+      } else {
+        ++r.shown;
+        r.shown_flagged += flagged;
+      }
+    }
+    if (in) {
+      ++r.tracked_window;
+      r.window_sum += e;
+      r.window_max = std::max(r.window_max, e);
+    } else {
+      ++r.tracked_outside;
+      r.outside_sum += e;
+    }
+  }
+  return r;
+}
+
+// Runs are shared between the tests (each costs a few seconds).
+TrackRun Track(const synth::CassetteOptions& so, const TrackerOptions& to = {}) {
+  static std::map<std::string, TrackRun> cache;
+  const std::string key = std::string(synth::OccluderName(so.occluder)) + "/" + std::to_string(so.occluded_fraction) +
+                          "/" + synth::LightingName(so.lighting) + "/" + std::to_string(static_cast<int>(to.fit.norm));
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, TrackUncached(so, to)).first;
+  return it->second;
+}
+
+std::string Describe(const TrackRun& r) {
+  return "lost " + std::to_string(r.lost) + " (" + std::to_string(r.lost_in_window) + " in the window), wrong " +
+         std::to_string(r.wrong) + ", window mean " + std::to_string(r.window_mean()) + " px (max " +
+         std::to_string(r.window_max) + "), outside " + std::to_string(r.outside_mean()) + " px; hidden points flagged " +
+         std::to_string(r.hidden_flagged) + "/" + std::to_string(r.hidden) + ", visible points flagged " +
+         std::to_string(r.shown_flagged) + "/" + std::to_string(r.shown);
+}
+
+TrackerOptions Robust() {
+  TrackerOptions o;
+  o.fit.norm = ErrorNorm::kRobust;
+  return o;
+}
+
+// The frame after the window by which a track lost in it is back.
+constexpr int kReacquireFrames = 3;
+
+// Every disturbed sequence under the robust norm: what the README's table
+// reports. Whatever happens in the window, the undisturbed frames keep the
+// clean sequence's accuracy and the object is tracked again right after.
+TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
+  struct Case {
+    Occluder occluder;
+    double fraction;
+    Lighting lighting;
+  };
+  std::vector<Case> cases;
+  for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand})
+    for (double f : {0.2, 0.3, 0.4}) cases.push_back({o, f, Lighting::kNone});
+  cases.push_back({Occluder::kNone, 0.3, Lighting::kShadowEdge});
+  cases.push_back({Occluder::kNone, 0.3, Lighting::kHighlight});
+  for (const Case& c : cases) {
+    const synth::CassetteOptions so = Sequence(c.occluder, c.fraction, c.lighting);
+    const TrackRun r = Track(so, Robust());
+    const std::string name = c.occluder != Occluder::kNone
+                                 ? std::string(synth::OccluderName(c.occluder)) + " " +
+                                       std::to_string(static_cast<int>(std::lround(100 * c.fraction))) + " %"
+                                 : std::string(synth::LightingName(c.lighting));
+    std::cout << name << ": " << Describe(r) << "\n";
+    EXPECT_EQ(r.lost, r.lost_in_window) << name;
+    EXPECT_LE(r.outside_mean(), 0.1) << name;
+    EXPECT_GE(r.reacquired_after, 0) << name;
+    EXPECT_LE(r.reacquired_after, synth::DisturbanceWindow(so).end + kReacquireFrames) << name;
+  }
+}
+
+// Textured clutter over 30 % of the object (the label) for 60 frames: the
+// robust norm keeps the track throughout, within 1 px, and flags the
+// hidden landmarks (measured: 0 lost, 0.39 px, 237 of 240 hidden points
+// flagged, 8 of 2160 visible ones). L2 loses the object for the whole
+// window, Huber for 17 frames.
+TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
+  const synth::CassetteOptions so = Sequence(Occluder::kClutter, 0.3, Lighting::kNone);
+  const TrackRun robust = Track(so, Robust());
+  const TrackRun l2 = Track(so);
+  std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
+  EXPECT_EQ(robust.lost, 0);
+  EXPECT_EQ(robust.wrong, 0);
+  EXPECT_LE(robust.window_mean(), 1.0);
+  EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
+  EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
+  EXPECT_GT(l2.lost_in_window, 30);
+}
+
+// At 40 % of the object hidden, every occluder: never a wrong fit
+// reported. The object is tracked within 2 px or reported lost, and is
+// re-acquired once the occluder has gone (EverySequence checks that).
+// Measured: black lost for the whole window; clutter lost 37 of 60
+// frames, 1.06 px on the rest; hand lost 57, 1.05 px on the rest.
+TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
+  for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
+    const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
+    std::cout << synth::OccluderName(o) << ": " << Describe(r) << "\n";
+    EXPECT_EQ(r.wrong, 0) << synth::OccluderName(o);
+  }
+}
+
+// A moving hand over 30 %: the robust norm reports no wrong fit and fits
+// the frames it keeps within 1 px, flagging the hidden landmarks; L2 loses
+// more of the window. (Measured: robust lost 29 of 60 frames, 0.69 px on
+// the rest, 101 of 101 hidden points flagged and 28 of 1951 visible ones;
+// L2 lost 43.) The "never lost" is not met here yet.
+TEST(Occlusion, AMovingHandIsNeverReportedAsTheObject) {
+  const synth::CassetteOptions so = Sequence(Occluder::kHand, 0.3, Lighting::kNone);
+  const TrackRun robust = Track(so, Robust());
+  const TrackRun l2 = Track(so);
+  std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
+  EXPECT_EQ(robust.wrong, 0);
+  EXPECT_LE(robust.window_mean(), 1.0);
+  EXPECT_LT(robust.lost_in_window, l2.lost_in_window);
+  EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
+  EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
+}
+
+// The undisturbed sequence: the robust norm costs nothing in accuracy
+// (measured 0.038 px, as L2), and flags no landmark.
+TEST(Occlusion, TheCleanSequenceIsUnchanged) {
+  synth::CassetteOptions so;
+  so.frames = kFrames;
+  const TrackRun robust = Track(so, Robust());
+  const TrackRun l2 = Track(so);
+  std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
+  EXPECT_EQ(robust.lost, 0);
+  EXPECT_EQ(robust.wrong, 0);
+  EXPECT_LE(robust.outside_mean(), 0.1);
+  EXPECT_LE(robust.outside_mean(), l2.outside_mean() + 0.02);
+  EXPECT_LE(robust.shown_flagged, 0.01 * robust.shown);
+}
+
+}  // namespace
+}  // namespace aam
