@@ -300,6 +300,31 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
       EXPECT_GT(r.project_out.iterations, 0) << "the project-out stage did not run";
     }
   }
+  // The robust norm, on the clean frame and on a frame with a third of the
+  // object hidden (the weighted update over the outlying cells runs).
+  {
+    synth::CassetteOptions so;
+    so.frames = 200;
+    so.occluder = synth::Occluder::kClutter;
+    const synth::SyntheticImage occluded = synth::RenderCassetteFrame(so, 100);
+    ImagePyramid occluded_pyramid;
+    occluded_pyramid.Build(occluded.image, model.num_levels(), model.channels());
+    const FitState occluded_start = StartFromShape(model, occluded.points);
+    FitOptions o = fitter.options();
+    o.norm = ErrorNorm::kRobust;
+    for (const ImagePyramid* p : {&pyramid, &occluded_pyramid}) {
+      const FitState& st = p == &pyramid ? start : occluded_start;
+      fitter.Fit(*p, st, o, ws, &r);
+      g_allocations = 0;
+      Eigen::internal::set_is_malloc_allowed(false);
+      g_counting = true;
+      fitter.Fit(*p, st, o, ws, &r);
+      g_counting = false;
+      Eigen::internal::set_is_malloc_allowed(true);
+      EXPECT_EQ(g_allocations.load(), 0) << "heap allocations in a steady-state robust Fit";
+      if (p == &occluded_pyramid) EXPECT_LT(r.visible_fraction, 0.9) << "the occluded frame has no outliers";
+    }
+  }
   // The counter does count: a fresh workspace must allocate.
   g_allocations = 0;
   g_counting = true;

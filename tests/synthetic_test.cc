@@ -350,6 +350,106 @@ TEST(RenderCassetteFrame, RejectsBadOptionsAndIndices) {
   EXPECT_THROW(RenderCassetteFrame(bad, 0), Error);
 }
 
+// The occluders hide the stated fraction of the object in every frame of
+// the window and nothing outside it, and the per-landmark occlusion truth
+// agrees with the image: a hidden landmark's pixel changed from the
+// unoccluded render of the same frame, and for the bands every hidden
+// landmark lies on the band's side of every visible one.
+TEST(RenderCassetteFrame, OccludersHideTheStatedFractionWithLandmarkTruth) {
+  for (Occluder kind : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand})
+    for (double fraction : {0.2, 0.3, 0.4}) {
+      SCOPED_TRACE(std::string(OccluderName(kind)) + " " + std::to_string(fraction));
+      CassetteOptions so;
+      so.frames = 200;
+      so.occluder = kind;
+      so.occluded_fraction = fraction;
+      CassetteOptions clean = so;
+      clean.occluder = Occluder::kNone;
+      const FrameRange window = DisturbanceWindow(so);
+      ASSERT_EQ(window.begin, 70);
+      ASSERT_EQ(window.end, 130);  // 60 frames
+      int hidden = 0, hidden_changed = 0, total = 0;
+      for (int i = 60; i < 140; i += 3) {
+        const SyntheticImage f = RenderCassetteFrame(so, i);
+        const SyntheticImage c = RenderCassetteFrame(clean, i);
+        ASSERT_EQ(f.occluded.size(), static_cast<size_t>(kCassettePoints));
+        if (!window.contains(i)) {
+          EXPECT_TRUE(SameImage(f.image, c.image)) << "frame " << i;
+          EXPECT_EQ(f.occluded_area, 0) << "frame " << i;
+          EXPECT_EQ(std::count(f.occluded.begin(), f.occluded.end(), 1), 0) << "frame " << i;
+          continue;
+        }
+        EXPECT_NEAR(f.occluded_area, fraction, 0.01) << "frame " << i;
+        EXPECT_EQ(f.points, c.points);
+        double hidden_x = -1e9, hidden_y = -1e9, shown_x = 1e9, shown_y = 1e9;
+        for (int k = 0; k < kCassettePoints; ++k) {
+          ++total;
+          const int x = static_cast<int>(std::lround(f.points(0, k))), y = static_cast<int>(std::lround(f.points(1, k)));
+          // Mean absolute change over the 3 x 3 pixels around it.
+          const cv::Rect patch(x - 1, y - 1, 3, 3);
+          const double diff = cv::norm(f.image(patch), c.image(patch), cv::NORM_L1) / 9;
+          if (f.occluded[static_cast<size_t>(k)]) {
+            ++hidden;
+            hidden_changed += diff > 10;  // beyond the two renders' noise (sd 4 each)
+            hidden_x = std::max(hidden_x, f.points(0, k));
+            hidden_y = std::max(hidden_y, f.points(1, k));
+          } else {
+            shown_x = std::min(shown_x, f.points(0, k));
+            shown_y = std::min(shown_y, f.points(1, k));
+          }
+        }
+        if (kind == Occluder::kBlack) EXPECT_LT(hidden_x, shown_x) << "frame " << i;    // a band from the left
+        if (kind == Occluder::kClutter) EXPECT_LT(hidden_y, shown_y) << "frame " << i;  // a band from the top
+      }
+      EXPECT_GT(hidden, 0);
+      EXPECT_LT(hidden, total);
+      EXPECT_GE(hidden_changed, 0.8 * hidden);
+    }
+}
+
+// The lighting effects change the object's appearance in the window only,
+// and hide nothing: the shadow darkens part of the object, the highlight
+// saturates part of it.
+TEST(RenderCassetteFrame, LightingEffectsStayInTheirWindow) {
+  for (Lighting kind : {Lighting::kShadowEdge, Lighting::kHighlight}) {
+    SCOPED_TRACE(LightingName(kind));
+    CassetteOptions so;
+    so.frames = 200;
+    so.lighting = kind;
+    CassetteOptions clean = so;
+    clean.lighting = Lighting::kNone;
+    for (int i : {50, 80, 100, 125, 150}) {
+      const SyntheticImage f = RenderCassetteFrame(so, i), c = RenderCassetteFrame(clean, i);
+      EXPECT_EQ(std::count(f.occluded.begin(), f.occluded.end(), 1), 0);
+      const Box b = BoundingBox(f.points);
+      const cv::Rect box(static_cast<int>(b.x), static_cast<int>(b.y), static_cast<int>(b.width), static_cast<int>(b.height));
+      cv::Mat d;
+      cv::subtract(f.image(box), c.image(box), d, cv::noArray(), CV_32F);
+      double lo = 0, hi = 0;
+      cv::minMaxLoc(d, &lo, &hi);
+      if (!DisturbanceWindow(so).contains(i)) {
+        EXPECT_TRUE(SameImage(f.image, c.image)) << "frame " << i;
+      } else if (kind == Lighting::kShadowEdge) {
+        EXPECT_LT(lo, -30) << "frame " << i;
+        EXPECT_LT(hi, 1) << "frame " << i;  // only darker
+      } else {
+        EXPECT_GT(hi, 60) << "frame " << i;
+        EXPECT_EQ(cv::countNonZero(f.image(box) == 255) > 0, true) << "frame " << i;
+      }
+    }
+  }
+}
+
+TEST(RenderCassetteFrame, RejectsBadDisturbanceOptions) {
+  CassetteOptions so;
+  so.occluder = Occluder::kBlack;
+  so.occluded_fraction = 0.7;
+  EXPECT_NE(test::ErrorOf([&] { RenderCassetteFrame(so, 0); }).find("occluded_fraction"), std::string::npos);
+  so.occluded_fraction = 0.3;
+  so.leaves_frame = true;
+  EXPECT_NE(test::ErrorOf([&] { RenderCassetteFrame(so, 0); }).find("leaves_frame"), std::string::npos);
+}
+
 TEST(WriteCassetteDataset, WritesFilesThatReadBackExactly) {
   CassetteOptions options;
   options.frames = 12;  // absent over frames 5 and 6
@@ -418,6 +518,43 @@ TEST(WriteCassetteDataset, WritesFilesThatReadBackExactly) {
     }
   }
   EXPECT_FALSE(std::getline(csv, line));
+}
+
+// With an occluder the data set has occlusion.csv: one row per frame of
+// the window, the hidden area and the per-landmark truth of the renders.
+TEST(WriteCassetteDataset, WritesTheOcclusionTruth) {
+  const fs::path dir = test::TempDir();
+  CassetteOptions so;
+  so.frames = 20;
+  so.train_views = 2;
+  so.occluder = Occluder::kHand;
+  WriteCassetteDataset(dir.string(), so);
+  std::ifstream csv(dir / "sequence" / "occlusion.csv");
+  ASSERT_TRUE(csv.good());
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line.rfind("frame,area,o0,o1,", 0), 0u) << line;
+  const FrameRange window = DisturbanceWindow(so);
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    std::stringstream ss(line);
+    std::string cell;
+    std::vector<double> v;
+    while (std::getline(ss, cell, ',')) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 2u + kCassettePoints) << line;
+    const int frame = static_cast<int>(v[0]);
+    EXPECT_EQ(frame, window.begin + rows);
+    const SyntheticImage f = RenderCassetteFrame(so, frame);
+    EXPECT_NEAR(v[1], f.occluded_area, 1e-4);
+    for (int k = 0; k < kCassettePoints; ++k) EXPECT_EQ(v[2 + static_cast<size_t>(k)], f.occluded[static_cast<size_t>(k)]);
+    ++rows;
+  }
+  EXPECT_EQ(rows, window.end - window.begin);
+  // Without one there is none.
+  const fs::path plain = test::TempDir() + "/plain";
+  so.occluder = Occluder::kNone;
+  WriteCassetteDataset(plain.string(), so);
+  EXPECT_FALSE(fs::exists(plain / "sequence" / "occlusion.csv"));
 }
 
 TEST(WriteCassetteDataset, ThrowsNamingTheFaultyPath) {

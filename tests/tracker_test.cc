@@ -497,33 +497,39 @@ TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
     GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
   const auto& seq = Sequence(false);
   const Model& model = test::CassetteModel();
-  Tracker tracker(model);
-  for (int i = 0; i < 10; ++i) tracker.Process(seq[static_cast<size_t>(i)].image);  // warm-up
-  ImagePyramid pyramid;
-  pyramid.Build(seq[0].image, model.num_levels(), model.channels());
-  long total = 0, worst = 0, in_pyramid = 0;
-  for (int i = 10; i <= 20; ++i) {
-    g_allocations = 0;
-    g_counting = true;
-    const std::vector<TrackedObject>& out = tracker.Process(seq[static_cast<size_t>(i)].image);
-    g_counting = false;
-    ASSERT_EQ(out.size(), 1u);
-    ASSERT_EQ(out[0].state, TrackState::kTracking) << "frame " << i;
-    const long in_process = g_allocations.load();
-    // The same frame's pyramid alone, in a warm pyramid of the same size.
-    g_allocations = 0;
-    g_counting = true;
-    pyramid.Build(seq[static_cast<size_t>(i)].image, model.num_levels(), model.channels());
-    g_counting = false;
-    in_pyramid += g_allocations.load();
-    total += in_process;
-    worst = std::max(worst, in_process);
+  // L2 (the default) and the occlusion-robust norm.
+  for (ErrorNorm norm : {ErrorNorm::kL2, ErrorNorm::kRobust}) {
+    SCOPED_TRACE(norm == ErrorNorm::kL2 ? "L2" : "robust");
+    TrackerOptions to;
+    to.fit.norm = norm;
+    Tracker tracker(model, to);
+    for (int i = 0; i < 10; ++i) tracker.Process(seq[static_cast<size_t>(i)].image);  // warm-up
+    ImagePyramid pyramid;
+    pyramid.Build(seq[0].image, model.num_levels(), model.channels());
+    long total = 0, worst = 0, in_pyramid = 0;
+    for (int i = 10; i <= 20; ++i) {
+      g_allocations = 0;
+      g_counting = true;
+      const std::vector<TrackedObject>& out = tracker.Process(seq[static_cast<size_t>(i)].image);
+      g_counting = false;
+      ASSERT_EQ(out.size(), 1u);
+      ASSERT_EQ(out[0].state, TrackState::kTracking) << "frame " << i;
+      const long in_process = g_allocations.load();
+      // The same frame's pyramid alone, in a warm pyramid of the same size.
+      g_allocations = 0;
+      g_counting = true;
+      pyramid.Build(seq[static_cast<size_t>(i)].image, model.num_levels(), model.channels());
+      g_counting = false;
+      in_pyramid += g_allocations.load();
+      total += in_process;
+      worst = std::max(worst, in_process);
   }
   std::cout << "heap allocations in Process() over frames 10-20: " << total << " (at most " << worst
             << " per frame); in ImagePyramid::Build alone on the same frames: " << in_pyramid << "\n";
   EXPECT_EQ(total, 0) << "Process() allocates in steady state";
   EXPECT_EQ(total, in_pyramid) << "allocations beyond those of ImagePyramid::Build";
   EXPECT_EQ(in_pyramid, 0) << "ImagePyramid::Build allocates on a steady frame size";
+  }
   // The counter does count: a fresh tracker's first frame allocates.
   g_allocations = 0;
   g_counting = true;

@@ -91,10 +91,12 @@ struct FitScratch {
   std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> jacobian_t;
   std::vector<Eigen::MatrixXd> jtj;
   Eigen::MatrixXf gathered;  // (4 + p) x m: the outliers' (or inliers') Jacobian columns
-  Eigen::MatrixXf outer;
-  Eigen::MatrixXd hessian;
-  Eigen::VectorXd rhs;
-  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  // Per level, sized (4 + p): the solve's buffers.
+  std::vector<Eigen::MatrixXf> outer;
+  std::vector<Eigen::MatrixXd> hessian;
+  std::vector<Eigen::VectorXf> rhs_f;
+  std::vector<Eigen::VectorXd> rhs, step;
+  std::vector<Eigen::LDLT<Eigen::MatrixXd>> ldlt;
   // The project-out stage at level 0 works on the shape parameters b_s:
   // b_s = Phi_s^T S c, and back by least squares on the shape.
   ProjectOutRefiner refiner;
@@ -115,6 +117,12 @@ struct FitScratch {
     predictors.resize(L);
     jacobian_t.resize(L);
     jtj.resize(L);
+    outer.resize(L);
+    hessian.resize(L);
+    rhs_f.resize(L);
+    rhs.resize(L);
+    step.resize(L);
+    ldlt.resize(L);
     Eigen::Index max_q = 0, max_m = 0;
     auto shape_map = [](const Eigen::MatrixXd& to, const Eigen::MatrixXd& from) {
       if (to.cols() == 0 || from.cols() == 0) return Eigen::MatrixXd(Eigen::MatrixXd::Zero(to.cols(), from.cols()));
@@ -130,7 +138,14 @@ struct FitScratch {
         const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
         jacobian_t[l] = jt.cast<float>();
         jtj[l] = jt * jt.transpose();
-        max_q = std::max(max_q, jt.rows());
+        const Eigen::Index q = jt.rows();
+        outer[l].setZero(q, q);
+        hessian[l].setZero(q, q);
+        rhs_f[l].setZero(q);
+        rhs[l].setZero(q);
+        step[l].setZero(q);
+        ldlt[l].compute(Eigen::MatrixXd::Identity(q, q));
+        max_q = std::max(max_q, q);
         max_m = std::max(max_m, jt.cols());
       }
       const Eigen::Index np = lm.combined_eigenvalues.size();
@@ -142,10 +157,6 @@ struct FitScratch {
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
     gathered.setZero(max_q, max_m);
-    outer.setZero(max_q, max_q);
-    hessian.setZero(max_q, max_q);
-    rhs.setZero(max_q);
-    ldlt.compute(Eigen::MatrixXd::Identity(max_q, max_q));
     refiner.Reset(m, 0);
     const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
     shape_params.setZero(m.shape.modes.cols());
@@ -281,17 +292,18 @@ void RobustUpdate(const LevelEvaluator& ev, size_t li, FitScratch& ws, Eigen::Ve
   for (Eigen::Index i = 0; i < m; ++i)
     if ((w(i) == 0.f) == few_outliers) ws.gathered.col(n++).head(q) = jt.col(i);
   auto g = ws.gathered.topLeftCorner(q, n);
-  auto outer = ws.outer.topLeftCorner(q, q);
+  Eigen::MatrixXf& outer = ws.outer[li];
   outer.noalias() = g * g.transpose();
-  auto h = ws.hessian.topLeftCorner(q, q);
+  Eigen::MatrixXd& h = ws.hessian[li];
   if (few_outliers) h = ws.jtj[li] - outer.cast<double>();
   else h = outer.cast<double>();
   // A small ridge keeps parameters the inliers do not see at their value.
   h.diagonal().array() += 1e-6 * h.diagonal().maxCoeff() + 1e-12;
-  auto rhs = ws.rhs.head(q);
-  rhs.noalias() = (jt * ev.weighted_residual()).cast<double>();
-  ws.ldlt.compute(h);
-  dp = ws.ldlt.solve(rhs).cast<float>();
+  ws.rhs_f[li].noalias() = jt * ev.weighted_residual();
+  ws.rhs[li] = ws.rhs_f[li].cast<double>();
+  ws.ldlt[li].compute(h);
+  ws.step[li] = ws.ldlt[li].solve(ws.rhs[li]);
+  dp = ws.step[li].cast<float>();
 }
 
 // Phase 2, once per level: the search of section 2.4 from ws.cur[level] and
