@@ -523,12 +523,12 @@ TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
       in_pyramid += g_allocations.load();
       total += in_process;
       worst = std::max(worst, in_process);
-  }
-  std::cout << "heap allocations in Process() over frames 10-20: " << total << " (at most " << worst
-            << " per frame); in ImagePyramid::Build alone on the same frames: " << in_pyramid << "\n";
-  EXPECT_EQ(total, 0) << "Process() allocates in steady state";
-  EXPECT_EQ(total, in_pyramid) << "allocations beyond those of ImagePyramid::Build";
-  EXPECT_EQ(in_pyramid, 0) << "ImagePyramid::Build allocates on a steady frame size";
+    }
+    std::cout << "heap allocations in Process() over frames 10-20: " << total << " (at most " << worst
+              << " per frame); in ImagePyramid::Build alone on the same frames: " << in_pyramid << "\n";
+    EXPECT_EQ(total, 0) << "Process() allocates in steady state";
+    EXPECT_EQ(total, in_pyramid) << "allocations beyond those of ImagePyramid::Build";
+    EXPECT_EQ(in_pyramid, 0) << "ImagePyramid::Build allocates on a steady frame size";
   }
   // The counter does count: a fresh tracker's first frame allocates.
   g_allocations = 0;
