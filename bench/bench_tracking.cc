@@ -56,10 +56,12 @@ void BM_PyramidQcif(benchmark::State& state) {
 BENCHMARK(BM_PyramidQcif);
 
 // Arg (here and for the face): 0 = without the project-out stage (the
-// paper's tracker, the baseline), 1 = the tracker's defaults (with it).
+// paper's tracker, the baseline), 1 = the tracker's defaults (with it),
+// 3 = the defaults with the occlusion-robust norm (ErrorNorm::kRobust).
 aam::TrackerOptions TrackerOptionsFor(int64_t arg) {
   aam::TrackerOptions to;
   if (arg == 0) to.fit.refine_iterations = 0;
+  if (arg == 3) to.fit.norm = aam::ErrorNorm::kRobust;
   return to;
 }
 
@@ -81,7 +83,7 @@ void BM_TrackCassetteQcif(benchmark::State& state) {
   }
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_TrackCassetteQcif)->Arg(0)->Arg(1);
+BENCHMARK(BM_TrackCassetteQcif)->Arg(0)->Arg(1)->Arg(3);
 
 void BM_InitialiseQcif(benchmark::State& state) {
   const auto& frames = Frames();
@@ -144,7 +146,7 @@ void BM_TrackFace640x480(benchmark::State& state) {
   (void)start;
   for (auto _ : state) benchmark::DoNotOptimize(tracker.Process(test.samples[0].image).data());
 }
-BENCHMARK(BM_TrackFace640x480)->Arg(0)->Arg(1);
+BENCHMARK(BM_TrackFace640x480)->Arg(0)->Arg(1)->Arg(3);
 
 // Algorithm 1 over a whole 640x480 IMM image with the face model (no prior).
 void BM_InitialiseFace640x480(benchmark::State& state) {
@@ -167,7 +169,8 @@ BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecon
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
 // (no jump) at 720x576. Arg: 0 = without the project-out stage (the
 // paper's tracker, the baseline), 1 = the tracker's defaults (a 3-iteration
-// stage, inverse compositional), 2 = the same stage by finite differences.
+// stage, inverse compositional), 2 = the same stage by finite differences,
+// 3 = the defaults with the occlusion-robust norm.
 void BM_TrackTalking720x576(benchmark::State& state) {
   const char* env = std::getenv("AAM_DATA_DIR");
   const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
@@ -197,6 +200,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   aam::TrackerOptions to;
   if (state.range(0) == 0) to.fit.refine_iterations = 0;
   if (state.range(0) == 2) to.fit.refine_method = aam::FitOptions::RefineMethod::kFiniteDifference;
+  if (state.range(0) == 3) to.fit.norm = aam::ErrorNorm::kRobust;
   aam::Tracker tracker(model, to);
   tracker.Process(frames[0]);  // Algorithm 1 over the first frame
   size_t i = 1;
@@ -205,7 +209,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
     i = i + 1 < frames.size() ? i + 1 : 0;
   }
 }
-BENCHMARK(BM_TrackTalking720x576)->Arg(0)->Arg(1)->Arg(2);
+BENCHMARK(BM_TrackTalking720x576)->Arg(0)->Arg(1)->Arg(2)->Arg(3);
 
 }  // namespace
 

@@ -209,11 +209,11 @@ double LevelEvaluator::InlierError(double cutoff, double min_fraction) const {
 
 
 namespace {
-// |v| at the median, over at most ~1024 evenly strided entries (a scale
+// |v| at the median, over at most ~128 evenly strided entries (a scale
 // estimate needs no more); `scratch` holds them.
 float MedianAbs(const Eigen::VectorXf& v, Eigen::VectorXf& scratch) {
   const Eigen::Index m = v.size();
-  const Eigen::Index stride = std::max<Eigen::Index>(1, m / 1024);
+  const Eigen::Index stride = std::max<Eigen::Index>(1, m / 128);
   Eigen::Index n = 0;
   for (Eigen::Index i = 0; i < m; i += stride) scratch(n++) = std::abs(v(i));
   float* mid = scratch.data() + n / 2;
@@ -225,29 +225,19 @@ float MedianAbs(const Eigen::VectorXf& v, Eigen::VectorXf& scratch) {
 bool LevelEvaluator::AlignPhotometry(bool inliers_only, double huber_k) {
   // g' = a g + b minimising sum w (a g + b - g_model)^2, w the inlier
   // weights or Huber's at huber_k (the sample's own mean and sd were skewed
-  // by whatever covers the object).
-  const Eigen::Index m = dg_.size();
-  double sw = 0, sg = 0, sm = 0, sgg = 0, sgm = 0;
-  for (Eigen::Index i = 0; i < m; ++i) {
-    double w;
-    if (inliers_only) w = weights_(i);
-    else {
-      const double ar = std::abs(static_cast<double>(dg_(i)));
-      w = ar <= huber_k ? 1.0 : huber_k / ar;
-    }
-    if (w == 0) continue;
-    const double g = g_image_(i), mo = g_model_(i);
-    sw += w;
-    sg += w * g;
-    sm += w * mo;
-    sgg += w * g * g;
-    sgm += w * g * mo;
-  }
+  // by whatever covers the object). Vectorised; weighted_ is scratch here.
+  Eigen::VectorXf& w = weighted_;
+  if (inliers_only) w = weights_;
+  else w = (static_cast<float>(huber_k) / dg_.array().abs().max(1e-30f)).min(1.f).matrix();
+  const double sw = w.sum();
+  if (!(sw > 0)) return false;
+  const double sg = w.dot(g_image_), sm = w.dot(g_model_);
+  const double sgg = w.cwiseProduct(g_image_).dot(g_image_), sgm = w.cwiseProduct(g_image_).dot(g_model_);
   const double det = sw * sgg - sg * sg;
-  if (!(sw > 0) || !(std::abs(det) > 1e-12 * sw * sw)) return false;
+  if (!(std::abs(det) > 1e-12 * sw * sw)) return false;
   const double a = (sw * sgm - sg * sm) / det, b = (sm - a * sg) / sw;
   if (!(a > 0.2 && a < 5) || !std::isfinite(b)) return false;
-  for (Eigen::Index i = 0; i < m; ++i) dg_(i) = static_cast<float>(a * g_image_(i) + b) - g_model_(i);
+  dg_ = (static_cast<float>(a) * g_image_.array() + static_cast<float>(b)).matrix() - g_model_;
   return true;
 }
 
@@ -255,8 +245,13 @@ void LevelEvaluator::CellErrors() {
   const Eigen::Index m = dg_.size();
   const int ch = model_->channels;
   std::fill(cell_sum_.begin(), cell_sum_.end(), 0.0);
-  for (Eigen::Index i = 0; i < m; ++i)
-    cell_sum_[static_cast<size_t>(cell_[static_cast<size_t>(i / ch)])] += static_cast<double>(dg_(i)) * dg_(i);
+  const int32_t* cell = cell_.data();
+  const float* r = dg_.data();
+  if (ch == 1) {
+    for (Eigen::Index i = 0; i < m; ++i) cell_sum_[static_cast<size_t>(cell[i])] += r[i] * r[i];
+  } else {
+    for (Eigen::Index i = 0; i < m; ++i) cell_sum_[static_cast<size_t>(cell[i / ch])] += r[i] * r[i];
+  }
   for (size_t c = 0; c < cell_sum_.size(); ++c)
     if (cell_count_[c] > 0) cell_sum_[c] /= static_cast<double>(cell_count_[c]) * ch;  // now the cell's mse
 }
@@ -276,10 +271,13 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
     sum += n * (score <= cut ? mse : e * (cut + kOutlierSlope * (score - cut)));
   }
   Eigen::Index inliers = 0, visible = 0;
+  const int32_t* cell = cell_.data();
+  float* w = weights_.data();
+  float* v = visible_.data();
   for (Eigen::Index i = 0; i < m; ++i) {
-    const uint8_t f = cell_out_[static_cast<size_t>(cell_[static_cast<size_t>(i / ch)])];
-    weights_(i) = (f & 1) ? 0.f : 1.f;
-    visible_(i) = (f & 2) ? 0.f : 1.f;
+    const uint8_t f = cell_out_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
+    w[i] = (f & 1) ? 0.f : 1.f;
+    v[i] = (f & 2) ? 0.f : 1.f;
     inliers += (f & 1) == 0;
     visible += (f & 2) == 0;
   }
@@ -295,10 +293,9 @@ double LevelEvaluator::RobustError(double* cut) {
   //    the residual's median absolute deviation (convex, so it finds the
   //    visible part's alignment even from a normalisation an occluder
   //    skewed).
-  for (int it = 0; it < 3; ++it) {
-    const double mad = kMadToSd * static_cast<double>(MedianAbs(dg_, abs_));
-    if (!(mad > 1e-9) || !AlignPhotometry(false, kHuberK * mad)) break;
-  }
+  const double mad = kMadToSd * static_cast<double>(MedianAbs(dg_, abs_));
+  for (int it = 0; it < 2 && mad > 1e-9; ++it)
+    if (!AlignPhotometry(false, kHuberK * mad)) break;
   // 2. Cells, not samples, are classified, by their score: mean square
   //    residual over the cell's expected one (Reset). The model's own
   //    residual is far from white on sharp textures, so one sample cannot
