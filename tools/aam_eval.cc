@@ -66,8 +66,8 @@ constexpr char kUsage[] =
     "  --refine-prior W      weight of the shape prior in the refinement (default 0)\n"
     "  --refine-method M     ic (inverse compositional, default) | fd (finite\n"
     "                        differences on the image, the slower reference)\n"
-    "  --refine-method M     ic (inverse compositional, default) | fd (finite\n"
-    "                        differences on the image, the slower reference)\n"
+    "  --norm N              the fit's error norm: l2 (default) | huber | robust (the\n"
+    "                        occlusion-robust fit, ErrorNorm::kRobust)\n"
     "  --auto                also run Algorithm 1 over the whole image, without a box\n"
     "  --auto-stride K       ... on every Kth test image only (default 1; the whole-image\n"
     "                        search can take minutes per image when the model's\n"
@@ -89,6 +89,7 @@ constexpr char kUsage[] =
     "  --refine N, --refine-prior W, --refine-method M  the tracker's project-out\n"
     "                        stage, as for imm (default: the tracker's, 3 iterations,\n"
     "                        inverse compositional; --refine 0 turns it off)\n"
+    "  --norm N              the tracker's error norm, as for imm\n"
     "  --predictor P         jacobian | regression (default jacobian)\n"
     "  --ced OUT.png, --csv OUT.csv, --model-out M, --model M, --verbose: as for imm\n"
     "\n"
@@ -105,6 +106,13 @@ constexpr char kUsage[] =
     "  --help                show this text\n"
     "\n"
     "LIST: comma-separated numbers and ranges, e.g. 1-24 or 0,10,...,90.\n";
+
+aam::ErrorNorm ParseNorm(const std::string& v) {
+  if (v == "l2") return aam::ErrorNorm::kL2;
+  if (v == "huber") return aam::ErrorNorm::kHuber;
+  if (v == "robust") return aam::ErrorNorm::kRobust;
+  throw UsageError("--norm: expected l2, huber or robust, got '" + v + "'");
+}
 
 aam::FitOptions::RefineMethod ParseRefineMethod(const std::string& v) {
   if (v == "ic") return aam::FitOptions::RefineMethod::kInverseCompositional;
@@ -377,6 +385,7 @@ int RunImm(int argc, char** argv) {
     else if (args.Is("--refine-modes")) fit_options.refine_texture_modes = ParseInt(args.arg(), args.Value(), -1, 100000);
     else if (args.Is("--refine-prior")) fit_options.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
     else if (args.Is("--refine-method")) fit_options.refine_method = ParseRefineMethod(args.Value());
+    else if (args.Is("--norm")) fit_options.norm = ParseNorm(args.Value());
     else if (args.Is("--auto-stride")) auto_stride = ParseInt(args.arg(), args.Value(), 1, 100000);
     else throw UsageError("imm: unknown option or argument '" + args.arg() + "'");
   }
@@ -579,6 +588,7 @@ int RunTalking(int argc, char** argv) {
     else if (args.Is("--refine-prior"))
       tracker_options.fit.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
     else if (args.Is("--refine-method")) tracker_options.fit.refine_method = ParseRefineMethod(args.Value());
+    else if (args.Is("--norm")) tracker_options.fit.norm = ParseNorm(args.Value());
     else if (args.Is("--track-iterations"))
       tracker_options.fit.max_iterations = ParseInt(args.arg(), args.Value(), 1, 1000);
     else if (args.Is("--frames")) frames_text = args.Value();

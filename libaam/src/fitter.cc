@@ -377,6 +377,7 @@ void ShapeToImage(const Eigen::VectorXd& shape_in_level, int level, Shape& out) 
 // Phase 3 (optional): the project-out stage at level 0 on pose and b_s.
 void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws, Similarity& pose,
                       FitResult* result) {
+  const bool robust = o.norm == ErrorNorm::kRobust;
   internal::ProjectOutOptions po;
   po.max_iterations = o.refine_iterations;
   po.texture_modes = o.refine_texture_modes;
@@ -385,6 +386,8 @@ void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws
   po.method = o.refine_method == FitOptions::RefineMethod::kFiniteDifference
                   ? internal::ProjectOutOptions::Method::kFiniteDifference
                   : internal::ProjectOutOptions::Method::kInverseCompositional;
+  // Under the robust norm the stage leaves out the level-0 fit's outliers.
+  if (robust) po.weights = &ws.evaluators[0].weights();
   ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
   ProjectOutResult& r = result->project_out;
   r.ran = true;
@@ -444,7 +447,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   fe.PointVisibility(robust, result->point_visible);
 
   if (levels.finest == 0 && o.refine_iterations > 0 && std::isfinite(last.error) &&
-      result->termination != Termination::kOutsideImage && (!robust || fe.inlier_fraction() > 0.98))
+      result->termination != Termination::kOutsideImage)
     RefineProjectOut(pyramid.level(0), o, ws, pose, result);
 
   result->state.image_from_model = pose;

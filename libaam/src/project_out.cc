@@ -61,6 +61,8 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
   proj_.resize(lm_->texture_modes.cols());
   jacobian_.resize(m, np);
   hessian_.resize(np, np);
+  outlier_rows_.setZero(m, np);
+  outlier_outer_.setZero(np, np);
   // Sized by a first factorisation (not by assigning LDLT(np): that copies
   // its not-yet-computed status field, which UBSan rightly flags).
   ldlt_.compute(Eigen::MatrixXd::Identity(np, np));
@@ -262,6 +264,16 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
   // The Hessian is fixed: factorised once per call (the prior's weight
   // depends on the start's residual).
   hessian_ = hessian_sd_;
+  if (weights_) {
+    // Without the outliers: sd_^T W sd_ = sd_^T sd_ minus their rows' outer products.
+    Eigen::Index n = 0;
+    for (Eigen::Index i = 0; i < sd_.rows(); ++i)
+      if ((*weights_)(i) == 0.f) outlier_rows_.row(n++) = sd_.row(i);
+    if (n > 0) {
+      outlier_outer_.noalias() = outlier_rows_.topRows(n).transpose() * outlier_rows_.topRows(n);
+      hessian_ -= outlier_outer_.cast<double>();
+    }
+  }
   for (Eigen::Index i = 0; i < ts; ++i) hessian_(4 + i, 4 + i) += prior_ * inv_lambda_(i);
   hessian_.diagonal().array() += 1e-9 * hessian_.diagonal().maxCoeff() + 1e-300;
   ldlt_.compute(hessian_);
@@ -291,6 +303,7 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
 
 bool ProjectOutRefiner::Start(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose, Eigen::VectorXd& b,
                               double* error) {
+  weights_ = o.weights && o.weights->size() == r_.size() ? o.weights : nullptr;
   const int tg = static_cast<int>(lm_->texture_modes.cols());
   modes_ = o.texture_modes < 0 ? tg : std::min(o.texture_modes, tg);
   limit_sigma_ = o.shape_limit_sigma;
@@ -357,6 +370,11 @@ double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, c
   if (modes_ > 0) {
     proj_.head(modes_).noalias() = lm_->texture_modes.leftCols(modes_).transpose() * out;
     out.noalias() -= lm_->texture_modes.leftCols(modes_) * proj_.head(modes_);
+  }
+  if (weights_) {
+    out.array() *= weights_->array();
+    const double n = weights_->sum();
+    return n > 0 ? static_cast<double>(out.squaredNorm()) / n : std::numeric_limits<double>::infinity();
   }
   return static_cast<double>(out.squaredNorm()) / static_cast<double>(out.size());
 }

@@ -40,6 +40,11 @@ struct ProjectOutOptions {
   // reference it is measured against.
   enum class Method { kInverseCompositional, kFiniteDifference };
   Method method = Method::kInverseCompositional;
+  // Optional per-sample weights, 1 = inlier and 0 = outlier (the robust
+  // fit's, ErrorNorm::kRobust): outliers leave the residual, its error and
+  // (inverse compositional) the Hessian. Null = every sample counts. Must
+  // outlive Refine() and match the level's texture length.
+  const Eigen::VectorXf* weights = nullptr;
 };
 
 // Gauss-Newton on E over the 4 pose increments and the t_s shape
@@ -127,6 +132,8 @@ class ProjectOutRefiner {
   Eigen::MatrixXf sd_;               // m x (4 + t_s) steepest-descent images (projected)
   Eigen::MatrixXf basis_;            // m x q orthonormal: constant, mean texture, modes
   Eigen::MatrixXd hessian_sd_;       // sd_^T sd_
+  Eigen::MatrixXf outlier_rows_, outlier_outer_;  // m x (4 + t_s), (4 + t_s)^2: the weighted Hessian's downdate
+  const Eigen::VectorXf* weights_ = nullptr;      // this call's (ProjectOutOptions::weights)
   int sd_modes_ = -2;                // modes projected out of sd_ (-2: not prepared)
   std::vector<std::array<double, 4>> ref_inverse_;   // per triangle: inverse of [r1-r0, r2-r0]
   std::vector<int> vertex_triangles_, vertex_triangle_begin_;
