@@ -89,7 +89,7 @@ TrackRun TrackUncached(const synth::CassetteOptions& so, const TrackerOptions& t
 }
 
 // Runs are shared between the tests (each costs a few seconds).
-TrackRun Track(const synth::CassetteOptions& so, const TrackerOptions& to = {}) {
+TrackRun Track(const synth::CassetteOptions& so, const TrackerOptions& to) {
   static std::map<std::string, TrackRun> cache;
   const std::string key = std::string(synth::OccluderName(so.occluder)) + "/" + std::to_string(so.occluded_fraction) +
                           "/" + synth::LightingName(so.lighting) + "/" + std::to_string(static_cast<int>(to.fit.norm));
@@ -108,7 +108,13 @@ std::string Describe(const TrackRun& r) {
 
 TrackerOptions Robust() {
   TrackerOptions o;
-  o.fit.norm = ErrorNorm::kRobust;
+  o.fit.norm = ErrorNorm::kRobust;  // the default
+  return o;
+}
+
+TrackerOptions L2() {
+  TrackerOptions o;
+  o.fit.norm = ErrorNorm::kL2;
   return o;
 }
 
@@ -152,7 +158,7 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
   const synth::CassetteOptions so = Sequence(Occluder::kClutter, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
-  const TrackRun l2 = Track(so);
+  const TrackRun l2 = Track(so, L2());
   std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
   EXPECT_EQ(robust.lost, 0);
   EXPECT_EQ(robust.wrong, 0);
@@ -183,7 +189,7 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
 TEST(Occlusion, AMovingHandIsNeverReportedAsTheObject) {
   const synth::CassetteOptions so = Sequence(Occluder::kHand, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
-  const TrackRun l2 = Track(so);
+  const TrackRun l2 = Track(so, L2());
   std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
   EXPECT_EQ(robust.wrong, 0);
   EXPECT_LE(robust.window_mean(), 1.0);
@@ -198,7 +204,7 @@ TEST(Occlusion, TheCleanSequenceIsUnchanged) {
   synth::CassetteOptions so;
   so.frames = kFrames;
   const TrackRun robust = Track(so, Robust());
-  const TrackRun l2 = Track(so);
+  const TrackRun l2 = Track(so, L2());
   std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
   EXPECT_EQ(robust.lost, 0);
   EXPECT_EQ(robust.wrong, 0);

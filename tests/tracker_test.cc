@@ -387,16 +387,23 @@ NormErrors OccludedFits(double area_fraction, bool from_truth) {
 // 2.3 px (L2) and 4.7 px (Huber). With a 10 % block Huber converges
 // (0.28 px) where L2 does not (1.7 px).
 TEST(Tracker, RobustNormCopesBetterWithOcclusion) {
-  TrackerOptions l2, huber;
+  TrackerOptions l2, huber, robust;  // robust: the default
+  l2.fit.norm = ErrorNorm::kL2;
   huber.fit.norm = ErrorNorm::kHuber;
-  TrackStats win_l2, win_huber;
+  EXPECT_EQ(robust.fit.norm, ErrorNorm::kRobust);
+  TrackStats win_l2, win_huber, win_robust;
   const TrackStats all_l2 = TrackSequence(l2, 0, 200, Occlude, &win_l2, 100, 151);
   const TrackStats all_huber = TrackSequence(huber, 0, 200, Occlude, &win_huber, 100, 151);
+  const TrackStats all_robust = TrackSequence(robust, 0, 200, Occlude, &win_robust, 100, 151);
   std::cout << "tracking with 25 % of the object blanked in frames 100-150: L2 tracked " << win_l2.tracked << "/"
             << win_l2.frames << " occluded frames, Huber " << win_huber.tracked << "/" << win_huber.frames
-            << "; frames 0-199 without a track: L2 " << all_l2.lost_frames << ", Huber " << all_huber.lost_frames
-            << "; error on tracked frames: L2 mean " << all_l2.mean() << " px, Huber " << all_huber.mean() << " px\n";
-  EXPECT_GE(win_huber.tracked, win_l2.tracked);
+            << ", robust " << win_robust.tracked << "/" << win_robust.frames << " (mean " << win_robust.mean()
+            << " px); frames 0-199 without a track: L2 " << all_l2.lost_frames << ", Huber " << all_huber.lost_frames
+            << ", robust " << all_robust.lost_frames << "; error on tracked frames: L2 mean " << all_l2.mean()
+            << " px, Huber " << all_huber.mean() << " px, robust " << all_robust.mean() << " px\n";
+  EXPECT_GE(win_robust.tracked, win_l2.tracked);
+  EXPECT_GE(win_robust.tracked, win_huber.tracked);
+  EXPECT_LE(all_robust.max, kTrackMaxTolPx);
   // Whatever the norm, frames reported as tracked are right (a wrong fit
   // must fail the presence test rather than be reported).
   EXPECT_LE(all_l2.max, kTrackMaxTolPx);

@@ -51,6 +51,7 @@ const char* SearchActivityName(SearchActivity a) {
 TrackerOptions::TrackerOptions() {
   fit.max_iterations = 3;
   fit.refine_iterations = 3;
+  fit.norm = ErrorNorm::kRobust;
 }
 
 void TrackerOptions::Validate() const {
