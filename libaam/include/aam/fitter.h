@@ -51,13 +51,16 @@ enum class ErrorNorm {
   kLorentzian,  // as Sclaroff & Isidoro
   // Occlusion-robust fitting in the spirit of Gross, Matthews & Baker
   // ("Active appearance models with occlusion", IVC 2006), with spatially
-  // coherent outliers: a sample is an outlier when its residual exceeds 3
-  // robust sd's (the larger of the model's noise and 1.4826 x the median
-  // |dg|), and a triangle of the mesh with more than a quarter of its
-  // samples outlying is dropped whole. The photometric normalisation is
-  // re-estimated on the inliers, the update solved by weighted least
-  // squares on the inliers alone, and the presence test and the visibility
-  // of each landmark (FitResult) read the inliers.
+  // coherent outliers. The reference frame is cut into ~48 square cells per
+  // level; each cell's mean square residual is scored against what that
+  // cell leaves on a good fit (noise plus the misregistration its texture
+  // gradient shows). The photometric normalisation is re-estimated
+  // robustly (Huber, then on the inliers); the update is weighted least
+  // squares on the inlying cells (those within 6, or 4x the median score
+  // at the level's start); the project-out stage leaves the outliers out;
+  // the presence test needs >= half of the samples in visible cells (score
+  // <= 6) and their error within the threshold; FitResult reports the
+  // visible fraction and each landmark's visibility. The tracker's default.
   kRobust,
 };
 
@@ -133,11 +136,12 @@ struct FitResult {
   ProjectOutResult project_out;
 
   // What the fit saw of the object (at the finest level fitted). Under
-  // ErrorNorm::kRobust the inliers; under the other norms every sample
-  // inside the image counts as seen.
+  // ErrorNorm::kRobust the samples of its visible cells; under the other
+  // norms the fraction of samples inside the image.
   double visible_fraction = 1;           // fraction of the texture samples
-  // Per landmark: 1 when most samples near it (of the triangles it is a
-  // vertex of) are inliers.
+  // Per landmark: 1 when most samples near it (those of its triangles with
+  // barycentric weight >= 0.5 for it) are visible; all 1 except under
+  // ErrorNorm::kRobust.
   std::vector<uint8_t> point_visible;
 };
 
