@@ -152,9 +152,9 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
 
 // Textured clutter over 30 % of the object (the label) for 60 frames: the
 // robust norm keeps the track throughout, within 1 px, and flags the
-// hidden landmarks (measured: 0 lost, 0.39 px, 237 of 240 hidden points
-// flagged, 8 of 2160 visible ones). L2 loses the object for the whole
-// window, Huber for 17 frames.
+// hidden landmarks (measured: 0 lost, 0.38 px, 237 of 240 hidden points
+// flagged, 7 of 2160 visible ones). L2 loses the object for the whole
+// window.
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
   const synth::CassetteOptions so = Sequence(Occluder::kClutter, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
@@ -171,8 +171,8 @@ TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
 // At 40 % of the object hidden, every occluder: never a wrong fit
 // reported. The object is tracked within 2 px or reported lost, and is
 // re-acquired once the occluder has gone (EverySequence checks that).
-// Measured: black lost for the whole window; clutter lost 37 of 60
-// frames, 1.06 px on the rest; hand lost 57, 1.05 px on the rest.
+// Measured: black lost for the whole window; clutter lost 22 of 60
+// frames, 0.48 px on the rest; hand lost 58, 1.22 px on the rest.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
@@ -181,21 +181,33 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   }
 }
 
-// A moving hand over 30 %: the robust norm reports no wrong fit and fits
-// the frames it keeps within 1 px, flagging the hidden landmarks; L2 loses
-// more of the window. (Measured: robust lost 29 of 60 frames, 0.69 px on
-// the rest, 101 of 101 hidden points flagged and 28 of 1951 visible ones;
-// L2 lost 43.) The "never lost" is not met here yet.
-TEST(Occlusion, AMovingHandIsNeverReportedAsTheObject) {
+// A moving hand over 30 % for 60 frames: the robust norm keeps the track
+// throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
+// 0.42 px, 186 of 186 hidden points flagged and 69 of 2214 visible ones);
+// L2 loses 43 of the 60 frames.
+TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) {
   const synth::CassetteOptions so = Sequence(Occluder::kHand, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
   const TrackRun l2 = Track(so, L2());
   std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
+  EXPECT_EQ(robust.lost, 0);
   EXPECT_EQ(robust.wrong, 0);
   EXPECT_LE(robust.window_mean(), 1.0);
-  EXPECT_LT(robust.lost_in_window, l2.lost_in_window);
+  EXPECT_GT(l2.lost_in_window, 30);
   EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
   EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
+}
+
+// A saturating specular highlight moving over the object for 60 frames:
+// tracked throughout within 0.5 px (measured 0.35 px; its saturated cells
+// are the outliers). The shadow edge is not met yet: EverySequence's table
+// (README) has it lost on 24 of its 60 frames.
+TEST(Occlusion, AHighlightKeepsTheTrack) {
+  const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight), Robust());
+  std::cout << "highlight: " << Describe(r) << "\n";
+  EXPECT_EQ(r.lost, 0);
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_LE(r.window_mean(), 0.5);
 }
 
 // The undisturbed sequence: the robust norm costs nothing in accuracy
