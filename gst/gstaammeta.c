@@ -9,6 +9,24 @@
 
 #include <gst/video/video.h>
 
+/* The coordinates and the visibility flags of `n_points` landmarks share
+ * one allocation, 2 n floats then n bytes (so a meta costs no more
+ * allocations than before the flags): @point_visible is never freed on its
+ * own. Every point starts visible. */
+static void
+fit_object_alloc_points (GstAamFitObject * object, guint n_points)
+{
+  const gsize coords = 2 * (gsize) n_points * sizeof (gfloat);
+
+  object->n_points = n_points;
+  object->points = g_malloc0_n (n_points, 2 * sizeof (gfloat) + 1);
+  object->point_visible = NULL;
+  if (object->points != NULL) {
+    object->point_visible = (guint8 *) object->points + coords;
+    memset (object->point_visible, 1, n_points);
+  }
+}
+
 static void
 fit_object_clear (GstAamFitObject * object)
 {
@@ -82,6 +100,9 @@ copy_objects (GstAamFitMeta * dest, const GstAamFitMeta * src, gdouble sx,
     out->error_threshold = in->error_threshold;
     out->iterations = in->iterations;
     out->converged = in->converged;
+    out->visible_fraction = in->visible_fraction;
+    if (in->point_visible != NULL && out->point_visible != NULL)
+      memcpy (out->point_visible, in->point_visible, out->n_points);
   }
 }
 
@@ -195,15 +216,15 @@ gst_aam_fit_meta_add_object (GstAamFitMeta * meta, guint id,
   memset (object, 0, sizeof (*object));
   object->id = id;
   object->state = state;
-  object->n_points = n_points;
-  object->points = g_new0 (gfloat, 2 * (gsize) n_points);
-  if (points != NULL)
+  fit_object_alloc_points (object, n_points);
+  if (points != NULL && object->points != NULL)
     memcpy (object->points, points, 2 * (gsize) n_points * sizeof (gfloat));
   object->n_params = n_params;
   object->params = g_new0 (gdouble, n_params);
   if (params != NULL)
     memcpy (object->params, params, (gsize) n_params * sizeof (gdouble));
   object->scale = 1.0;
+  object->visible_fraction = 1.0;
   return object;
 }
 
@@ -328,10 +349,12 @@ gst_aam_fit_object_copy (const GstAamFitObject * object)
   g_return_val_if_fail (object != NULL, NULL);
   copy = g_new (GstAamFitObject, 1);
   *copy = *object;
-  copy->points = g_new0 (gfloat, 2 * (gsize) object->n_points);
-  if (object->points != NULL)
+  fit_object_alloc_points (copy, object->n_points);
+  if (object->points != NULL && copy->points != NULL)
     memcpy (copy->points, object->points,
         2 * (gsize) object->n_points * sizeof (gfloat));
+  if (object->point_visible != NULL && copy->point_visible != NULL)
+    memcpy (copy->point_visible, object->point_visible, object->n_points);
   copy->params = g_new0 (gdouble, object->n_params);
   if (object->params != NULL)
     memcpy (copy->params, object->params,
@@ -374,6 +397,35 @@ gst_aam_fit_object_get_points (const GstAamFitObject * object,
   if (n_coords != NULL)
     *n_coords = 2 * object->n_points;
   return object->n_points > 0 ? object->points : NULL;
+}
+
+guint
+gst_aam_fit_object_get_n_points (const GstAamFitObject * object)
+{
+  g_return_val_if_fail (object != NULL, 0);
+  return object->n_points;
+}
+
+gdouble
+gst_aam_fit_object_get_visible_fraction (const GstAamFitObject * object)
+{
+  g_return_val_if_fail (object != NULL, 0.0);
+  return object->visible_fraction;
+}
+
+const guint8 *
+gst_aam_fit_object_get_point_visible (const GstAamFitObject * object,
+    guint * n_points)
+{
+  g_return_val_if_fail (object != NULL, NULL);
+  if (object->n_points == 0 || object->point_visible == NULL) {
+    if (n_points != NULL)
+      *n_points = 0;
+    return NULL;
+  }
+  if (n_points != NULL)
+    *n_points = object->n_points;
+  return object->point_visible;
 }
 
 const gdouble *

@@ -55,15 +55,29 @@ typedef enum {
  * @error_threshold: the quality threshold @error was tested against
  * @iterations: total search iterations over all pyramid levels
  * @converged: TRUE when the search stopped because E stopped decreasing
+ * @visible_fraction: fraction of the object's texture samples the fit saw,
+ *   in [0, 1]: with aamtrack robust=true the samples of the cells it did not
+ *   find occluded, otherwise those inside the frame
+ * @point_visible: (array length=n_points): per landmark, 1 when visible, 0
+ *   when flagged occluded (only robust=true flags any); @n_points bytes,
+ *   stored in the allocation of @points (never freed on its own); from
+ *   bindings use gst_aam_fit_object_get_point_visible()
  *
  * One fitted object. Owned by its #GstAamFitMeta. C reads every field;
- * the counts and arrays (@n_points, @points, @n_params, @params) are in
- * private sections for bindings, which read them through the getters as
- * arrays and so can neither misread nor resize them. It is also a boxed type
- * (gst_aam_fit_object_get_type()): a boxed copy owns copies of @points and
- * @params, so a binding that copies it (Python does, for a transfer-none
- * return) keeps valid data after the buffer is gone; writing the fields of
- * such a copy does not change the meta.
+ * the counts and arrays (@n_points, @points, @n_params, @params,
+ * @point_visible) are in private sections for bindings, which read them
+ * through the getters as arrays and so can neither misread nor resize them.
+ * It is also a boxed type (gst_aam_fit_object_get_type()): a boxed copy owns
+ * copies of @points, @point_visible and @params, so a binding that copies it
+ * (Python does, for a transfer-none return) keeps valid data after the
+ * buffer is gone; writing the fields of such a copy does not change the
+ * meta.
+ *
+ * @visible_fraction and @point_visible were added after the other fields,
+ * at the end of the struct, so the offsets of the older fields are
+ * unchanged; the struct's size grew, so C code built against an older
+ * header that indexes @objects of #GstAamFitMeta directly needs a rebuild
+ * (gst_aam_fit_meta_get_object() is unaffected).
  */
 typedef struct {
   guint id;
@@ -84,6 +98,9 @@ typedef struct {
   gdouble error_threshold;
   guint iterations;
   gboolean converged;
+  gdouble visible_fraction;
+  /*< private >*/
+  guint8 *point_visible;
 } GstAamFitObject;
 
 /**
@@ -196,7 +213,8 @@ GstAamFitMeta *gst_buffer_add_aam_fit_meta (GstBuffer * buffer, guint width,
  * @params: (nullable) (array length=n_params): @n_params values, copied;
  *   NULL leaves zeros
  *
- * Appends an object; the other fields are zero and the caller fills them.
+ * Appends an object; the other fields are zero (but for scale 1,
+ * visible_fraction 1 and every point visible) and the caller fills them.
  *
  * Returns: (transfer none): the new object, valid until the next call to
  *   this function on @meta or until the meta is freed
@@ -360,6 +378,40 @@ GstAamFitState gst_aam_fit_object_get_state (const GstAamFitObject * object);
  */
 const gfloat *gst_aam_fit_object_get_points (const GstAamFitObject * object,
     guint * n_coords);
+
+/**
+ * gst_aam_fit_object_get_n_points:
+ * @object: a #GstAamFitObject
+ *
+ * Returns: the number of landmarks
+ */
+guint gst_aam_fit_object_get_n_points (const GstAamFitObject * object);
+
+/**
+ * gst_aam_fit_object_get_visible_fraction:
+ * @object: a #GstAamFitObject
+ *
+ * Returns: the fraction of the object's texture samples the fit saw, in
+ *   [0, 1]: under aamtrack robust=true those of the cells not found
+ *   occluded, otherwise those inside the frame
+ */
+gdouble gst_aam_fit_object_get_visible_fraction (const GstAamFitObject *
+    object);
+
+/**
+ * gst_aam_fit_object_get_point_visible:
+ * @object: a #GstAamFitObject
+ * @n_points: (out): number of flags, the number of landmarks
+ *
+ * Per landmark, in the order of gst_aam_fit_object_get_points(): 1 when
+ * the landmark is visible, 0 when the fit flagged it occluded (aamtrack
+ * robust=true; without it every flag is 1).
+ *
+ * Returns: (transfer none) (array length=n_points) (nullable): the flags,
+ *   owned by @object
+ */
+const guint8 *gst_aam_fit_object_get_point_visible (const GstAamFitObject *
+    object, guint * n_points);
 
 /**
  * gst_aam_fit_object_get_params:

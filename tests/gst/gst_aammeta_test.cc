@@ -3,6 +3,8 @@
 #include <gst/app/gstappsrc.h>
 #include <gtest/gtest.h>
 
+#include <vector>
+
 #include "gst_test_util.h"
 
 namespace aam::gsttest {
@@ -33,7 +35,19 @@ GstAamFitMeta* AddExampleMeta(GstBuffer* buffer) {
   o->error_threshold = 1.5;
   o->iterations = 6;
   o->converged = TRUE;
+  o->visible_fraction = 0.75;
+  o->point_visible[1] = 0;  // point 1 occluded
   return meta;
+}
+
+// The example object's visibility, as AddExampleMeta() set it.
+void ExpectExampleVisibility(const GstAamFitObject& o) {
+  EXPECT_DOUBLE_EQ(gst_aam_fit_object_get_visible_fraction(&o), 0.75);
+  guint n = 0;
+  const guint8* flags = gst_aam_fit_object_get_point_visible(&o, &n);
+  ASSERT_EQ(n, 4u);
+  ASSERT_NE(flags, nullptr);
+  EXPECT_EQ(std::vector<int>(flags, flags + n), (std::vector<int>{1, 0, 1, 1}));
 }
 
 TEST(GstAamFitMeta, AddGetAndFields) {
@@ -57,7 +71,47 @@ TEST(GstAamFitMeta, AddGetAndFields) {
   const guint32* t = gst_aam_fit_meta_get_triangles(meta, &n_triangles);
   ASSERT_EQ(n_triangles, 2u);
   EXPECT_EQ(t[5], 3u);
+  ExpectExampleVisibility(o);
+  EXPECT_EQ(gst_aam_fit_object_get_n_points(&o), 4u);
   gst_buffer_unref(buffer);
+}
+
+// A new object is wholly visible until the caller says otherwise; its flags
+// follow its points (one per landmark), none for an object without points.
+TEST(GstAamFitMeta, NewObjectsAreVisible) {
+  GstBuffer* buffer = gst_buffer_new();
+  GstAamFitMeta* meta = gst_buffer_add_aam_fit_meta(buffer, 10, 10, nullptr);
+  const gfloat p[] = {1, 2, 3, 4, 5, 6};
+  GstAamFitObject* o = gst_aam_fit_meta_add_object(
+      meta, 1, GST_AAM_FIT_STATE_INITIALISED, 3, p, 0, nullptr);
+  EXPECT_DOUBLE_EQ(gst_aam_fit_object_get_visible_fraction(o), 1.0);
+  guint n = 0;
+  const guint8* flags = gst_aam_fit_object_get_point_visible(o, &n);
+  ASSERT_EQ(n, 3u);
+  EXPECT_EQ(std::vector<int>(flags, flags + n), (std::vector<int>{1, 1, 1}));
+  // Writing the flags does not touch the points they are stored after.
+  o->point_visible[2] = 0;
+  EXPECT_FLOAT_EQ(o->points[5], 6.0f);
+  GstAamFitObject* empty = gst_aam_fit_meta_add_object(
+      meta, 2, GST_AAM_FIT_STATE_INITIALISED, 0, nullptr, 0, nullptr);
+  n = 99;
+  EXPECT_EQ(gst_aam_fit_object_get_point_visible(empty, &n), nullptr);
+  EXPECT_EQ(n, 0u);
+  EXPECT_EQ(gst_aam_fit_object_get_n_points(empty), 0u);
+  gst_buffer_unref(buffer);
+}
+
+// The boxed copy owns its flags: they outlive the meta.
+TEST(GstAamFitMeta, BoxedCopyCarriesTheVisibility) {
+  GstBuffer* buffer = gst_buffer_new();
+  GstAamFitMeta* meta = AddExampleMeta(buffer);
+  GstAamFitObject* copy = static_cast<GstAamFitObject*>(
+      g_boxed_copy(GST_AAM_TYPE_FIT_OBJECT, &meta->objects[0]));
+  EXPECT_NE(copy->point_visible, meta->objects[0].point_visible);
+  gst_buffer_unref(buffer);
+  ExpectExampleVisibility(*copy);
+  EXPECT_FLOAT_EQ(copy->points[5], 70.25f);
+  g_boxed_free(GST_AAM_TYPE_FIT_OBJECT, copy);
 }
 
 TEST(GstAamFitMeta, ManyObjectsGrowTheArray) {
@@ -102,9 +156,12 @@ TEST(GstAamFitMeta, CopyIsDeepAndSharesTriangles) {
   EXPECT_DOUBLE_EQ(meta->objects[0].error_threshold, 1.5);
   EXPECT_EQ(meta->objects[0].iterations, 6u);
   EXPECT_TRUE(meta->objects[0].converged);
+  EXPECT_NE(meta->objects[0].point_visible,
+            original->objects[0].point_visible);
   gst_buffer_unref(buffer);
   // The copy outlives the original.
   EXPECT_FLOAT_EQ(meta->objects[0].points[2], 60.5f);
+  ExpectExampleVisibility(meta->objects[0]);
   gst_buffer_unref(copy);
 }
 
@@ -166,6 +223,7 @@ TEST(GstAamFitMeta, VideoscaleRescalesPoints) {
   EXPECT_NEAR(o.ty, 1.5 * 45.5 - 0.5, kTolPx);
   EXPECT_NEAR(o.scale, 30 * std::sqrt(3.0), kTolPx);
   EXPECT_DOUBLE_EQ(o.rotation, 0.1);
+  ExpectExampleVisibility(o);  // not a geometric quantity: unscaled
   guint n_triangles = 0;
   EXPECT_NE(gst_aam_fit_meta_get_triangles(meta, &n_triangles), nullptr);
   EXPECT_EQ(n_triangles, 2u);
@@ -182,6 +240,7 @@ TEST(GstAamFitMeta, VideoconvertKeepsPoints) {
   ASSERT_NE(meta, nullptr) << "videoconvert dropped the meta";
   ASSERT_EQ(meta->n_objects, 1u);
   EXPECT_FLOAT_EQ(meta->objects[0].points[4], 60.5f);
+  ExpectExampleVisibility(meta->objects[0]);
   gst_buffer_unref(out);
 }
 
