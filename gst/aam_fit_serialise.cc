@@ -68,14 +68,17 @@ void AppendNumber(std::string& out, double v, const char* format) {
 
 void AppendFitJson(std::string& out, const GstStructure* fit) {
   guint id = 0;
-  double error = NAN;
+  double error = NAN, visible_fraction = NAN;
   gst_structure_get_uint(fit, "id", &id);
   gst_structure_get_double(fit, "error", &error);
+  gst_structure_get_double(fit, "visible-fraction", &visible_fraction);
   const gchar* state = gst_structure_get_string(fit, "state");
   out += "{\"id\": " + std::to_string(id) + ", \"state\": ";
   AppendJsonString(out, state != nullptr ? state : "unknown");
   out += ", \"error\": ";
   AppendNumber(out, error, "%.6g");
+  out += ", \"visible_fraction\": ";
+  AppendNumber(out, visible_fraction, "%.6g");
   out += ", \"points\": [";
   const GValue* points = gst_structure_get_value(fit, "points");
   const guint n = points != nullptr ? gst_value_array_get_size(points) / 2 : 0;
@@ -89,6 +92,14 @@ void AppendFitJson(std::string& out, const GstStructure* fit) {
         out, g_value_get_double(gst_value_array_get_value(points, 2 * k + 1)),
         "%.3f");
     out += "]";
+  }
+  out += "], \"visible\": [";
+  const GValue* visible = gst_structure_get_value(fit, "point-visible");
+  const guint nv = visible != nullptr ? gst_value_array_get_size(visible) : 0;
+  for (guint k = 0; k < nv; k++) {
+    if (k > 0) out += ", ";
+    out += g_value_get_uint(gst_value_array_get_value(visible, k)) != 0 ? '1'
+                                                                       : '0';
   }
   out += "]}";
 }
@@ -163,6 +174,12 @@ GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
     o->error_threshold = obj.fit.error_threshold;
     o->iterations = static_cast<guint>(obj.fit.total_iterations());
     o->converged = obj.fit.termination == Termination::kConverged;
+    o->visible_fraction = obj.fit.visible_fraction;
+    // Every point starts visible (gst_aam_fit_meta_add_object); a fit
+    // always holds one flag per landmark.
+    if (obj.fit.point_visible.size() == n && o->point_visible != nullptr)
+      std::copy(obj.fit.point_visible.begin(), obj.fit.point_visible.end(),
+                o->point_visible);
   }
   for (guint i = 0; i < meta->n_objects; i++) {
     const GstAamFitObject& o = meta->objects[i];
@@ -184,6 +201,18 @@ GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
       G_TYPE_DOUBLE, o.tx, "ty", G_TYPE_DOUBLE, o.ty, nullptr);
   SetDoubleArray(s, "points", o.points, 2 * o.n_points);
   SetDoubleArray(s, "params", o.params, o.n_params);
+  gst_structure_set(s, "visible-fraction", G_TYPE_DOUBLE, o.visible_fraction,
+                    nullptr);
+  // One flag per landmark (1 visible, 0 occluded), as the points.
+  GValue visible = G_VALUE_INIT;
+  g_value_init(&visible, GST_TYPE_ARRAY);
+  for (guint k = 0; k < o.n_points; k++) {
+    GValue v = G_VALUE_INIT;
+    g_value_init(&v, G_TYPE_UINT);
+    g_value_set_uint(&v, o.point_visible != nullptr ? o.point_visible[k] : 1u);
+    gst_value_array_append_and_take_value(&visible, &v);
+  }
+  gst_structure_take_value(s, "point-visible", &visible);
   return s;
 }
 

@@ -66,8 +66,10 @@ GstAamFitMeta* AttachFits(GstBuffer* buffer, guint width, guint height,
 // iterations, frame-width, frame-height, parent-id (the upstream ROI id
 // that started the track, -1 for none), the pose (scale, rotation, tx, ty
 // as in GstAamFitObject), points (flat x0, y0, x1, y1, ... array of
-// doubles, frame pixels) and params (the combined parameters c, doubles).
-// Caller owns the result.
+// doubles, frame pixels), params (the combined parameters c, doubles),
+// visible-fraction (double, GstAamFitObject.visible_fraction) and
+// point-visible (array of uints, one per landmark: 1 visible, 0 flagged
+// occluded). Caller owns the result.
 GstStructure* FitStructure(const GstAamFitObject& o, guint frame_width,
                            guint frame_height, int parent_id);
 
@@ -93,9 +95,11 @@ GstStructure* TrackMessageStructure(const GstAamFitMeta& meta,
                                     const FitLabels& labels);
 
 // The "objects" list of `s` (as SetObjects() makes it, e.g. a message
-// structure) as JSON: [{"id": k, "state": s, "error": e, "points": [[x, y],
-// ...]}, ...], error with 6 significant digits, points with 3 decimals,
-// non-finite numbers as null; "[]" without the field.
+// structure) as JSON: [{"id": k, "state": s, "error": e,
+// "visible_fraction": f, "points": [[x, y], ...], "visible": [1, 0, ...]},
+// ...], error and visible_fraction with 6 significant digits, points with 3
+// decimals, visible one 0/1 per landmark, non-finite numbers as null; "[]"
+// without the field.
 std::string ObjectsJson(const GstStructure* s);
 
 // Appends `text` as a JSON string literal: quotes, backslashes and control

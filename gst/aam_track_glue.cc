@@ -33,7 +33,9 @@ TrackerOptions MakeOptions(const TrackSettings& t, bool async) {
   if (async) options.init.threads = 0;
   options.fit.max_iterations = t.max_iterations;
   options.fit.quality_factor = t.quality;
-  options.fit.norm = t.robust ? ErrorNorm::kHuber : ErrorNorm::kL2;
+  // robust=true: occlusion-robust fitting (outlying cells dropped, the
+  // landmarks under them flagged in FitResult::point_visible).
+  options.fit.norm = t.robust ? ErrorNorm::kRobust : ErrorNorm::kL2;
   options.max_objects = t.max_objects;
   options.redetect_interval = t.redetect_interval;
   options.temporal_filter = t.temporal_filter;

@@ -13,15 +13,19 @@
  *
  * - one GstAamFitMeta per buffer (<gstaammeta.h>, pkg-config gstaammeta-1.0)
  *   holding every object of the frame (possibly none): id, state, landmarks
- *   in frame pixels, pose, combined parameters, error, iterations; scalers
- *   such as videoscale rescale it;
+ *   in frame pixels, pose, combined parameters, error, iterations, the
+ *   fraction of the object the fit saw and a visibility flag per landmark
+ *   (0 = occluded; only robust=true flags any); scalers such as videoscale
+ *   rescale it;
  * - one GstVideoRegionOfInterestMeta per visible object (roi-type = the
  *   model's class name, `aam-build --name`, "aam" by default; id = track
  *   id; parent_id = the id of the upstream ROI that started the track with
  *   init=roi, else -1; the fit's bounding box) with an "aam/fit" parameter
  *   structure (id, state, error, converged, iterations, frame-width,
  *   frame-height, parent-id, scale, rotation, tx, ty, points = flat x0, y0,
- *   x1, y1, ... array of doubles, params = the combined parameters) for
+ *   x1, y1, ... array of doubles, params = the combined parameters,
+ *   visible-fraction = double, point-visible = array of uints, 1 per
+ *   visible landmark and 0 per occluded one) for
  *   consumers that do not know our header. The points of that structure
  *   are in the pixels of a frame-width x frame-height frame and are not
  *   rescaled by scalers (the box is);
@@ -687,8 +691,16 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
       gobject_class, PROP_ROBUST,
       g_param_spec_boolean(
           "robust", "Robust error",
-          "Use a Huber error norm instead of least squares, so occlusions "
-          "and highlights pull the fit less. Applies from the next frame.",
+          "Occlusion-robust fitting instead of least squares: texture "
+          "samples far from the model's appearance are outliers, a mesh "
+          "triangle with more than a quarter of its samples outlying is "
+          "dropped whole, and the update and the quality test use the "
+          "visible rest, so occluders and highlights pull the fit less. "
+          "The meta, message and aam/fit structure then give the fraction "
+          "of the object seen (visible-fraction) and flag each landmark "
+          "found occluded with 0 (point-visible). Without robust every "
+          "flag is 1 and the fraction is the part inside the frame. "
+          "Applies from the next frame.",
           kDefaultRobust, rw));
   g_object_class_install_property(
       gobject_class, PROP_DRAW,

@@ -51,6 +51,10 @@ def meta_objects(buffer):
             'error_threshold': threshold,
             'iterations': o.iterations,
             'converged': bool(o.converged),
+            # The fraction of the object the fit saw, and per landmark 1
+            # (visible) or 0 (flagged occluded: aamtrack robust=true).
+            'visible_fraction': o.get_visible_fraction(),
+            'point_visible': list(o.get_point_visible() or []),
         })
     return {'width': meta.get_width(), 'height': meta.get_height(),
             'triangles': list(meta.get_triangle_indices() or []),
@@ -69,7 +73,9 @@ def message_objects(structure):
     for s in structure.get_value('objects'):
         out.append({'id': s.get_value('id'), 'state': s.get_value('state'),
                     'error': s.get_value('error'),
-                    'points': list(s.get_value('points'))})
+                    'points': list(s.get_value('points')),
+                    'visible_fraction': s.get_value('visible-fraction'),
+                    'point_visible': list(s.get_value('point-visible'))})
     return out
 
 
@@ -123,7 +129,9 @@ def main(argv):
         t = pts / Gst.SECOND
         for o in bus_objects:
             print(f"{t:7.3f}s bus:  id {o['id']} {o['state']:<11} "
-                  f"error {o['error']:.4g} point 0 ({o['points'][0]:.1f}, {o['points'][1]:.1f})")
+                  f"error {o['error']:.4g} point 0 ({o['points'][0]:.1f}, {o['points'][1]:.1f}) "
+                  f"visible {o['visible_fraction']:.2f}, "
+                  f"{o['point_visible'].count(0)} points occluded")
         for o in (frames.get(pts) or {}).get('objects', []):
             scale, rotation, tx, ty = o['pose']
             print(f"{t:7.3f}s meta: id {o['id']} {o['state']:<11} "

@@ -74,7 +74,11 @@ constexpr char kUsage[] =
     "Tracks an Active Appearance Model through INPUT and writes one JSON line\n"
     "per frame, also for frames without objects:\n"
     "  {\"frame\": n, \"pts_ns\": t, \"objects\": [{\"id\": k, \"state\": s,\n"
-    "   \"error\": e, \"points\": [[x, y], ...]}]}\n"
+    "   \"error\": e, \"visible_fraction\": f, \"points\": [[x, y], ...],\n"
+    "   \"visible\": [1, 0, ...]}]}\n"
+    "`visible_fraction` is the fraction of the object the fit saw and\n"
+    "`visible` has one flag per point, 0 where --robust found it occluded\n"
+    "(without --robust all 1, the fraction being the part inside the frame).\n"
     "Each line goes to the file whole, in one write(2), as soon as it is\n"
     "made, so a run ended in any way (even kill -9) leaves a valid file of\n"
     "complete lines. FITS.jsonl and OUT are created (an existing file\n"
@@ -253,7 +257,10 @@ std::string ElementOptionsHelp() {
        "                       more objects; 0 = only when nothing is tracked (" + int_range("redetect-interval") + ")\n";
   h += "  --quality F          factor on the model's fit-error threshold above which\n"
        "                       an object is lost; < 1 stricter (" + std::string(quality) + ")\n";
-  h += "  --robust             Huber error norm instead of least squares (default " + bool_default("robust") + ")\n";
+  h += "  --robust             occlusion-robust fitting instead of least squares:\n"
+       "                       outlying mesh cells are left out of the fit and\n"
+       "                       the landmarks under them get 0 in \"visible\"\n"
+       "                       (default " + bool_default("robust") + ")\n";
   h += "  --temporal-filter    constant-velocity Kalman prediction of each pose\n"
        "                       (default " + bool_default("temporal-filter") + ")\n";
   h += "  --max-search-configurations N  most whole-frame search configurations per\n"

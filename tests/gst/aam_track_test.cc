@@ -67,6 +67,15 @@ std::vector<Json> ReadFits(const std::string& path, int num_points) {
           << state;
       EXPECT_EQ(static_cast<int>(o.at("points").arr().size()), num_points);
       for (const Json& p : o.at("points").arr()) EXPECT_EQ(p.arr().size(), 2u);
+      // Visibility: the fraction seen, in [0, 1], and a 0/1 per landmark.
+      EXPECT_TRUE(o.has("visible_fraction") && o.has("visible")) << line;
+      if (!o.has("visible_fraction") || !o.has("visible")) continue;
+      const double fraction = o.at("visible_fraction").num();
+      EXPECT_TRUE(fraction >= 0 && fraction <= 1) << line;
+      EXPECT_EQ(static_cast<int>(o.at("visible").arr().size()), num_points)
+          << line;
+      for (const Json& v : o.at("visible").arr())
+        EXPECT_TRUE(v.num() == 0 || v.num() == 1) << line;
     }
     lines.push_back(std::move(j));
   }
@@ -202,6 +211,59 @@ TEST_F(AamTrackTool, SyntheticSequenceGivesOneAccurateLinePerFrame) {
                           ReadPts(dir_ + pts).points);
   }
   EXPECT_LT(error / kSyntheticFrames, kTruthPx);
+}
+
+// The landmarks flagged 0 in an object's "visible".
+int Occluded(const Json& object) {
+  int n = 0;
+  for (const Json& v : object.at("visible").arr()) n += v.num() == 0;
+  return n;
+}
+
+// Textured clutter over 30 % of the cassette in the middle of the sequence:
+// with --robust the lines of the occluded frames where it is tracked flag
+// hidden landmarks 0 (and see less of the object), clean frames flag none;
+// without --robust no landmark is ever flagged.
+TEST_F(AamTrackTool, RobustLinesFlagTheOccludedLandmarks) {
+  synth::CassetteOptions options;
+  options.frames = 100;
+  options.occluder = synth::Occluder::kClutter;
+  options.occluded_fraction = 0.3;
+  const synth::FrameRange window = synth::DisturbanceWindow(options);
+  synth::WriteCassetteDataset(dir_ + "/occluded", options);
+  const std::string pattern = dir_ + "/occluded/sequence/frame_%05d.png";
+  const std::string robust = dir_ + "/robust.jsonl", plain = dir_ + "/l2.jsonl";
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --robust --out " +
+                Quote(robust) + " " + Quote(pattern)),
+            0)
+      << Stderr();
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+                Quote(plain) + " " + Quote(pattern)),
+            0)
+      << Stderr();
+  const std::vector<Json> lines = ReadFits(robust, synth::kCassettePoints);
+  ASSERT_EQ(static_cast<int>(lines.size()), options.frames);
+  int tracked_in_window = 0, flagged_in_window = 0;
+  for (int i = 0; i < options.frames; i++) {
+    for (const Json& o : lines[i].at("objects").arr()) {
+      if (o.at("state").str() == "lost") continue;
+      const int occluded = Occluded(o);
+      if (window.contains(i)) {
+        tracked_in_window++;
+        flagged_in_window += occluded > 0;
+        if (occluded > 0) {
+          EXPECT_LT(o.at("visible_fraction").num(), 0.95) << "frame " << i;
+        }
+      } else {
+        EXPECT_EQ(occluded, 0) << "frame " << i << ": a clean frame";
+      }
+    }
+  }
+  EXPECT_GE(tracked_in_window, (window.end - window.begin) / 2);
+  EXPECT_GE(flagged_in_window, tracked_in_window * 9 / 10);
+  for (const Json& line : ReadFits(plain, synth::kCassettePoints))
+    for (const Json& o : line.at("objects").arr())
+      EXPECT_EQ(Occluded(o), 0) << "frame " << line.at("frame").num();
 }
 
 TEST_F(AamTrackTool, StartNumberAndVideoOutput) {

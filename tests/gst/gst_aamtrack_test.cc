@@ -4,13 +4,17 @@
 #include <gst/app/gstappsrc.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
 
+#include "aam/model.h"
 #include "aam/model_builder.h"
+#include "aam/tracker.h"
 #include "gst_test_util.h"
 #include "test_util.h"
 
@@ -312,6 +316,125 @@ TEST_F(AamTrack, TracksTheSyntheticSequenceWithMetaRoiAndMessages) {
     for (GstMessage* m : messages) gst_message_unref(m);
   }
   EXPECT_LT(error_sum / kSequenceFrames, kTruthPx);
+}
+
+// The visibility flags of structure `fit`'s "point-visible" array.
+std::vector<guint> PointVisibleOf(const GstStructure* fit) {
+  std::vector<guint> flags;
+  const GValue* a = gst_structure_get_value(fit, "point-visible");
+  if (a == nullptr || !GST_VALUE_HOLDS_ARRAY(a)) return flags;
+  for (guint k = 0; k < gst_value_array_get_size(a); k++) {
+    const GValue* v = gst_value_array_get_value(a, k);
+    flags.push_back(G_VALUE_HOLDS_UINT(v) ? g_value_get_uint(v) : 99u);
+  }
+  return flags;
+}
+
+// robust=true on the cassette sequence with textured clutter over 30 % of
+// the object in frames [70, 130): per object, the meta's visible fraction
+// and landmark flags (getters and fields), the bus message's and those of
+// an aam::Tracker run on the same frames with the element's options (the
+// defaults with ErrorNorm::kRobust and max-search-configurations 2000) are
+// the same; frames of the window where the object is tracked flag hidden
+// landmarks 0, and no landmark is flagged on a clean frame.
+TEST_F(AamTrack, RobustFitsReportVisibilityAsTheTrackerInMetaAndMessage) {
+  synth::CassetteOptions so;
+  so.frames = 200;
+  so.occluder = synth::Occluder::kClutter;
+  so.occluded_fraction = 0.3;
+  const synth::FrameRange window = synth::DisturbanceWindow(so);
+  ASSERT_EQ(window.begin, 70);
+  ASSERT_EQ(window.end, 130);
+  Start(CapsFor(GST_VIDEO_FORMAT_GRAY8, synth::kQcifWidth, synth::kQcifHeight));
+  g_object_set(h_->element, "robust", TRUE, nullptr);
+  TrackerOptions options;
+  options.fit.norm = ErrorNorm::kRobust;
+  options.init.max_configurations = 2000;
+  Tracker tracker(Model::Load(CassetteModelPath()), options);
+  const guint n_points = static_cast<guint>(NumPoints());
+
+  int tracked_in_window = 0, flagged_frames = 0, tracked_clean = 0;
+  int hidden = 0, hidden_flagged = 0;
+  double min_window_fraction = 1, min_clean_fraction = 1;
+  for (int i = 0; i < so.frames; i++) {
+    SCOPED_TRACE("frame " + std::to_string(i));
+    const synth::SyntheticImage f = synth::RenderCassetteFrame(so, i);
+    Pulled p;
+    PushPull(Timestamped(MakeFrame(f.image, GST_VIDEO_FORMAT_GRAY8), i), &p);
+    const std::vector<TrackedObject>& expected = tracker.Process(f.image);
+    std::vector<GstMessage*> messages = PopElementMessages(bus_, "aamtrack");
+    ASSERT_EQ(messages.size(), 1u);
+    const GValue* list = gst_structure_get_value(
+        gst_message_get_structure(messages[0]), "objects");
+    ASSERT_TRUE(list != nullptr && GST_VALUE_HOLDS_LIST(list));
+    const GstAamFitMeta* meta = p.meta();
+    ASSERT_EQ(meta->n_objects, expected.size());
+    ASSERT_EQ(gst_value_list_get_size(list), expected.size());
+    for (guint j = 0; j < meta->n_objects; j++) {
+      const GstAamFitObject* o = &meta->objects[j];
+      const FitResult& fit = expected[j].fit;
+      const GstStructure* m =
+          gst_value_get_structure(gst_value_list_get_value(list, j));
+      ASSERT_EQ(o->id, static_cast<guint>(expected[j].id));
+      ASSERT_EQ(gst_aam_fit_object_get_n_points(o), n_points);
+      // The fit is the tracker's.
+      EXPECT_LT(MeanDistance(PointsOf(*o), fit.shape_in_image), 1e-4);
+      // Visible fraction: getter, field, message, tracker.
+      const double fraction = gst_aam_fit_object_get_visible_fraction(o);
+      EXPECT_EQ(fraction, o->visible_fraction);
+      EXPECT_EQ(fraction, fit.visible_fraction);
+      EXPECT_GE(fraction, 0.0);
+      EXPECT_LE(fraction, 1.0);
+      double message_fraction = -1;
+      EXPECT_TRUE(gst_structure_get_double(m, "visible-fraction",
+                                           &message_fraction));
+      EXPECT_EQ(message_fraction, fraction);
+      // Landmark flags: getter, field, message, tracker.
+      guint n = 0;
+      const guint8* flags = gst_aam_fit_object_get_point_visible(o, &n);
+      ASSERT_EQ(n, n_points);
+      ASSERT_NE(flags, nullptr);
+      EXPECT_EQ(flags, o->point_visible);
+      const std::vector<guint> from_meta(flags, flags + n);
+      ASSERT_EQ(fit.point_visible.size(), n_points);
+      EXPECT_EQ(from_meta, std::vector<guint>(fit.point_visible.begin(),
+                                              fit.point_visible.end()));
+      EXPECT_EQ(PointVisibleOf(m), from_meta);
+    }
+    for (GstMessage* msg : messages) gst_message_unref(msg);
+
+    const GstAamFitObject* o = p.object();
+    if (o == nullptr) continue;
+    int zeros = 0;
+    for (guint k = 0; k < n_points; k++) {
+      zeros += o->point_visible[k] == 0;
+      if (window.contains(i) && f.occluded[k]) {
+        hidden++;
+        hidden_flagged += o->point_visible[k] == 0;
+      }
+    }
+    if (window.contains(i)) {
+      tracked_in_window++;
+      flagged_frames += zeros > 0;
+      min_window_fraction = std::min(min_window_fraction, o->visible_fraction);
+    } else {
+      tracked_clean++;
+      EXPECT_EQ(zeros, 0) << "landmarks flagged occluded on a clean frame";
+      min_clean_fraction = std::min(min_clean_fraction, o->visible_fraction);
+    }
+  }
+  std::cout << "tracked " << tracked_in_window << " of the "
+            << window.end - window.begin << " occluded frames, "
+            << flagged_frames << " with landmarks flagged; hidden landmarks "
+            << "flagged " << hidden_flagged << "/" << hidden
+            << "; smallest visible fraction " << min_window_fraction
+            << " occluded, " << min_clean_fraction << " clean\n";
+  EXPECT_GE(tracked_in_window, (window.end - window.begin) / 2);
+  EXPECT_GE(flagged_frames, tracked_in_window * 9 / 10);
+  EXPECT_GE(hidden_flagged, hidden * 9 / 10);
+  EXPECT_GT(hidden, 0);
+  EXPECT_GE(tracked_clean, so.frames - (window.end - window.begin) - 5);
+  EXPECT_LT(min_window_fraction, 0.9);
 }
 
 TEST_F(AamTrack, NoMessagesWhenPostMessagesIsOff) {

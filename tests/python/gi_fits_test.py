@@ -8,7 +8,8 @@ triangles, lost objects) and the test checks, frame by frame, that
 
   * the meta and the element's `aamtrack` bus message of the same timestamp
     hold the same objects (id, state, error, iterations, converged, frame
-    size, every point, pose, parameters) and triangles;
+    size, every point, pose, parameters, visible fraction, per-landmark
+    visibility flags) and triangles;
   * the points are where the ground truth (groundtruth.csv) puts the object,
     inside the frame, and the object is reported lost when it leaves;
   * the pose is the one the points imply (the centroid of the landmarks is
@@ -16,7 +17,13 @@ triangles, lost objects) and the test checks, frame by frame, that
     the two poses differ by), the parameters are the model's count and move,
     the triangles are the model's (aam-info) and index its points;
   * the C getters behave on a buffer built here (no meta -> None, an object
-    added through GstAam reads back, an index out of range -> None).
+    added through GstAam reads back, an index out of range -> None);
+  * with robust=true on a sequence whose object is partly hidden by clutter
+    (aam-synth --occluder clutter), meta and bus message agree on the
+    visibility too, landmarks are flagged occluded (0) on the frames of the
+    occlusion where the object is tracked, and on no clean frame; without
+    robust every flag is 1 and the visible fraction is the part of the
+    object inside the frame (below 1 while it slides out).
 
 Environment (set by tests/python/meson.build, or by the install test for an
 installed tree): GST_PLUGIN_PATH, GI_TYPELIB_PATH, AAM_TOOLS_DIR (aam-synth,
@@ -54,16 +61,22 @@ def tool(name):
 
 
 def make_fixture(root):
-    """The synthetic sequence (the object leaves over [0.4, 0.55) of it) and
-    a model built from its training views."""
+    """The synthetic sequence (the object leaves over [0.4, 0.55) of it), a
+    model built from its training views and a sequence with an occluder
+    (textured clutter over 30 % of the object over [0.35, 0.65) of it)."""
     synth = os.path.join(root, 'synth')
+    occluded = os.path.join(root, 'synth-occluded')
     model = os.path.join(root, 'cassette.aam')
     if not os.path.exists(model):
         subprocess.run([tool('aam-synth'), '--out', synth, '--frames', str(FRAMES),
                         '--leaves-frame'], check=True, stdout=subprocess.DEVNULL)
         subprocess.run([tool('aam-build'), '--out', model, os.path.join(synth, 'train')],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return model, os.path.join(synth, 'sequence')
+    if not os.path.exists(os.path.join(occluded, 'sequence', 'occlusion.csv')):
+        subprocess.run([tool('aam-synth'), '--out', occluded, '--frames', str(FRAMES),
+                        '--occluder', 'clutter', '--occluded', '0.3'],
+                       check=True, stdout=subprocess.DEVNULL)
+    return model, os.path.join(synth, 'sequence'), os.path.join(occluded, 'sequence')
 
 
 def read_truth(sequence_dir):
@@ -96,27 +109,32 @@ def copy_meta(buffer):
         scale, rotation, tx, ty = o.get_pose()
         error, threshold = o.get_error()
         # The struct fields agree with the getters.
-        check((o.id, o.state, o.scale, o.rotation, o.tx, o.ty, o.error) ==
-              (o.get_id(), o.get_state(), scale, rotation, tx, ty, error),
+        check((o.id, o.state, o.scale, o.rotation, o.tx, o.ty, o.error, o.visible_fraction) ==
+              (o.get_id(), o.get_state(), scale, rotation, tx, ty, error,
+               o.get_visible_fraction()),
               'fields differ from getters')
+        check(o.get_n_points() == len(o.get_points() or []) // 2, 'get_n_points')
         objects.append({
             'id': o.get_id(), 'state': o.get_state(),
             'points': list(o.get_points() or []), 'n_points': len(o.get_points() or []) // 2,
             'pose': (scale, rotation, tx, ty),
             'params': list(o.get_params() or []), 'n_params': len(o.get_params() or []),
             'error': error, 'threshold': threshold,
-            'iterations': o.iterations, 'converged': bool(o.converged)})
+            'iterations': o.iterations, 'converged': bool(o.converged),
+            'visible_fraction': o.get_visible_fraction(),
+            'point_visible': list(o.get_point_visible() or [])})
     check(meta.get_object(meta.get_n_objects()) is None, 'object past the end is not None')
     return {'width': meta.get_width(), 'height': meta.get_height(),
             'n_lost': meta.get_n_lost(),
             'triangles': list(meta.get_triangle_indices() or []), 'objects': objects}
 
 
-def run_pipeline(model, sequence_dir):
+def run_pipeline(model, sequence_dir, robust=False):
     pipeline = Gst.parse_launch(
         f'multifilesrc location="{sequence_dir}/frame_%05d.png" index=0 '
         'caps=image/png,framerate=25/1 ! pngdec ! videoconvert '
-        f'! aamtrack name=track model="{model}" ! fakesink sync=false')
+        f'! aamtrack name=track model="{model}" robust={str(robust).lower()} '
+        '! fakesink sync=false')
     metas = {}
 
     def probe(pad, info):
@@ -148,9 +166,10 @@ def run_pipeline(model, sequence_dir):
         for o in s.get_value('objects'):
             objects.append({k: o.get_value(k) for k in (
                 'id', 'state', 'error', 'converged', 'iterations', 'frame-width',
-                'frame-height', 'scale', 'rotation', 'tx', 'ty')})
+                'frame-height', 'scale', 'rotation', 'tx', 'ty', 'visible-fraction')})
             objects[-1]['points'] = list(o.get_value('points'))
             objects[-1]['params'] = list(o.get_value('params'))
+            objects[-1]['point-visible'] = list(o.get_value('point-visible'))
         messages[s.get_value('timestamp')] = {
             'objects': objects, 'triangles': list(s.get_value('triangles'))}
     pipeline.set_state(Gst.State.NULL)
@@ -201,9 +220,15 @@ def check_api_on_own_buffer():
     check(GstAam.fit_state_get_name(GstAam.FitState.TRACKING) == 'tracking', 'state name')
     check((back.get_width(), back.get_height()) == (320, 240), 'frame size')
     check(tuple(got.get_pose()) == (1.0, 0.0, 0.0, 0.0), f'pose of a new object: {got.get_pose()}')
+    # A new object is wholly visible: fraction 1, one flag 1 per point.
+    check(got.get_n_points() == 3, f'get_n_points {got.get_n_points()}')
+    check(got.get_visible_fraction() == 1.0, f'visible fraction {got.get_visible_fraction()}')
+    check(list(got.get_point_visible()) == [1, 1, 1],
+          f'point flags of a new object: {list(got.get_point_visible())}')
     # The counts and arrays cannot be written from Python (a larger count
     # would make the getters read past the arrays).
-    for field, value in (('n_points', 100000000), ('n_params', 100000000), ('points', 0)):
+    for field, value in (('n_points', 100000000), ('n_params', 100000000), ('points', 0),
+                         ('point_visible', 0)):
         try:
             setattr(got, field, value)
             check(False, f'{field} is writable from Python')
@@ -217,6 +242,61 @@ def check_api_on_own_buffer():
     check(back.get_n_objects() == 1, 'object count changed')
     del back, meta, buf   # the Python object is a copy: it outlives the buffer
     check(list(got.get_points()) == [1.5, 2.5, 3.5, 4.5, 5.5, 6.5], 'copy lost its points')
+    check(list(got.get_point_visible()) == [1, 1, 1], 'copy lost its point flags')
+
+
+def compare_objects(where, meta_objects, msg):
+    """Meta vs bus message: every visibility figure the same. Returns the
+    number of flags compared."""
+    compared = 0
+    for o, m in zip(meta_objects, msg):
+        check(o['visible_fraction'] == m['visible-fraction'],
+              f'{where}: visible fraction {o["visible_fraction"]} vs bus {m["visible-fraction"]}')
+        check(0.0 <= o['visible_fraction'] <= 1.0,
+              f'{where}: visible fraction {o["visible_fraction"]} outside [0, 1]')
+        check(len(o['point_visible']) == o['n_points'],
+              f'{where}: {len(o["point_visible"])} flags for {o["n_points"]} points')
+        check(o['point_visible'] == m['point-visible'],
+              f'{where}: flags {o["point_visible"]} vs bus {m["point-visible"]}')
+        check(all(v in (0, 1) for v in o['point_visible']), f'{where}: flags not 0/1')
+        compared += len(o['point_visible'])
+    return compared
+
+
+def check_occluded_run(model, sequence_dir):
+    """robust=true through the occluded sequence: meta == bus, and flags 0
+    where the occluder is, on no clean frame."""
+    metas, messages = run_pipeline(model, sequence_dir, robust=True)
+    frame_pts = sorted(metas)
+    check(len(frame_pts) == FRAMES, f'occluded: {len(frame_pts)} buffers, expected {FRAMES}')
+    check(sorted(messages) == frame_pts, 'occluded: bus messages and buffers differ')
+    # aam-synth's window: frames [ceil(0.35 n), ceil(0.65 n)).
+    begin, end = (7 * FRAMES + 19) // 20, (13 * FRAMES + 19) // 20
+    tracked_window = flagged_window = compared = 0
+    for frame, pts in enumerate(frame_pts):
+        meta = metas[pts]
+        where = f'occluded frame {frame}'
+        if not check(meta is not None, f'{where}: no GstAamFitMeta'):
+            continue
+        msg = messages.get(pts, {'objects': []})['objects']
+        check(len(meta['objects']) == len(msg), f'{where}: object counts differ')
+        compared += compare_objects(where, meta['objects'], msg)
+        for o in meta['objects']:
+            if o['state'] == GstAam.FitState.LOST:
+                continue
+            hidden = o['point_visible'].count(0)
+            if begin <= frame < end:
+                tracked_window += 1
+                flagged_window += hidden > 0
+            else:
+                check(hidden == 0, f'{where}: {hidden} landmarks flagged on a clean frame')
+    check(tracked_window >= (end - begin) // 2,
+          f'occluded: tracked on {tracked_window} of {end - begin} occluded frames')
+    check(flagged_window >= 0.9 * tracked_window,
+          f'occluded: landmarks flagged on {flagged_window} of {tracked_window} tracked '
+          'occluded frames')
+    print(f'robust: tracked {tracked_window} of {end - begin} occluded frames, landmarks '
+          f'flagged on {flagged_window}; {compared} flags compared with the bus', file=sys.stderr)
 
 
 def main():
@@ -236,16 +316,18 @@ def main():
     with tempfile.TemporaryDirectory(prefix='aam-gi-') as tmp:
         fixture = os.environ.get('AAM_FIXTURE_DIR') or tmp
         os.makedirs(fixture, exist_ok=True)
-        model, sequence_dir = make_fixture(fixture)
+        model, sequence_dir, occluded_dir = make_fixture(fixture)
         truth = read_truth(sequence_dir)
         n_model_triangles = model_triangles(model)
         metas, messages = run_pipeline(model, sequence_dir)
+        check_occluded_run(model, occluded_dir)
 
     frame_pts = sorted(metas)
     check(len(frame_pts) == FRAMES, f'{len(frame_pts)} buffers, expected {FRAMES}')
     check(sorted(messages) == frame_pts, 'bus messages and buffers have different timestamps')
 
-    tracked_frames = lost_frames = compared_points = 0
+    tracked_frames = lost_frames = compared_points = compared_flags = 0
+    partly_outside = 0   # tracked frames whose visible fraction is below 1
     reference = None   # (points, pose) of the first tracked frame
     params_seen = set()
     first_absent = int(math.ceil(0.4 * FRAMES))
@@ -279,6 +361,13 @@ def main():
                   f'{where}: pose {o["pose"]} vs bus {(m["scale"], m["rotation"], m["tx"], m["ty"])}')
             check(o['params'] == m['params'],
                   f'{where}: {len(o["params"])} parameters differ from the bus message\'s')
+        compared_flags += compare_objects(where, meta['objects'], msg)
+        for o in meta['objects']:
+            # Without robust nothing is flagged occluded.
+            check(all(v == 1 for v in o['point_visible']),
+                  f'{where}: a landmark flagged occluded without robust')
+            partly_outside += (o['state'] != GstAam.FitState.LOST and
+                               o['visible_fraction'] < 1.0)
         # --- triangles ------------------------------------------------------
         tri = meta['triangles']
         check(len(tri) > 0 and len(tri) % 3 == 0, f'{where}: {len(tri)} triangle indices')
@@ -342,6 +431,9 @@ def main():
           f'lost at frames {lost_at}, the object leaves at frame {first_absent}')
     check(len(params_seen) > FRAMES // 4, f'only {len(params_seen)} distinct parameter vectors')
     check(compared_points > 0, 'no points compared')
+    check(compared_flags > 0, 'no visibility flags compared')
+    check(partly_outside > 0, 'the visible fraction never fell below 1 while the object '
+          'slid out of the frame')
     print(f'{len(frame_pts)} frames, {tracked_frames} checked against the truth, '
           f'lost in frames {lost_at}, {compared_points} coordinates compared with the bus',
           file=sys.stderr)
