@@ -23,6 +23,17 @@ cv::Point ToFixed(const GstAamFitObject& o, guint k, cv::Point2d origin) {
   return drawing::Subpixel(o.points[2 * k], o.points[2 * k + 1], origin);
 }
 
+// An occluded landmark (point_visible 0) is drawn as a hollow ring of
+// this radius and 1 pixel wide, a visible one as a filled dot: the ring's
+// centre keeps the frame's pixels even where the dots are tiny.
+int OccludedRadius(const DrawStyle& style) {
+  return std::max(style.point_radius, 2);
+}
+
+bool PointVisible(const GstAamFitObject& o, guint k) {
+  return o.point_visible == nullptr || o.point_visible[k] != 0;
+}
+
 cv::Rect2d PointsRect(const GstAamFitObject& o) {
   const Box b = PointsBox(o);
   return {b.x, b.y, b.width, b.height};
@@ -130,9 +141,15 @@ void DrawFits(const GstAamFitMeta& meta,
                              style.line_thickness);
     if (style.points) {
       for (guint k = 0; k < o.n_points; k++) {
-        cv::circle(image, ToFixed(o, k, origin),
-                   static_cast<int>(style.point_radius * kSubpixelOne), colour,
-                   cv::FILLED, cv::LINE_AA, kSubpixelShift);
+        if (PointVisible(o, k)) {
+          cv::circle(image, ToFixed(o, k, origin),
+                     static_cast<int>(style.point_radius * kSubpixelOne),
+                     colour, cv::FILLED, cv::LINE_AA, kSubpixelShift);
+        } else {
+          cv::circle(image, ToFixed(o, k, origin),
+                     static_cast<int>(OccludedRadius(style) * kSubpixelOne),
+                     colour, 1, cv::LINE_AA, kSubpixelShift);
+        }
       }
     }
     const cv::Rect2d box = PointsRect(o);
@@ -162,7 +179,9 @@ cv::Rect DrawnArea(const GstAamFitMeta& meta, const DrawStyle& style) {
     const GstAamFitObject& o = meta.objects[i];
     if (!Visible(o)) continue;
     const double margin =
-        std::max(style.point_radius, style.line_thickness) + 2;
+        std::max({style.point_radius, OccludedRadius(style),
+                  style.line_thickness}) +
+        2;
     cv::Rect2d box = PointsRect(o);
     box.x -= margin;
     box.y -= margin;

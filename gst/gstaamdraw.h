@@ -65,7 +65,10 @@ class MeshEdgeCache {
 
 // Draws the non-lost objects of `meta` into `image` (CV_8UC1/3/4), the mesh
 // as `edges` (see MeshEdgeCache); `origin` is the frame position of image
-// pixel (0, 0). Allocates nothing large.
+// pixel (0, 0). Visible landmarks are filled dots of style.point_radius,
+// occluded ones (point_visible 0) hollow 1-pixel rings of radius
+// max(point_radius, 2), whose centre is left as it was. Allocates nothing
+// large.
 void DrawFits(const GstAamFitMeta& meta,
               std::span<const drawing::MeshEdge> edges, const DrawStyle& style,
               const cv::Scalar& colour, cv::Point2d origin, cv::Mat& image);

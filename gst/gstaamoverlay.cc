@@ -21,6 +21,11 @@
  * at its subsampled resolution (a chroma sample takes the largest coverage of
  * the luma pixels it spans). GRAY8 gets the colour's luma.
  *
+ * Landmarks the fit flagged occluded (point_visible 0 in the meta: aamtrack
+ * robust=true) are drawn as hollow rings (radius max(point-radius, 2), one
+ * pixel wide), visible ones as filled dots, in every format and in overlay
+ * compositions alike.
+ *
  * Objects in state "lost" are not drawn.
  *
  * |[
@@ -383,7 +388,9 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
 
   g_object_class_install_property(
       gobject_class, PROP_POINTS,
-      g_param_spec_boolean("points", "Points", "Draw the landmarks as dots.",
+      g_param_spec_boolean("points", "Points",
+                           "Draw the landmarks: visible ones as filled dots, "
+                           "those flagged occluded as hollow rings.",
                            kDefaultPoints, rw));
   g_object_class_install_property(
       gobject_class, PROP_MESH,
@@ -412,7 +419,9 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
   g_object_class_install_property(
       gobject_class, PROP_POINT_RADIUS,
       g_param_spec_int("point-radius", "Point radius",
-                       "Landmark dot radius, pixels.", 0, kMaxPointRadius,
+                       "Landmark dot radius, pixels (an occluded "
+                       "landmark's ring: at least 2).",
+                       0, kMaxPointRadius,
                        kDefaultPointRadius, rw));
   g_object_class_install_property(
       gobject_class, PROP_LINE_THICKNESS,
@@ -424,7 +433,8 @@ static void gst_aam_overlay_class_init(GstAamOverlayClass* klass) {
       element_class, "AAM overlay", "Filter/Editor/Video",
       "Draws the Active Appearance Model fits of GstAamFitMeta (from "
       "aamtrack): "
-      "landmarks, mesh, box and id. Attaches a GstVideoOverlayComposition "
+      "landmarks (filled dots; hollow rings where the fit flagged the point "
+      "occluded), mesh, box and id. Attaches a GstVideoOverlayComposition "
       "when downstream supports it, otherwise blends into the frame "
       "in colour (RGB, YUV planar/semi-planar/packed; luma for GRAY8).",
       "aamtrack developers");

@@ -483,6 +483,134 @@ INSTANTIATE_TEST_SUITE_P(EveryFormat, AamOverlayColour,
                                             ::testing::ValuesIn(kColourCases)),
                          ColourParamName);
 
+// --- Occluded landmarks ----------------------------------------------------
+//
+// Two landmarks, one visible and one flagged occluded (point_visible 0, as
+// aamtrack robust=true reports a hidden one), drawn alone as dots of radius
+// kDotRadius: the visible one is a filled dot (its centre takes the colour),
+// the occluded one a hollow ring of that radius (its centre keeps the
+// frame's pixels in every component, the ring itself is drawn).
+constexpr int kDotRadius = 6;
+constexpr int kDotY = 60, kVisibleX = 50, kOccludedX = 120;
+constexpr gfloat kTwoDots[] = {kVisibleX, kDotY, kOccludedX, kDotY};
+
+GstBuffer* TwoDotsFrame(const GstVideoInfo& info) {
+  GstBuffer* buffer = NoiseFrame(info);
+  GstAamFitMeta* meta =
+      gst_buffer_add_aam_fit_meta(buffer, GST_VIDEO_INFO_WIDTH(&info),
+                                  GST_VIDEO_INFO_HEIGHT(&info), nullptr);
+  GstAamFitObject* o = gst_aam_fit_meta_add_object(
+      meta, 1, GST_AAM_FIT_STATE_TRACKING, 2, kTwoDots, 0, nullptr);
+  o->point_visible[1] = 0;
+  return buffer;
+}
+
+GstHarness* TwoDotsHarness(GstVideoFormat format) {
+  GstHarness* h = gst_harness_new("aamoverlay");
+  g_object_set(h->element, "mesh", FALSE, "id", FALSE, "point-radius",
+               kDotRadius, nullptr);
+  gst_harness_set_src_caps_str(h, CapsFor(format, kWidth, kHeight).c_str());
+  return h;
+}
+
+bool SamePixel(const GstVideoFrame* a, const GstVideoFrame* b, int x, int y) {
+  for (guint c = 0; c < GST_VIDEO_FRAME_N_COMPONENTS(a); c++)
+    if (Comp(a, c, x, y) != Comp(b, c, x, y)) return false;
+  return true;
+}
+
+class AamOverlayOccluded : public ::testing::TestWithParam<GstVideoFormat> {};
+
+TEST_P(AamOverlayOccluded, OccludedPointIsAHollowRingVisibleOneAFilledDot) {
+  const GstVideoFormat format = GetParam();
+  GstHarness* h = TwoDotsHarness(format);
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, format, kWidth, kHeight);
+  GstBuffer* in = TwoDotsFrame(info);
+  GstBuffer* in_copy = gst_buffer_copy_deep(in);
+  ASSERT_EQ(gst_harness_push(h, in), GST_FLOW_OK);
+  GstBuffer* out = gst_harness_pull(h);
+  ASSERT_NE(out, nullptr);
+  GstVideoFrame fin, fout;
+  ASSERT_TRUE(gst_video_frame_map(&fin, &info, in_copy, GST_MAP_READ));
+  ASSERT_TRUE(gst_video_frame_map(&fout, &info, out, GST_MAP_READ));
+  // The visible landmark: a filled dot, the default colour at its centre.
+  ExpectColourAt(&fout, kColourCases[1], kVisibleX, kDotY);
+  ExpectColourAt(&fout, kColourCases[1], kVisibleX + 2, kDotY + 2);
+  // The occluded one: its centre and surroundings untouched (chroma
+  // samples spanning them included), its ring drawn.
+  for (int dy = -2; dy <= 2; dy++)
+    for (int dx = -2; dx <= 2; dx++)
+      EXPECT_TRUE(SamePixel(&fin, &fout, kOccludedX + dx, kDotY + dy))
+          << "inside the ring at (" << kOccludedX + dx << ", " << kDotY + dy
+          << ")";
+  for (const auto& [dx, dy] : {std::pair{kDotRadius, 0}, {-kDotRadius, 0},
+                               {0, kDotRadius}, {0, -kDotRadius}})
+    EXPECT_FALSE(SamePixel(&fin, &fout, kOccludedX + dx, kDotY + dy))
+        << "ring not drawn at (" << kOccludedX + dx << ", " << kDotY + dy
+        << ")";
+  gst_video_frame_unmap(&fin);
+  gst_video_frame_unmap(&fout);
+  gst_buffer_unref(in_copy);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryFormat, AamOverlayOccluded, ::testing::ValuesIn(OverlayFormats()),
+    [](const ::testing::TestParamInfo<GstVideoFormat>& p) {
+      return std::string(gst_video_format_to_string(p.param));
+    });
+
+// The same in an overlay composition: opaque at the visible dot's centre,
+// transparent at the occluded one's, its ring drawn.
+TEST(AamOverlayOccludedComposition, OccludedPointIsAHollowRing) {
+  GstHarness* h = TwoDotsHarness(GST_VIDEO_FORMAT_NV12);
+  gst_harness_add_propose_allocation_meta(
+      h, GST_VIDEO_OVERLAY_COMPOSITION_META_API_TYPE, nullptr);
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_NV12, kWidth, kHeight);
+  ASSERT_EQ(gst_harness_push(h, TwoDotsFrame(info)), GST_FLOW_OK);
+  GstBuffer* out = gst_harness_pull(h);
+  ASSERT_NE(out, nullptr);
+  GstVideoOverlayCompositionMeta* cm =
+      gst_buffer_get_video_overlay_composition_meta(out);
+  ASSERT_NE(cm, nullptr);
+  ASSERT_EQ(gst_video_overlay_composition_n_rectangles(cm->overlay), 1u);
+  GstVideoOverlayRectangle* rect =
+      gst_video_overlay_composition_get_rectangle(cm->overlay, 0);
+  gint x = 0, y = 0;
+  guint w = 0, hh = 0;
+  ASSERT_TRUE(
+      gst_video_overlay_rectangle_get_render_rectangle(rect, &x, &y, &w, &hh));
+  GstBuffer* pixels = gst_video_overlay_rectangle_get_pixels_unscaled_argb(
+      rect, GST_VIDEO_OVERLAY_FORMAT_FLAG_PREMULTIPLIED_ALPHA);
+  ASSERT_NE(pixels, nullptr);
+  GstVideoMeta* vm = gst_buffer_get_video_meta(pixels);
+  ASSERT_NE(vm, nullptr);
+  GstVideoInfo argb;
+  gst_video_info_set_format(&argb, GST_VIDEO_OVERLAY_COMPOSITION_FORMAT_RGB, 1,
+                            1);
+  const int a = GST_VIDEO_INFO_COMP_POFFSET(&argb, GST_VIDEO_COMP_A);
+  GstMapInfo map;
+  ASSERT_TRUE(gst_buffer_map(pixels, &map, GST_MAP_READ));
+  const auto alpha = [&](int fx, int fy) {
+    EXPECT_TRUE(fx >= x && fx < x + static_cast<int>(w) && fy >= y &&
+                fy < y + static_cast<int>(hh))
+        << "(" << fx << ", " << fy << ") outside the rectangle";
+    return map.data[vm->offset[0] + (fy - y) * vm->stride[0] +
+                    (fx - x) * 4 + a];
+  };
+  EXPECT_EQ(alpha(kVisibleX, kDotY), 255);
+  EXPECT_EQ(alpha(kOccludedX, kDotY), 0);
+  EXPECT_EQ(alpha(kOccludedX + 2, kDotY + 2), 0);
+  EXPECT_GT(alpha(kOccludedX + kDotRadius, kDotY), 100);
+  EXPECT_GT(alpha(kOccludedX, kDotY - kDotRadius), 100);
+  gst_buffer_unmap(pixels, &map);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
 // The pad templates list every format above (decoders' YUV included), so
 // `decodebin ! aamoverlay` negotiates without a converter.
 TEST(AamOverlayCaps, AcceptsEveryFormatDirectly) {
