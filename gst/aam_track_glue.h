@@ -30,7 +30,9 @@ inline constexpr int kDefaultMaxObjects = 1;
 inline constexpr int kDefaultRedetectInterval = 0;
 inline constexpr double kDefaultQuality = 1.0;
 inline constexpr bool kDefaultTemporalFilter = false;
-inline constexpr bool kDefaultRobust = false;
+// As the library's TrackerOptions: the occlusion-robust norm costs under 2x
+// L2 per frame (README "Occlusion and lighting").
+inline constexpr bool kDefaultRobust = true;
 inline constexpr bool kDefaultDraw = false;
 inline constexpr bool kDefaultPostMessages = true;
 // Whole-frame searches examine at most this many configurations per frame

@@ -691,14 +691,15 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
       gobject_class, PROP_ROBUST,
       g_param_spec_boolean(
           "robust", "Robust error",
-          "Occlusion-robust fitting instead of least squares: texture "
-          "samples far from the model's appearance are outliers, a mesh "
-          "triangle with more than a quarter of its samples outlying is "
-          "dropped whole, and the update and the quality test use the "
-          "visible rest, so occluders and highlights pull the fit less. "
+          "Occlusion-robust fitting (the default) instead of least squares: "
+          "square cells of the object whose residual is far above what a "
+          "good fit leaves there are outliers, left out of the update, "
+          "the photometric normalisation and the quality test, so "
+          "occluders and highlights pull the fit less (at under 2x the "
+          "cost per frame). "
           "The meta, message and aam/fit structure then give the fraction "
           "of the object seen (visible-fraction) and flag each landmark "
-          "found occluded with 0 (point-visible). Without robust every "
+          "found occluded with 0 (point-visible). With robust=false every "
           "flag is 1 and the fraction is the part inside the frame. "
           "Applies from the next frame.",
           kDefaultRobust, rw));

@@ -78,7 +78,7 @@ constexpr char kUsage[] =
     "   \"visible\": [1, 0, ...]}]}\n"
     "`visible_fraction` is the fraction of the object the fit saw and\n"
     "`visible` has one flag per point, 0 where --robust found it occluded\n"
-    "(without --robust all 1, the fraction being the part inside the frame).\n"
+    "(with --no-robust all 1, the fraction being the part inside the frame).\n"
     "Each line goes to the file whole, in one write(2), as soon as it is\n"
     "made, so a run ended in any way (even kill -9) leaves a valid file of\n"
     "complete lines. FITS.jsonl and OUT are created (an existing file\n"
@@ -257,7 +257,7 @@ std::string ElementOptionsHelp() {
        "                       more objects; 0 = only when nothing is tracked (" + int_range("redetect-interval") + ")\n";
   h += "  --quality F          factor on the model's fit-error threshold above which\n"
        "                       an object is lost; < 1 stricter (" + std::string(quality) + ")\n";
-  h += "  --robust             occlusion-robust fitting instead of least squares:\n"
+  h += "  --robust, --no-robust  occlusion-robust fitting, or least squares:\n"
        "                       outlying mesh cells are left out of the fit and\n"
        "                       the landmarks under them get 0 in \"visible\"\n"
        "                       (default " + bool_default("robust") + ")\n";
@@ -347,6 +347,9 @@ Options ParseArgs(int argc, char** argv) {
       element(text);
     } else if (args.Is("--robust") || args.Is("--temporal-filter")) {
       o.properties.push_back({args.arg().substr(2), "true"});
+      o.element_args.push_back(args.arg());
+    } else if (args.Is("--no-robust")) {
+      o.properties.push_back({"robust", "false"});
       o.element_args.push_back(args.arg());
     } else if (args.Is("--init")) {
       o.init = args.Value();

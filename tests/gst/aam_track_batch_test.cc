@@ -420,9 +420,11 @@ TEST_F(AamTrackBatch, TrackerOptionsChangeWhatIsTracked) {
     }
     EXPECT_GT(tracking, kSourceFrames / 2);
   }
-  // --temporal-filter and --robust change the fits.
+  // --temporal-filter and --no-robust change the fits (--robust is the
+  // default, so it does not).
   EXPECT_NE(run("--temporal-filter"), base);
-  EXPECT_NE(run("--robust"), base);
+  EXPECT_NE(run("--no-robust"), base);
+  EXPECT_EQ(run("--robust"), base);
   // The strictest --quality rejects every fit: nothing is ever tracked.
   run("--quality 0.01");
   for (const auto& f : States(out))

@@ -223,7 +223,7 @@ int Occluded(const Json& object) {
 // Textured clutter over 30 % of the cassette in the middle of the sequence:
 // with --robust the lines of the occluded frames where it is tracked flag
 // hidden landmarks 0 (and see less of the object), clean frames flag none;
-// without --robust no landmark is ever flagged.
+// with --no-robust no landmark is ever flagged.
 TEST_F(AamTrackTool, RobustLinesFlagTheOccludedLandmarks) {
   synth::CassetteOptions options;
   options.frames = 100;
@@ -237,7 +237,7 @@ TEST_F(AamTrackTool, RobustLinesFlagTheOccludedLandmarks) {
                 Quote(robust) + " " + Quote(pattern)),
             0)
       << Stderr();
-  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --out " +
+  ASSERT_EQ(Run("--model " + Quote(CassetteModelPath()) + " --no-robust --out " +
                 Quote(plain) + " " + Quote(pattern)),
             0)
       << Stderr();

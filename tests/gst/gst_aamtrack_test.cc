@@ -173,7 +173,7 @@ TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
   EXPECT_EQ(init, 0);  // auto
   EXPECT_DOUBLE_EQ(quality, 1.0);
   EXPECT_FALSE(temporal);
-  EXPECT_FALSE(robust);
+  EXPECT_TRUE(robust);  // as TrackerOptions: the occlusion-robust norm
   EXPECT_FALSE(draw);
   EXPECT_TRUE(post);
   EXPECT_FALSE(qos) << "QoS would drop frames the tracker needs";
