@@ -251,6 +251,34 @@ TEST_F(Tools, BadInputIsAClearError) {
   EXPECT_FALSE(fs::exists(work_ + "/empty.aam")) << "aam-build wrote a model from nothing";
 }
 
+// aam-synth's disturbances: bad values are usage errors naming the option
+// (nothing written); a good one writes the occlusion truth.
+TEST_F(Tools, SynthDisturbanceOptions) {
+  const std::string out = work_ + "/disturbed";
+  const struct {
+    std::string args;
+    const char* says;
+  } bad[] = {
+      {"--occluder bogus", "--occluder"},
+      {"--occluder black --occluded 0.9", "--occluded"},
+      {"--occluder hand --leaves-frame", "--leaves-frame"},
+      {"--lighting sun", "--lighting"},
+  };
+  for (const auto& c : bad) {
+    const Ran r = Run("aam-synth", "--out " + Quote(out) + " --frames 20 --views 2 " + c.args);
+    EXPECT_EQ(r.status, 2) << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find(c.says), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+  const Ran r = Run("aam-synth", "--out " + Quote(out) + " --frames 20 --views 2 --occluder clutter --occluded 0.25");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("clutter occluder over 25 % in frames 7-12"), std::string::npos) << r.out;
+  std::ifstream csv(out + "/sequence/occlusion.csv");
+  int rows = 0;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  EXPECT_EQ(rows, 1 + 6);  // header + frames [ceil(0.35 * 20), ceil(0.65 * 20)) = 7..12
+}
+
 // aam-score against each form of ground truth: the synthetic CSV, a
 // directory of per-frame .pts files and a printf pattern naming them.
 TEST_F(Tools, ScoreMeasuresFitsAgainstCsvOrPtsTruth) {

@@ -87,6 +87,8 @@ int main(int argc, char** argv) {
         else throw aam::Error("--occluder: expected none, black, clutter or hand, got '" + v + "'");
       } else if (arg == "--occluded") {
         options.occluded_fraction = aam::tools::ParseDouble(arg, value());
+        if (!(options.occluded_fraction >= 0.05 && options.occluded_fraction <= 0.6))
+          throw aam::Error("--occluded: must be in [0.05, 0.6], got " + std::to_string(options.occluded_fraction));
       } else if (arg == "--lighting") {
         const std::string v = value();
         if (v == "none") options.lighting = aam::synth::Lighting::kNone;
@@ -101,6 +103,8 @@ int main(int argc, char** argv) {
     return UsageError(e.what());
   }
   if (out_dir.empty()) return UsageError("--out DIR is required");
+  if (options.leaves_frame && options.occluder != aam::synth::Occluder::kNone)
+    return UsageError("--leaves-frame and --occluder cannot be combined");
 
   try {
     aam::synth::WriteCassetteDataset(out_dir, options);
