@@ -171,8 +171,8 @@ TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
 // At 40 % of the object hidden, every occluder: never a wrong fit
 // reported. The object is tracked within 2 px or reported lost, and is
 // re-acquired once the occluder has gone (EverySequence checks that).
-// Measured: black lost for the whole window; clutter lost 22 of 60
-// frames, 0.48 px on the rest; hand lost 58, 1.22 px on the rest.
+// Measured: black lost for the whole window; clutter lost 59 of 60
+// frames, 1.14 px on the other; hand lost 58, 1.22 px on the rest.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());

@@ -88,6 +88,21 @@ Box MeanShapeBox(const Model& model) {
 
 using Clock = std::chrono::steady_clock;
 
+namespace {
+// The fit options of the search for new objects: under ErrorNorm::kRobust
+// the search itself uses L2. Algorithm 1 fits many candidates, each about
+// 4x dearer under the robust norm (search_policy_test: 10 against 38
+// frames of a 15 ms budget to cover a 640x480 frame), and a new object is
+// acquired in the open; its track then fits robustly from the next frame.
+// (Re-initialising a failing track around its last position keeps the
+// tracks' norm: that is where an occluder is.)
+FitOptions SearchFitOptions(const FitOptions& fit) {
+  FitOptions f = fit;
+  if (f.norm == ErrorNorm::kRobust) f.norm = ErrorNorm::kL2;
+  return f;
+}
+}  // namespace
+
 struct Tracker::Impl {
   struct Track {
     int id = 0;
@@ -98,7 +113,7 @@ struct Tracker::Impl {
   };
 
   Impl(const Model& model, const TrackerOptions& o)
-      : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, o.fit), keep_options(o.fit),
+      : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, SearchFitOptions(o.fit)), recovery(model, o.init, o.fit), keep_options(o.fit),
         adopt_options(o.fit), centre_box(MeanShapeBox(model)) {
     keep_options.quality_factor *= o.keep_factor;
     adopt_options.max_iterations = o.init.final_iterations;
@@ -108,7 +123,8 @@ struct Tracker::Impl {
   TrackerOptions options;
   ImagePyramid pyramid;
   Fitter fitter;
-  Initialiser initialiser;
+  Initialiser initialiser;  // new objects (SearchFitOptions)
+  Initialiser recovery;     // a failing track, around its last position, with the tracks' own fit options
   FitOptions keep_options;  // fit options of tracks being propagated
   // kAsync: refining a found object on a later frame, and recovering a
   // failing track on this thread (Algorithm 1's k iterations, every level).
@@ -210,7 +226,7 @@ int Tracker::Impl::PropagateTracks() {
         SearchArea around;  // whole, as a prior box
         around.max_objects = 1;
         around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
-        std::vector<FitResult> found = initialiser.Detect(pyramid, initialiser.options(), around);
+        std::vector<FitResult> found = recovery.Detect(pyramid, recovery.options(), around);
         if (!found.empty()) {
           t.fit = found[0];
           t.fresh = true;
@@ -406,7 +422,8 @@ void Tracker::Impl::AdoptFound(int active) {
 // kAsync: hands this frame to the search thread, unless it is busy.
 void Tracker::Impl::SubmitSearch(int active, const std::vector<Box>* regions) {
   if (!background)
-    background = std::make_unique<internal::BackgroundSearch>(model, options.init, options.fit, options.search_nice);
+    background = std::make_unique<internal::BackgroundSearch>(model, options.init, SearchFitOptions(options.fit),
+                                                              options.search_nice);
   const int wanted = options.max_objects - active - static_cast<int>(added.size());
   if (!background->idle()) {
     report.search = SearchActivity::kSkipped;
