@@ -123,7 +123,7 @@ struct FitScratch {
     rhs.resize(L);
     step.resize(L);
     ldlt.resize(L);
-    Eigen::Index max_q = 0, max_m = 0;
+    robust_ready = false;
     auto shape_map = [](const Eigen::MatrixXd& to, const Eigen::MatrixXd& from) {
       if (to.cols() == 0 || from.cols() == 0) return Eigen::MatrixXd(Eigen::MatrixXd::Zero(to.cols(), from.cols()));
       return Eigen::MatrixXd(to.colPivHouseholderQr().solve(from));
@@ -132,22 +132,6 @@ struct FitScratch {
       const LevelModel& lm = m.levels[l];
       evaluators[l].Reset(m, static_cast<int>(l));
       predictors[l] = lm.predictor;
-      {
-        const Eigen::MatrixXd r = lm.predictor.cast<double>();
-        const Eigen::MatrixXd rrt = r * r.transpose();
-        const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
-        jacobian_t[l] = jt.cast<float>();
-        jtj[l] = jt * jt.transpose();
-        const Eigen::Index q = jt.rows();
-        outer[l].setZero(q, q);
-        hessian[l].setZero(q, q);
-        rhs_f[l].setZero(q);
-        rhs[l].setZero(q);
-        step[l].setZero(q);
-        ldlt[l].compute(Eigen::MatrixXd::Identity(q, q));
-        max_q = std::max(max_q, q);
-        max_m = std::max(max_m, jt.cols());
-      }
       const Eigen::Index np = lm.combined_eigenvalues.size();
       cur[l].setZero(np);
       trial[l].setZero(np);
@@ -156,13 +140,37 @@ struct FitScratch {
       from_level0[l] = shape_map(lm.shape_from_params, m.levels[0].shape_from_params);
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
-    gathered.setZero(max_q, max_m);
     refiner.Reset(m, 0);
     const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
     shape_params.setZero(m.shape.modes.cols());
     shape_params_from_params = m.shape.modes.transpose() * s0;
     params_from_shape_params = shape_map(s0, m.shape.modes);
     model_identity = m.identity;
+  }
+
+  // ErrorNorm::kRobust's buffers, made by its first update (fits under the
+  // other norms, such as Algorithm 1's many candidates, never pay for them).
+  bool robust_ready = false;
+  void PrepareRobust(const ModelData& m) {
+    Eigen::Index max_q = 0, max_m = 0;
+    for (size_t l = 0; l < m.levels.size(); ++l) {
+      const Eigen::MatrixXd r = m.levels[l].predictor.cast<double>();
+      const Eigen::MatrixXd rrt = r * r.transpose();
+      const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
+      jacobian_t[l] = jt.cast<float>();
+      jtj[l] = jt * jt.transpose();
+      const Eigen::Index q = jt.rows();
+      outer[l].setZero(q, q);
+      hessian[l].setZero(q, q);
+      rhs_f[l].setZero(q);
+      rhs[l].setZero(q);
+      step[l].setZero(q);
+      ldlt[l].compute(Eigen::MatrixXd::Identity(q, q));
+      max_q = std::max(max_q, q);
+      max_m = std::max(max_m, jt.cols());
+    }
+    gathered.setZero(max_q, max_m);
+    robust_ready = true;
   }
 };
 
@@ -275,7 +283,8 @@ double LevelError(LevelEvaluator& ev, const FitOptions& o, double scale, double*
 
 // ErrorNorm::kRobust's update: weighted least squares on the inliers,
 // dp = (J^T W J)^-1 J^T W dg. Without outliers it is R dg exactly.
-void RobustUpdate(const LevelEvaluator& ev, size_t li, FitScratch& ws, Eigen::VectorXf& dp) {
+void RobustUpdate(const ModelData& d, const LevelEvaluator& ev, size_t li, FitScratch& ws, Eigen::VectorXf& dp) {
+  if (!ws.robust_ready) ws.PrepareRobust(d);
   const Eigen::VectorXf& w = ev.weights();
   const Eigen::Index m = w.size(), q = dp.size();
   const auto& jt = ws.jacobian_t[li];
@@ -308,7 +317,7 @@ void RobustUpdate(const LevelEvaluator& ev, size_t li, FitScratch& ws, Eigen::Ve
 
 // Phase 2, once per level: the search of section 2.4 from ws.cur[level] and
 // `pose`, both updated in place. The evaluator is left on the accepted state.
-LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions& o, size_t li,
+LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& img, const FitOptions& o, size_t li,
                       FitScratch& ws, Similarity& pose) {
   LevelEvaluator& ev = ws.evaluators[li];
   const Eigen::Index np = lm.combined_eigenvalues.size();
@@ -324,7 +333,7 @@ LevelOutcome FitLevel(const LevelModel& lm, const cv::Mat& img, const FitOptions
   while (out.iterations < o.max_iterations) {
     if (out.inside < 0.5) { out.termination = Termination::kOutsideImage; break; }
     // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
-    if (o.norm == ErrorNorm::kRobust) RobustUpdate(ev, li, ws, dp);
+    if (o.norm == ErrorNorm::kRobust) RobustUpdate(d, ev, li, ws, dp);
     else dp.noalias() = ws.predictors[li] * ev.weighted_residual();
     bool accepted = false;
     double rel = 0;
@@ -432,7 +441,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   for (int level = levels.coarsest; level >= levels.finest; --level) {
     const size_t li = static_cast<size_t>(level);
     if (level < levels.coarsest) ws.cur[li].noalias() = ws.to_finer[li + 1] * ws.cur[li + 1];
-    last = FitLevel(d.levels[li], pyramid.level(level), o, li, ws, pose);
+    last = FitLevel(d, d.levels[li], pyramid.level(level), o, li, ws, pose);
     result->iterations_per_level[li] = last.iterations;
     result->termination = last.termination;
   }

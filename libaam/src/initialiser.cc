@@ -261,7 +261,10 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   std::atomic<bool> stopped{false};
   internal::ParallelFor(static_cast<int>(theta.size()), threads, [&](int i, int w) {
     if (stopped.load(std::memory_order_relaxed)) return;
-    if (cancelled() || (bounded && std::chrono::steady_clock::now() >= area.deadline)) {
+    // A bounded search examines at least its first configuration, so a
+    // search resumed frame after frame always moves on (however slow the
+    // build, or late the deadline).
+    if (cancelled() || (bounded && i > 0 && std::chrono::steady_clock::now() >= area.deadline)) {
       stopped = true;
       return;
     }

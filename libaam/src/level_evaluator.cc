@@ -48,6 +48,12 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
   inlier_fraction_ = 1;
   near_count_.assign(static_cast<size_t>(model.num_points), 0);
   near_inliers_.assign(static_cast<size_t>(model.num_points), 0);
+  cells_ready_ = false;  // PrepareCells(), on the first robust evaluation
+}
+
+void LevelEvaluator::PrepareCells() {
+  const ModelData& model = *model_;
+  const Eigen::Index m = lm_->texture_mean.size();
   // The regions of the robust error: square cells of the reference frame.
   const WarpTable& w = lm_->warp;
   const int side = std::max(2, static_cast<int>(std::lround(std::sqrt(w.num_pixels() / kCellsPerLevel))));
@@ -92,6 +98,7 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
       if (cell_count_[c] > 0) cell_expect_[c] = noise2 + kMisregistration2 * energy[c] / cell_count_[c];
   }
   abs_.resize(std::max<Eigen::Index>(m, static_cast<Eigen::Index>(cell_count_.size())));
+  cells_ready_ = true;
 }
 
 void LevelEvaluator::PlaceShape(const Similarity& t, const Eigen::VectorXd& c) {
@@ -289,6 +296,7 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
 double LevelEvaluator::RobustError(double* cut) {
   const Eigen::Index m = dg_.size();
   if (m == 0) return 0;
+  if (!cells_ready_) PrepareCells();
   // 1. A robust photometric alignment: Huber IRLS on (a, b), its scale
   //    the residual's median absolute deviation (convex, so it finds the
   //    visible part's alignment even from a normalisation an occluder

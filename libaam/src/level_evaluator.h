@@ -93,6 +93,10 @@ class LevelEvaluator {
   // count.
   bool AlignPhotometry(bool inliers_only, double huber_k);
   Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
+  // The cells and their expected residuals: made by the first RobustError()
+  // after Reset() (so fits under the other norms never pay for them).
+  void PrepareCells();
+  bool cells_ready_ = false;
   void CellErrors();  // cell_sum_ = each cell's mean square residual
   // Per cell: its pixels' sum, then mean, square residual; its expected
   // mean square residual on a good fit (Reset); its flags (1 out, 2 hidden).
