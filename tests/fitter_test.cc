@@ -322,7 +322,9 @@ TEST(Fitter, SecondFitOnTheSameWorkspaceAllocatesNothing) {
       g_counting = false;
       Eigen::internal::set_is_malloc_allowed(true);
       EXPECT_EQ(g_allocations.load(), 0) << "heap allocations in a steady-state robust Fit";
-      if (p == &occluded_pyramid) EXPECT_LT(r.visible_fraction, 0.9) << "the occluded frame has no outliers";
+      if (p == &occluded_pyramid) {
+        EXPECT_LT(r.visible_fraction, 0.9) << "the occluded frame has no outliers";
+      }
     }
   }
   // The counter does count: a fresh workspace must allocate.
