@@ -44,6 +44,16 @@ double FractionBelow(const std::vector<double>& v, double t) {
                              static_cast<double>(v.size());
 }
 
+// The ground-truth box of `points` moved and scaled by up to +-10 % of its
+// size (three draws of u, in this order).
+Box PerturbedBox(const Shape& points, std::mt19937& rng, std::uniform_real_distribution<double>& u) {
+  const Box gt = BoundingBox(points);
+  const double dx = u(rng), dy = u(rng), ds = u(rng);
+  const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
+  return Box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w, gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w,
+             h};
+}
+
 TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
   AAM_REQUIRE_DATA("imm_face_db");
   const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
@@ -75,11 +85,7 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
   std::vector<double> start_e, box_e, auto_e;
   ImagePyramid pyramid;
   for (const TrainingSample& s : faces.samples) {
-    const Box gt = BoundingBox(s.points);
-    const double dx = u(rng), dy = u(rng), ds = u(rng);
-    const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
-    const Box box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w, gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h,
-                  w, h};
+    const Box box = PerturbedBox(s.points, rng, u);
     const FitState start = StartFromBox(model, box);
     start_e.push_back(NormalisedError(start.image_from_model * model.ShapeInstance(0, start.params), s.points));
     pyramid.Build(s.image, model.num_levels(), model.channels());
@@ -138,12 +144,8 @@ TEST(ImmFaces, SpotLightImagesFitAsWellAsFrontalOnes) {
     auto mean_error = [&](const std::vector<std::string>& files) {
       std::vector<double> e;
       for (const TrainingSample& s : LoadTrainingSet(files).samples) {
-        const Box gt = BoundingBox(s.points);
-        const double dx = u(rng), dy = u(rng), ds = u(rng);
-        const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
         SearchArea narrowed;
-        narrowed.region = Box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w,
-                              gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w, h};
+        narrowed.region = PerturbedBox(s.points, rng, u);
         pyramid.Build(s.image, model.num_levels(), model.channels());
         const std::vector<FitResult> found = initialiser.Detect(pyramid, narrowed);
         e.push_back(found.empty() ? 1e9 : NormalisedError(found[0].shape_in_image, s.points));
@@ -184,12 +186,8 @@ TEST(ImmFaces, ShippedFaceModelFitsUnseenFaces) {
   std::vector<double> errors;
   ImagePyramid pyramid;
   for (const TrainingSample& s : faces.samples) {
-    const Box gt = BoundingBox(s.points);
-    const double dx = u(rng), dy = u(rng), ds = u(rng);
-    const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
     SearchArea narrowed;
-    narrowed.region = Box{gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w,
-                          gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w, h};
+    narrowed.region = PerturbedBox(s.points, rng, u);
     pyramid.Build(s.image, model.num_levels(), model.channels());
     const std::vector<FitResult> fits = initialiser.Detect(pyramid, narrowed);
     errors.push_back(fits.empty() ? 1e9 : NormalisedError(fits[0].shape_in_image, s.points));

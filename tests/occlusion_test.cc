@@ -150,13 +150,12 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
   }
 }
 
-// Textured clutter over 30 % of the object (the label) for 60 frames: the
-// robust norm keeps the track throughout, within 1 px, and flags the
-// hidden landmarks (measured: 0 lost, 0.38 px, 237 of 240 hidden points
-// flagged, 7 of 2160 visible ones). L2 loses the object for the whole
-// window.
-TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
-  const synth::CassetteOptions so = Sequence(Occluder::kClutter, 0.3, Lighting::kNone);
+// An occluder over 30 % of the object for 60 frames: the robust norm keeps
+// the track throughout within 1 px, reports no wrong fit and flags >= 90 %
+// of the hidden landmarks and <= 5 % of the visible ones; L2 loses more
+// than half of the window.
+void ExpectKeptThroughout(Occluder occluder) {
+  const synth::CassetteOptions so = Sequence(occluder, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
   const TrackRun l2 = Track(so, L2());
   std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
@@ -167,6 +166,13 @@ TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) {
   EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
   EXPECT_GT(l2.lost_in_window, 30);
 }
+
+// Textured clutter over 30 % of the object (the label) for 60 frames: the
+// robust norm keeps the track throughout, within 1 px, and flags the
+// hidden landmarks (measured: 0 lost, 0.38 px, 237 of 240 hidden points
+// flagged, 7 of 2160 visible ones). L2 loses the object for the whole
+// window.
+TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
 
 // At 40 % of the object hidden, every occluder: never a wrong fit
 // reported. The object is tracked within 2 px or reported lost, and is
@@ -185,18 +191,7 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
 // 0.42 px, 186 of 186 hidden points flagged and 69 of 2214 visible ones);
 // L2 loses 43 of the 60 frames.
-TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) {
-  const synth::CassetteOptions so = Sequence(Occluder::kHand, 0.3, Lighting::kNone);
-  const TrackRun robust = Track(so, Robust());
-  const TrackRun l2 = Track(so, L2());
-  std::cout << "robust: " << Describe(robust) << "\nL2: " << Describe(l2) << "\n";
-  EXPECT_EQ(robust.lost, 0);
-  EXPECT_EQ(robust.wrong, 0);
-  EXPECT_LE(robust.window_mean(), 1.0);
-  EXPECT_GT(l2.lost_in_window, 30);
-  EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
-  EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
-}
+TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
 
 // A saturating specular highlight moving over the object for 60 frames:
 // tracked throughout within 0.5 px (measured 0.35 px; its saturated cells

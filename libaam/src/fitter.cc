@@ -88,15 +88,18 @@ struct FitScratch {
   // predictor the J whose least-squares solution R is), row-major (4 + p) x m,
   // and J^T J. The weighted step is (J^T W J)^-1 J^T W dg, J^T W J = J^T J
   // minus the outliers' outer products.
-  std::vector<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> jacobian_t;
-  std::vector<Eigen::MatrixXd> jtj;
+  struct RobustLevel {
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jacobian_t;
+    Eigen::MatrixXd jtj;
+    // The solve's buffers, sized (4 + p).
+    Eigen::MatrixXf outer;
+    Eigen::MatrixXd hessian;
+    Eigen::VectorXf rhs_f;
+    Eigen::VectorXd rhs, step;
+    Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  };
+  std::vector<RobustLevel> robust;  // per level, made by PrepareRobust
   Eigen::MatrixXf gathered;  // (4 + p) x m: the outliers' (or inliers') Jacobian columns
-  // Per level, sized (4 + p): the solve's buffers.
-  std::vector<Eigen::MatrixXf> outer;
-  std::vector<Eigen::MatrixXd> hessian;
-  std::vector<Eigen::VectorXf> rhs_f;
-  std::vector<Eigen::VectorXd> rhs, step;
-  std::vector<Eigen::LDLT<Eigen::MatrixXd>> ldlt;
   // The project-out stage at level 0 works on the shape parameters b_s:
   // b_s = Phi_s^T S c, and back by least squares on the shape.
   ProjectOutRefiner refiner;
@@ -115,14 +118,7 @@ struct FitScratch {
     from_level0.resize(L);
     to_level0.resize(L);
     predictors.resize(L);
-    jacobian_t.resize(L);
-    jtj.resize(L);
-    outer.resize(L);
-    hessian.resize(L);
-    rhs_f.resize(L);
-    rhs.resize(L);
-    step.resize(L);
-    ldlt.resize(L);
+    robust.resize(L);
     robust_ready = false;
     auto shape_map = [](const Eigen::MatrixXd& to, const Eigen::MatrixXd& from) {
       if (to.cols() == 0 || from.cols() == 0) return Eigen::MatrixXd(Eigen::MatrixXd::Zero(to.cols(), from.cols()));
@@ -157,15 +153,16 @@ struct FitScratch {
       const Eigen::MatrixXd r = m.levels[l].predictor.cast<double>();
       const Eigen::MatrixXd rrt = r * r.transpose();
       const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
-      jacobian_t[l] = jt.cast<float>();
-      jtj[l] = jt * jt.transpose();
+      RobustLevel& rl = robust[l];
+      rl.jacobian_t = jt.cast<float>();
+      rl.jtj = jt * jt.transpose();
       const Eigen::Index q = jt.rows();
-      outer[l].setZero(q, q);
-      hessian[l].setZero(q, q);
-      rhs_f[l].setZero(q);
-      rhs[l].setZero(q);
-      step[l].setZero(q);
-      ldlt[l].compute(Eigen::MatrixXd::Identity(q, q));
+      rl.outer.setZero(q, q);
+      rl.hessian.setZero(q, q);
+      rl.rhs_f.setZero(q);
+      rl.rhs.setZero(q);
+      rl.step.setZero(q);
+      rl.ldlt.compute(Eigen::MatrixXd::Identity(q, q));
       max_q = std::max(max_q, q);
       max_m = std::max(max_m, jt.cols());
     }
@@ -287,7 +284,8 @@ void RobustUpdate(const ModelData& d, const LevelEvaluator& ev, size_t li, FitSc
   if (!ws.robust_ready) ws.PrepareRobust(d);
   const Eigen::VectorXf& w = ev.weights();
   const Eigen::Index m = w.size(), q = dp.size();
-  const auto& jt = ws.jacobian_t[li];
+  FitScratch::RobustLevel& rl = ws.robust[li];
+  const auto& jt = rl.jacobian_t;
   // All in, or too few in to solve on (a fit far off: every cell looks
   // outlying), the plain update.
   if (ev.inlier_fraction() >= 1.0 || ev.inlier_fraction() < kMinUpdateInliers || jt.cols() != m) {
@@ -301,18 +299,17 @@ void RobustUpdate(const ModelData& d, const LevelEvaluator& ev, size_t li, FitSc
   for (Eigen::Index i = 0; i < m; ++i)
     if ((w(i) == 0.f) == few_outliers) ws.gathered.col(n++).head(q) = jt.col(i);
   auto g = ws.gathered.topLeftCorner(q, n);
-  Eigen::MatrixXf& outer = ws.outer[li];
-  outer.noalias() = g * g.transpose();
-  Eigen::MatrixXd& h = ws.hessian[li];
-  if (few_outliers) h = ws.jtj[li] - outer.cast<double>();
-  else h = outer.cast<double>();
+  rl.outer.noalias() = g * g.transpose();
+  Eigen::MatrixXd& h = rl.hessian;
+  if (few_outliers) h = rl.jtj - rl.outer.cast<double>();
+  else h = rl.outer.cast<double>();
   // A small ridge keeps parameters the inliers do not see at their value.
   h.diagonal().array() += 1e-6 * h.diagonal().maxCoeff() + 1e-12;
-  ws.rhs_f[li].noalias() = jt * ev.weighted_residual();
-  ws.rhs[li] = ws.rhs_f[li].cast<double>();
-  ws.ldlt[li].compute(h);
-  ws.step[li] = ws.ldlt[li].solve(ws.rhs[li]);
-  dp = ws.step[li].cast<float>();
+  rl.rhs_f.noalias() = jt * ev.weighted_residual();
+  rl.rhs = rl.rhs_f.cast<double>();
+  rl.ldlt.compute(h);
+  rl.step = rl.ldlt.solve(rl.rhs);
+  dp = rl.step.cast<float>();
 }
 
 // Phase 2, once per level: the search of section 2.4 from ws.cur[level] and

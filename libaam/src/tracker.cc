@@ -90,10 +90,10 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 // The fit options of the search for new objects: under ErrorNorm::kRobust
-// the search itself uses L2. Algorithm 1 fits many candidates, each about
-// 4x dearer under the robust norm (search_policy_test: 10 against 38
-// frames of a 15 ms budget to cover a 640x480 frame), and a new object is
-// acquired in the open; its track then fits robustly from the next frame.
+// the search itself uses L2. Algorithm 1 fits many candidates, each dearer
+// under the robust norm (its cells are scored at every evaluation), and a
+// new object is acquired in the open; its track then fits robustly from
+// the next frame.
 // (Re-initialising a failing track around its last position keeps the
 // tracks' norm: that is where an occluder is.)
 FitOptions SearchFitOptions(const FitOptions& fit) {
