@@ -19,7 +19,7 @@ namespace aam {
 namespace {
 // The presence test under robust norms (see Fitter::Fit's end).
 constexpr double kInlierCutoff = 3.5;  // residual cutoff, in threshold sd's
-constexpr double kMinInliers = 0.5;    // fraction of samples (kRobust: visible ones)
+constexpr double kMinInliers = 0.5;    // fraction of samples (Huber, Lorentzian)
 // ErrorNorm::kRobust solves on the inliers when at least this many are.
 constexpr double kMinUpdateInliers = 0.3;
 }  // namespace
@@ -57,6 +57,8 @@ void FitOptions::Validate() const {
     throw Error("FitOptions.min_relative_decrease must be in [0, 1)");
   if (!(robust_scale > 0 && std::isfinite(robust_scale))) throw Error("FitOptions.robust_scale must be > 0");
   if (!(quality_factor > 0 && std::isfinite(quality_factor))) throw Error("FitOptions.quality_factor must be > 0");
+  if (!(min_visible_fraction >= 0 && min_visible_fraction <= 1))
+    throw Error("FitOptions.min_visible_fraction must be in [0, 1]");
   if (!(param_limit_sigma > 0 && std::isfinite(param_limit_sigma)))
     throw Error("FitOptions.param_limit_sigma must be > 0");
   if (refine_iterations < 0 || refine_iterations > 1000)
@@ -412,7 +414,7 @@ bool PassesQuality(const LevelModel& lf, LevelEvaluator& ev, const FitOptions& o
   if (result.termination == Termination::kOutsideImage || last.inside < 0.9) return false;
   double presence = last.error;
   if (o.norm == ErrorNorm::kRobust) {
-    presence = ev.RobustInlierError(kMinInliers);
+    presence = ev.RobustInlierError(o.min_visible_fraction);
   }
   else if (o.norm != ErrorNorm::kL2)
     presence = ev.InlierError(kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
@@ -428,6 +430,10 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   FitScratch& ws = *workspace.scratch_;
   ws.Prepare(d);
   const LevelRange levels = LevelsToFit(d, pyramid, o);
+  const bool robust = o.norm == ErrorNorm::kRobust;
+  if (robust)  // before anything is written: `result` may hold `start`
+    for (int level = levels.coarsest; level >= levels.finest; --level)
+      ws.evaluators[static_cast<size_t>(level)].SetVisibilityPrior(start.visible.empty() ? nullptr : &start.visible);
   StartAtCoarsest(d, start, levels.coarsest, o, ws);
 
   Similarity pose = start.image_from_model;
@@ -448,7 +454,6 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   ShapeToImage(ws.evaluators[fi].shape_in_level(), levels.finest, result->shape_in_image);
 
   LevelEvaluator& fe = ws.evaluators[fi];
-  const bool robust = o.norm == ErrorNorm::kRobust;
   result->visible_fraction = robust ? fe.visible_fraction() : last.inside;
   fe.PointVisibility(robust, result->point_visible);
 
@@ -456,6 +461,8 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
       result->termination != Termination::kOutsideImage)
     RefineProjectOut(pyramid.level(0), o, ws, pose, result);
 
+  if (robust && levels.finest == 0) fe.SampleVisibility(result->state.visible);
+  else result->state.visible.clear();
   result->state.image_from_model = pose;
   if (levels.finest == 0) result->state.params = ws.cur[0];
   else result->state.params.noalias() = ws.to_level0[fi] * ws.cur[fi];

@@ -24,8 +24,19 @@ constexpr double kOutlierSlope = 0.1;
 // The update and the cost keep the cells within this many times the
 // median cell score at the level's start (at least the visible ones).
 constexpr double kCutOfMedian = 4.0;
-constexpr double kMadToSd = 1.4826;
-constexpr double kHuberK = 1.345;               // Huber's constant, in sd's
+// The robust normalisation: passes of fitting (a, b) on the better half of
+// the cells; the gains it accepts.
+constexpr int kAlignPasses = 4;
+constexpr double kMinGain = 0.2, kMaxGain = 5.0;
+// A second light (a shadow edge): its gain over the first's is within
+// [kMinRelight, 1 / kMinRelight]; only cells with at least this contrast
+// (the mean texture's variance over the cell; the texture has unit
+// variance) may take it.
+constexpr double kMinRelight = 0.25;
+constexpr double kMinRelightContrast = 0.15;
+// ... and when it leaves at most this fraction of the cell's model texture
+// variance unexplained.
+constexpr double kMaxRelightUnexplained = 0.5;
 }  // namespace
 
 void LevelEvaluator::Reset(const ModelData& model, int level) {
@@ -53,11 +64,11 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
 
 void LevelEvaluator::PrepareCells() {
   const ModelData& model = *model_;
-  const Eigen::Index m = lm_->texture_mean.size();
   // The regions of the robust error: square cells of the reference frame.
   const WarpTable& w = lm_->warp;
   const int side = std::max(2, static_cast<int>(std::lround(std::sqrt(w.num_pixels() / kCellsPerLevel))));
   const int cols = (w.width + side - 1) / side, rows = (w.height + side - 1) / side;
+  cell_cols_ = cols;
   cell_.resize(static_cast<size_t>(w.num_pixels()));
   cell_count_.assign(static_cast<size_t>(cols) * static_cast<size_t>(rows), 0);
   for (int p = 0; p < w.num_pixels(); ++p) {
@@ -97,8 +108,79 @@ void LevelEvaluator::PrepareCells() {
     for (size_t c = 0; c < cell_count_.size(); ++c)
       if (cell_count_[c] > 0) cell_expect_[c] = noise2 + kMisregistration2 * energy[c] / cell_count_[c];
   }
-  abs_.resize(std::max<Eigen::Index>(m, static_cast<Eigen::Index>(cell_count_.size())));
+  abs_.resize(static_cast<Eigen::Index>(cell_count_.size()));
+  // Each sample's nearest level-0 sample (through the model frame), for
+  // visibility priors given at level 0.
+  const LevelModel& l0 = model.levels[0];
+  const WarpTable& w0 = l0.warp;
+  std::vector<int32_t> index0(static_cast<size_t>(w0.width) * static_cast<size_t>(w0.height), -1);
+  for (int p = 0; p < w0.num_pixels(); ++p)
+    index0[static_cast<size_t>(w0.pixel_y[static_cast<size_t>(p)]) * static_cast<size_t>(w0.width) +
+           static_cast<size_t>(w0.pixel_x[static_cast<size_t>(p)])] = p;
+  to_level0_.assign(static_cast<size_t>(w.num_pixels()), -1);
+  const double k = l0.ref_scale / lm_->ref_scale;
+  for (int p = 0; p < w.num_pixels(); ++p) {
+    const double x = (w.pixel_x[static_cast<size_t>(p)] - lm_->ref_offset.x()) * k + l0.ref_offset.x();
+    const double y = (w.pixel_y[static_cast<size_t>(p)] - lm_->ref_offset.y()) * k + l0.ref_offset.y();
+    const long xi = std::lround(x), yi = std::lround(y);
+    if (xi >= 0 && yi >= 0 && xi < w0.width && yi < w0.height)
+      to_level0_[static_cast<size_t>(p)] = index0[static_cast<size_t>(yi) * static_cast<size_t>(w0.width) + static_cast<size_t>(xi)];
+  }
+  cell_prior_.assign(cell_count_.size(), 0);
+  prior_second_.assign(cell_count_.size(), 0);
+  moments_.assign(cell_count_.size(), Moments{});
+  cell_state_.assign(cell_count_.size(), 0);
+  flood_.assign(cell_count_.size(), 0);
+  cell_candidate_.assign(cell_count_.size(), 0);
+  // Each cell's contrast: the variance of the mean texture over it.
+  {
+    const int ch = model.channels;
+    std::vector<double> s1(cell_count_.size(), 0.0), s2(cell_count_.size(), 0.0);
+    for (Eigen::Index i = 0; i < lm_->texture_mean.size(); ++i) {
+      const size_t c = static_cast<size_t>(cell_[static_cast<size_t>(i / ch)]);
+      s1[c] += lm_->texture_mean(i);
+      s2[c] += static_cast<double>(lm_->texture_mean(i)) * lm_->texture_mean(i);
+    }
+    cell_contrast_.assign(cell_count_.size(), 0.0);
+    for (size_t c = 0; c < cell_count_.size(); ++c) {
+      const double n = static_cast<double>(cell_count_[c]) * ch;
+      if (n > 0) cell_contrast_[c] = s2[c] / n - (s1[c] / n) * (s1[c] / n);
+    }
+  }
   cells_ready_ = true;
+}
+
+void LevelEvaluator::SetVisibilityPrior(const std::vector<uint8_t>* level0_visible) {
+  if (!cells_ready_) PrepareCells();
+  std::fill(cell_prior_.begin(), cell_prior_.end(), uint8_t{0});
+  std::fill(prior_second_.begin(), prior_second_.end(), uint8_t{0});
+  if (!level0_visible || static_cast<int>(level0_visible->size()) != model_->levels[0].warp.num_pixels()) return;
+  // A cell is hidden a priori when most of its samples were, and under the
+  // second light when most were seen under it.
+  std::fill(cell_sum_.begin(), cell_sum_.end(), 0.0);
+  for (Moments& k : moments_) k.n = 0;  // scratch: the second light's count
+  for (size_t p = 0; p < to_level0_.size(); ++p) {
+    const int32_t q = to_level0_[p];
+    if (q < 0) continue;
+    const uint8_t v = (*level0_visible)[static_cast<size_t>(q)];
+    const size_t c = static_cast<size_t>(cell_[p]);
+    if (v == 0) cell_sum_[c] += 1;
+    else if (v == 2) moments_[c].n += 1;
+  }
+  for (size_t c = 0; c < cell_prior_.size(); ++c) {
+    cell_prior_[c] = cell_count_[c] > 0 && 2 * cell_sum_[c] > cell_count_[c];
+    prior_second_[c] = cell_count_[c] > 0 && 2 * moments_[c].n > cell_count_[c];
+  }
+}
+
+void LevelEvaluator::SampleVisibility(std::vector<uint8_t>& visible) const {
+  const int ch = model_->channels;
+  const Eigen::Index n = visible_.size() / ch;
+  visible.resize(static_cast<size_t>(n));
+  for (Eigen::Index p = 0; p < n; ++p) {
+    const bool second = cells_ready_ && cell_state_[static_cast<size_t>(cell_[static_cast<size_t>(p)])] == 2;
+    visible[static_cast<size_t>(p)] = visible_(p * ch) == 0.f ? 0 : second ? 2 : 1;
+  }
 }
 
 void LevelEvaluator::PlaceShape(const Similarity& t, const Eigen::VectorXd& c) {
@@ -214,57 +296,144 @@ double LevelEvaluator::InlierError(double cutoff, double min_fraction) const {
   return sum / static_cast<double>(n);
 }
 
-
-namespace {
-// |v| at the median, over at most ~128 evenly strided entries (a scale
-// estimate needs no more); `scratch` holds them.
-float MedianAbs(const Eigen::VectorXf& v, Eigen::VectorXf& scratch) {
-  const Eigen::Index m = v.size();
-  const Eigen::Index stride = std::max<Eigen::Index>(1, m / 128);
-  Eigen::Index n = 0;
-  for (Eigen::Index i = 0; i < m; i += stride) scratch(n++) = std::abs(v(i));
-  float* mid = scratch.data() + n / 2;
-  std::nth_element(scratch.data(), mid, scratch.data() + n);
-  return *mid;
+void LevelEvaluator::CellMoments() {
+  const int ch = model_->channels;
+  const Eigen::Index m = dg_.size();
+  const int32_t* cell = cell_.data();
+  const float* g = g_image_.data();
+  const float* mo = g_model_.data();
+  for (Moments& k : moments_) k = Moments{};
+  for (Eigen::Index i = 0; i < m; ++i) {
+    Moments& k = moments_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
+    const double x = g[i], y = mo[i];
+    k.g += x;
+    k.gg += x * x;
+    k.m += y;
+    k.mm += y * y;
+    k.gm += x * y;
+  }
+  for (size_t c = 0; c < moments_.size(); ++c) moments_[c].n = static_cast<double>(cell_count_[c]) * ch;
 }
-}  // namespace
 
-bool LevelEvaluator::AlignPhotometry(bool inliers_only, double huber_k) {
-  // g' = a g + b minimising sum w (a g + b - g_model)^2, w the inlier
-  // weights or Huber's at huber_k (the sample's own mean and sd were skewed
-  // by whatever covers the object). Vectorised; weighted_ is scratch here.
-  Eigen::VectorXf& w = weighted_;
-  if (inliers_only) w = weights_;
-  else w = (static_cast<float>(huber_k) / dg_.array().abs().max(1e-30f)).min(1.f).matrix();
-  const double sw = w.sum();
-  if (!(sw > 0)) return false;
-  const double sg = w.dot(g_image_), sm = w.dot(g_model_);
-  const double sgg = w.cwiseProduct(g_image_).dot(g_image_), sgm = w.cwiseProduct(g_image_).dot(g_model_);
-  const double det = sw * sgg - sg * sg;
-  if (!(std::abs(det) > 1e-12 * sw * sw)) return false;
-  const double a = (sw * sgm - sg * sm) / det, b = (sm - a * sg) / sw;
-  if (!(a > 0.2 && a < 5) || !std::isfinite(b)) return false;
-  dg_ = (static_cast<float>(a) * g_image_.array() + static_cast<float>(b)).matrix() - g_model_;
+double LevelEvaluator::CellMse(size_t c, const Light& l) const {
+  const Moments& k = moments_[c];
+  if (!(k.n > 0)) return 0;
+  // sum (a g + b - m)^2, expanded.
+  const double sse = l.a * l.a * k.gg + 2 * l.a * l.b * k.g + l.b * l.b * k.n - 2 * l.a * k.gm - 2 * l.b * k.m + k.mm;
+  return std::max(0.0, sse) / k.n;
+}
+
+bool LevelEvaluator::FitLight(uint8_t state, Light* l) const {
+  Moments s;
+  for (size_t c = 0; c < moments_.size(); ++c) {
+    if (cell_state_[c] != state) continue;
+    const Moments& k = moments_[c];
+    s.n += k.n;
+    s.g += k.g;
+    s.gg += k.gg;
+    s.m += k.m;
+    s.gm += k.gm;
+  }
+  if (!(s.n > 0)) return false;
+  const double det = s.n * s.gg - s.g * s.g;
+  if (!(std::abs(det) > 1e-12 * s.n * s.n)) return false;
+  const double a = (s.n * s.gm - s.g * s.m) / det, b = (s.m - a * s.g) / s.n;
+  if (!(a > kMinGain && a < kMaxGain) || !std::isfinite(b)) return false;
+  *l = Light{a, b};
   return true;
 }
 
-void LevelEvaluator::CellErrors() {
-  const Eigen::Index m = dg_.size();
-  const int ch = model_->channels;
-  std::fill(cell_sum_.begin(), cell_sum_.end(), 0.0);
-  const int32_t* cell = cell_.data();
-  const float* r = dg_.data();
-  if (ch == 1) {
-    for (Eigen::Index i = 0; i < m; ++i) cell_sum_[static_cast<size_t>(cell[i])] += r[i] * r[i];
-  } else {
-    for (Eigen::Index i = 0; i < m; ++i) cell_sum_[static_cast<size_t>(cell[i / ch])] += r[i] * r[i];
+void LevelEvaluator::TrimmedLight(uint8_t state, int passes, Light* l) {
+  // The half of the member cells that fit best, `passes` times.
+  for (int pass = 0; pass < passes; ++pass) {
+    Eigen::Index n = 0;
+    for (size_t c = 0; c < moments_.size(); ++c)
+      if (cell_candidate_[c]) abs_(n++) = static_cast<float>(cell_sum_[c] = CellMse(c, *l));
+    if (n == 0) return;
+    float* mid = abs_.data() + n / 2;
+    std::nth_element(abs_.data(), mid, abs_.data() + n);
+    for (size_t c = 0; c < moments_.size(); ++c)
+      cell_state_[c] = cell_candidate_[c] && cell_sum_[c] <= *mid ? state : uint8_t{0};
+    if (!FitLight(state, l)) return;
   }
+}
+
+void LevelEvaluator::ApplyLights() {
+  const int ch = model_->channels;
+  const Eigen::Index m = dg_.size();
+  const int32_t* cell = cell_.data();
+  for (size_t c = 0; c < moments_.size(); ++c) cell_sum_[c] = CellMse(c, lights_[cell_state_[c] == 2 ? 1 : 0]);
+  const float a1 = static_cast<float>(lights_[0].a), b1 = static_cast<float>(lights_[0].b);
+  const float a2 = static_cast<float>(lights_[1].a), b2 = static_cast<float>(lights_[1].b);
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const bool second = cell_state_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])] == 2;
+    dg_(i) = (second ? a2 : a1) * g_image_(i) + (second ? b2 : b1) - g_model_(i);
+  }
+}
+
+bool LevelEvaluator::PlausibleSecondLight(const Light& first, const Light& second) {
+  const double ratio = second.a / first.a;
+  return ratio > kMinRelight && ratio < 1 / kMinRelight;
+}
+
+void LevelEvaluator::AssignLights(double cut, bool all) {
+  // Seeds: textured cells the second light fits (SecondFits). Then flat
+  // cells join them, neighbour by neighbour, where the second light fits
+  // them better: a flat cell alone cannot tell a shadow from a flat
+  // occluder, but one beside a shadowed texture can.
+  const size_t nc = moments_.size();
+  const Light& first = lights_[0];
+  const Light& second = lights_[1];
+  size_t top = 0;
+  for (size_t c = 0; c < nc; ++c) {
+    cell_state_[c] = 0;
+    if (cell_count_[c] == 0) continue;
+    const double e1 = CellMse(c, first), e2 = CellMse(c, second);
+    if (SecondFits(c, e1, e2) && (all || e2 <= cut * cell_expect_[c])) {
+      cell_state_[c] = 2;
+      flood_[top++] = static_cast<int32_t>(c);
+    } else {
+      cell_state_[c] = all || e1 <= cut * cell_expect_[c] ? 1 : 0;
+    }
+  }
+  const int cols = cell_cols_, rows = static_cast<int>(nc) / std::max(1, cell_cols_);
+  while (top > 0) {
+    const int c = flood_[--top], x = c % cols, y = c / cols;
+    const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+    for (const auto& p : nb) {
+      if (p[0] < 0 || p[1] < 0 || p[0] >= cols || p[1] >= rows) continue;
+      const size_t n = static_cast<size_t>(p[1] * cols + p[0]);
+      if (cell_state_[n] == 2 || cell_count_[n] == 0 || cell_contrast_[n] >= kMinRelightContrast) continue;
+      const double e1 = CellMse(n, first), e2 = CellMse(n, second);
+      if (!(e2 < e1) || (!all && e2 > cut * cell_expect_[n])) continue;
+      cell_state_[n] = 2;
+      flood_[top++] = static_cast<int32_t>(n);
+    }
+  }
+}
+
+bool LevelEvaluator::SecondFits(size_t c, double mse_first, double mse_second) const {
+  // The second light must explain the cell's texture, not only its mean:
+  // on a flat occluder (a black band) any textured cell is "fitted" by a
+  // light of its own up to its texture's variance.
+  const Moments& k = moments_[c];
+  if (!(k.n > 0) || cell_contrast_[c] < kMinRelightContrast || !(mse_second < mse_first)) return false;
+  const double variance = k.mm / k.n - (k.m / k.n) * (k.m / k.n);
+  return mse_second <= kMaxRelightUnexplained * variance;
+}
+
+double LevelEvaluator::MedianScore() {
+  Eigen::Index n = 0;
   for (size_t c = 0; c < cell_sum_.size(); ++c)
-    if (cell_count_[c] > 0) cell_sum_[c] /= static_cast<double>(cell_count_[c]) * ch;  // now the cell's mse
+    if (cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c])
+      abs_(n++) = static_cast<float>(cell_sum_[c] / cell_expect_[c]);
+  if (n == 0) return 0;
+  float* mid = abs_.data() + n / 2;
+  std::nth_element(abs_.data(), mid, abs_.data() + n);
+  return *mid;
 }
 
 Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, double* cost) {
-  CellErrors();
   const Eigen::Index m = dg_.size();
   const int ch = model_->channels;
   double sum = 0;
@@ -297,13 +466,25 @@ double LevelEvaluator::RobustError(double* cut) {
   const Eigen::Index m = dg_.size();
   if (m == 0) return 0;
   if (!cells_ready_) PrepareCells();
-  // 1. A robust photometric alignment: Huber IRLS on (a, b), its scale
-  //    the residual's median absolute deviation (convex, so it finds the
-  //    visible part's alignment even from a normalisation an occluder
-  //    skewed).
-  const double mad = kMadToSd * static_cast<double>(MedianAbs(dg_, abs_));
-  for (int it = 0; it < 2 && mad > 1e-9; ++it)
-    if (!AlignPhotometry(false, kHuberK * mad)) break;
+  const size_t nc = moments_.size();
+  CellMoments();  // every fit below works on the cells' moments
+  // 1. A robust photometric normalisation: the sample's mean and sd are
+  //    skewed by whatever covers the object, and so is every residual.
+  //    Trimmed on cells: (a, b) is fitted on the half of the cells that fit
+  //    best, and again (kAlignPasses), from the sample's own normalisation.
+  //    One sample cannot tell an occluder from a dark part of the object (a
+  //    black band beside a dark rim matches it sample by sample); a cell's
+  //    mean square residual can. Cells hidden a priori take no part.
+  //    With a prior, the light is fitted on the cells seen under the
+  //    first light before: a shadow over half of the object does not swap
+  //    which light is first.
+  Light& first = lights_[0];
+  Light& second = lights_[1];
+  first = Light{1, 0};
+  for (size_t c = 0; c < nc; ++c) cell_candidate_[c] = cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c];
+  TrimmedLight(1, kAlignPasses, &first);
+  std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
+  for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
   // 2. Cells, not samples, are classified, by their score: mean square
   //    residual over the cell's expected one (Reset). The model's own
   //    residual is far from white on sharp textures, so one sample cannot
@@ -315,19 +496,47 @@ double LevelEvaluator::RobustError(double* cut) {
   //    level's iterations (costs stay comparable, and a start a few pixels
   //    off, every cell of which scores above the visible cut, is still
   //    moved by its better part).
-  if (!(*cut > 0)) {
-    CellErrors();
-    Eigen::Index n = 0;
-    for (size_t c = 0; c < cell_sum_.size(); ++c)
-      if (cell_count_[c] > 0) abs_(n++) = static_cast<float>(cell_sum_[c] / cell_expect_[c]);
-    float* mid = abs_.data() + n / 2;
-    std::nth_element(abs_.data(), mid, abs_.data() + n);
-    *cut = std::max(kVisibleScore, kCutOfMedian * (n > 0 ? static_cast<double>(*mid) : 0.0));
+  if (!(*cut > 0)) *cut = std::max(kVisibleScore, kCutOfMedian * MedianScore());
+  // 3. The alignment redone on the inlying cells.
+  ClassifyCells(*cut, kVisibleScore, nullptr);
+  for (size_t c = 0; c < nc; ++c) cell_state_[c] = (cell_out_[c] & 1) ? 0 : 1;
+  if (FitLight(1, &first))
+    for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
+  // 4. Lighting that is not one gain and bias (a shadow edge across the
+  //    object): a second light, fitted (trimmed) on the textured cells the
+  //    first leaves hidden, its gain within kMinRelight of the first's.
+  //    The textured cells it explains take it (SecondFits), and the flat
+  //    cells beside them that it fits better (AssignLights); both lights
+  //    are refitted on their inlying cells, twice. A flat cell alone keeps
+  //    the first light: under a light of its own anything flat fits it.
+  std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
+  bool two = false;
+  second = first;
+  ClassifyCells(*cut, kVisibleScore, nullptr);
+  Eigen::Index candidates = 0;
+  for (size_t c = 0; c < nc; ++c) {
+    cell_candidate_[c] = cell_count_[c] > 0 && (cell_out_[c] & 2) && cell_contrast_[c] >= kMinRelightContrast;
+    candidates += cell_candidate_[c];
   }
-  // 3. The alignment redone on the inlying cells, and the cells again.
+  if (candidates >= 2) {
+    for (size_t c = 0; c < nc; ++c) cell_state_[c] = cell_candidate_[c] ? 2 : 0;
+    two = FitLight(2, &second);
+    if (two) TrimmedLight(2, 2, &second);
+    two = two && PlausibleSecondLight(first, second);
+  }
+  for (int round = 0; two && round < 2; ++round) {
+    AssignLights(*cut, false);
+    Light l1 = first, l2 = second;
+    if (FitLight(1, &l1)) first = l1;
+    if (FitLight(2, &l2)) second = l2;
+    two = PlausibleSecondLight(first, second);
+  }
+  // Final assignment, the outlying cells too (for their scores).
+  if (two) AssignLights(*cut, true);
+  else std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
+  ApplyLights();  // dg and cell_sum_ under each cell's light
   double cost = 0;
-  Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
-  if (inliers >= 8 && AlignPhotometry(true, 0)) inliers = ClassifyCells(*cut, kVisibleScore, &cost);
+  const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
   weighted_ = dg_.cwiseProduct(weights_);
   return cost;

@@ -52,7 +52,8 @@ class LevelEvaluator {
   double InlierError(double cutoff, double min_fraction) const;
 
   // ErrorNorm::kRobust (see fitter.h): re-aligns the image texture to the
-  // model robustly (dg is replaced), classifies square cells of the
+  // model robustly, under one light or two (a shadow edge; dg is
+  // replaced), classifies square cells of the
   // reference frame by their score, mean square residual over what the
   // cell leaves on a good fit (weights() = 1 / 0 per sample for the
   // update; visible samples, stricter, for presence and visibility), and
@@ -61,6 +62,16 @@ class LevelEvaluator {
   // is set from this residual and written back, else used as is.
   double RobustError(double* cut);
   const Eigen::VectorXf& weights() const { return weights_; }
+  // kRobust's prior from an earlier fit (a track's last frame): per sample
+  // of the level-0 reference frame, 0 hidden, 1 seen, 2 seen under the
+  // second light (SampleVisibility; another size or null: no prior). The
+  // cells most of whose samples were hidden, or under the second light,
+  // take no part in the normalisation (the first light) nor in the
+  // level's cut. Held until the next call.
+  void SetVisibilityPrior(const std::vector<uint8_t>* level0_visible);
+  // Per sample (pixel) of this level after the last RobustError(): 0
+  // hidden, 1 visible, 2 visible under the second light.
+  void SampleVisibility(std::vector<uint8_t>& visible) const;
   // Inliers (the samples the update and the cost use) over all samples,
   // and visible samples over all (a subset of the inliers: the cells that
   // fit as well as a good fit's do), after RobustError().
@@ -86,20 +97,48 @@ class LevelEvaluator {
   // shape_level_ from a model-frame shape; the image texture under it.
   void ToLevel(const Similarity& image_from_model, const Eigen::VectorXd& shape_in_model);
   void Sample(const cv::Mat& level_image);
-  // RobustError's parts: g' = a g + b against the model (weighted by the
-  // inliers, or by Huber's weights at huber_k); dg replaced, false (dg
-  // untouched) when degenerate. Outlying cells (score above `cut`), hidden
-  // ones (above `visible_cut`) and the truncated cost; returns the inlier
+  // RobustError's parts, on cells. A light maps the image texture to the
+  // model's, g' = a g + b; a cell's moments are the sums a light's fit and
+  // its mean square residual need, so both cost O(cells), not O(m).
+  struct Light {
+    double a = 1, b = 0;
+  };
+  struct Moments {
+    double n = 0, g = 0, gg = 0, m = 0, mm = 0, gm = 0;
+  };
+  void CellMoments();                               // moments_ from the textures
+  double CellMse(size_t cell, const Light& l) const;  // the cell's mse under l
+  // l by least squares over the cells in `state` (cell_state_); false, l
+  // untouched, when degenerate or its gain is implausible.
+  bool FitLight(uint8_t state, Light* l) const;
+  // l refitted `passes` times on the better half (by mse under l) of the
+  // candidate cells (cell_candidate_), which are put in `state`.
+  void TrimmedLight(uint8_t state, int passes, Light* l);
+  // dg and cell_sum_ (mse) under each cell's light: lights_[1] for the
+  // cells in state 2, lights_[0] for the rest.
+  void ApplyLights();
+  // cell_state_ from the two lights: 2 for the textured cells the second
+  // fits (SecondFits) and the flat cells it fits better, reached from them
+  // through neighbours; 1 for the rest; 0 for those beyond the cut unless
+  // `all`.
+  void AssignLights(double cut, bool all);
+  // Its gain within [kMinRelight, 1 / kMinRelight] of the first's.
+  static bool PlausibleSecondLight(const Light& first, const Light& second);
+  // Whether cell c takes the second light, given its mse under each.
+  bool SecondFits(size_t c, double mse_first, double mse_second) const;
+  // The median score (mse over expected) of the cells the prior leaves to
+  // the first light.
+  double MedianScore();
+  // Outlying cells (score above `cut`), hidden ones (above `visible_cut`), weights(),
+  // visibility and the truncated cost from cell_sum_; returns the inlier
   // count.
-  bool AlignPhotometry(bool inliers_only, double huber_k);
   Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
-  // The cells and their expected residuals: made by the first RobustError()
-  // after Reset() (so fits under the other norms never pay for them).
+  // The cells, their expected residuals and contrasts, and the map to
+  // level-0 samples: made by the first robust evaluation after Reset() (so
+  // fits under the other norms never pay for them).
   void PrepareCells();
   bool cells_ready_ = false;
-  void CellErrors();  // cell_sum_ = each cell's mean square residual
-  // Per cell: its pixels' sum, then mean, square residual; its expected
-  // mean square residual on a good fit (Reset); its flags (1 out, 2 hidden).
+  Light lights_[2];
 
   const ModelData* model_ = nullptr;
   const LevelModel* lm_ = nullptr;
@@ -112,8 +151,16 @@ class LevelEvaluator {
   Eigen::VectorXf weights_, visible_, abs_;
   double visible_fraction_ = 1;
   std::vector<int32_t> cell_, cell_count_;  // per sample pixel its cell; per cell its pixels
-  std::vector<double> cell_sum_, cell_expect_;
-  std::vector<uint8_t> cell_out_;
+  // Per cell: its mse (scratch before ApplyLights()), expected mse on a
+  // good fit, contrast (the mean texture's variance over it), moments;
+  // flags (1 out, 2 hidden), priors (hidden; under the second light),
+  // light state (0 none, 1 first, 2 second) and candidacy (TrimmedLight).
+  std::vector<double> cell_sum_, cell_expect_, cell_contrast_;
+  std::vector<Moments> moments_;
+  std::vector<uint8_t> cell_out_, cell_prior_, prior_second_, cell_state_, cell_candidate_;
+  std::vector<int32_t> flood_;  // AssignLights' stack
+  int cell_cols_ = 1;           // cells per row of the grid
+  std::vector<int32_t> to_level0_;  // per sample: the nearest level-0 sample, or -1
   double inlier_fraction_ = 1;
   mutable std::vector<int32_t> near_count_, near_inliers_;  // per landmark: PointVisibility's scratch
 };

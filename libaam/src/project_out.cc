@@ -63,6 +63,16 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
   hessian_.resize(np, np);
   outlier_rows_.setZero(m, np);
   outlier_outer_.setZero(np, np);
+  const Eigen::Index qmax = 2 + lm_->texture_modes.cols();
+  outlier_index_.assign(static_cast<size_t>(m), 0);
+  basis_out_.setZero(m, qmax);
+  gram_.setZero(qmax, qmax);
+  gram_f_.setZero(qmax, qmax);
+  theta_.setZero(qmax);
+  theta_f_.setZero(qmax);
+  coupling_.setZero(qmax, np);
+  coupling_f_.setZero(qmax, np);
+  coupling_solved_.setZero(qmax, np);
   // Sized by a first factorisation (not by assigning LDLT(np): that copies
   // its not-yet-computed status field, which UBSan rightly flags).
   ldlt_.compute(Eigen::MatrixXd::Identity(np, np));
@@ -192,6 +202,8 @@ void ProjectOutRefiner::PrepareSteepestDescent(int modes) {
     if (!(norm > 1e-3f)) continue;  // dependent on the earlier columns
     basis_.col(kept++) = v / norm;
   }
+  basis_kept_ = kept;
+  gram_ldlt_.compute(Eigen::MatrixXd::Identity(kept, kept));  // sized for PrepareWeights (no allocation there)
   for (Eigen::Index j = 0; j < np; ++j)
     for (int pass = 0; pass < 2; ++pass)
       sd_.col(j) -= basis_.leftCols(kept) * (basis_.leftCols(kept).transpose() * sd_.col(j));
@@ -274,6 +286,16 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
       hessian_ -= outlier_outer_.cast<double>();
     }
   }
+  if (outliers_ > 0) {
+    // And what the weighted projection (Residual) takes from the
+    // steepest-descent images: S^T G^-1 S with S = B^T W sd = -B_out^T
+    // sd_out (sd is orthogonal to B).
+    const Eigen::Index q = basis_kept_, n = outliers_;
+    coupling_f_.topRows(q).noalias() = basis_out_.topLeftCorner(n, q).transpose() * outlier_rows_.topRows(n);
+    coupling_.topRows(q) = -coupling_f_.topRows(q).cast<double>();
+    coupling_solved_.topRows(q) = gram_ldlt_.solve(coupling_.topRows(q));
+    hessian_.noalias() -= coupling_.topRows(q).transpose() * coupling_solved_.topRows(q);
+  }
   for (Eigen::Index i = 0; i < ts; ++i) hessian_(4 + i, 4 + i) += prior_ * inv_lambda_(i);
   hessian_.diagonal().array() += 1e-9 * hessian_.diagonal().maxCoeff() + 1e-300;
   ldlt_.compute(hessian_);
@@ -301,11 +323,31 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
   return it;
 }
 
+void ProjectOutRefiner::PrepareWeights() {
+  outliers_ = 0;
+  if (!weights_) return;
+  if (modes_ != sd_modes_) PrepareSteepestDescent(modes_);  // basis_ for this call's modes
+  const Eigen::Index q = basis_kept_;
+  for (Eigen::Index i = 0; i < weights_->size(); ++i)
+    if ((*weights_)(i) == 0.f) {
+      basis_out_.row(outliers_).head(q) = basis_.row(i).head(q);
+      outlier_index_[static_cast<size_t>(outliers_++)] = static_cast<int32_t>(i);
+    }
+  if (outliers_ == 0) return;
+  // G = B^T W B = I - B_out^T B_out (B orthonormal), factorised once per call.
+  gram_f_.topLeftCorner(q, q).noalias() =
+      basis_out_.topLeftCorner(outliers_, q).transpose() * basis_out_.topLeftCorner(outliers_, q);
+  gram_.topLeftCorner(q, q) = -gram_f_.topLeftCorner(q, q).cast<double>();
+  gram_.topLeftCorner(q, q).diagonal().array() += 1.0 + 1e-9;
+  gram_ldlt_.compute(gram_.topLeftCorner(q, q));
+}
+
 bool ProjectOutRefiner::Start(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose, Eigen::VectorXd& b,
                               double* error) {
   weights_ = o.weights && o.weights->size() == r_.size() ? o.weights : nullptr;
   const int tg = static_cast<int>(lm_->texture_modes.cols());
   modes_ = o.texture_modes < 0 ? tg : std::min(o.texture_modes, tg);
+  PrepareWeights();
   limit_sigma_ = o.shape_limit_sigma;
   ClampShape(b);
   e_ = Residual(img, pose, b, r_);
@@ -367,6 +409,24 @@ double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, c
   // (I - Pg Pg^T)(g - gbar): the modes are orthonormal, so this is the part
   // of the texture the model cannot explain.
   out = ev_.image_texture() - lm_->texture_mean;
+  if (outliers_ > 0) {
+    // The weighted projection: the basis's coefficients fitted on the
+    // inliers alone, theta = G^-1 B^T W (g - gbar) with G = B^T W B, so
+    // that an occluder's residual does not leak into the inliers through
+    // them (nor skew their gain and bias: B holds the constant and the mean
+    // texture). B^T W v = B^T v - B_out^T v_out.
+    const Eigen::Index q = basis_kept_;
+    auto basis = basis_.leftCols(q);
+    theta_f_.head(q).noalias() = basis.transpose() * out;
+    for (Eigen::Index j = 0; j < outliers_; ++j)
+      theta_f_.head(q) -= basis_out_.row(j).head(q).transpose() * out(outlier_index_[static_cast<size_t>(j)]);
+    theta_.head(q) = gram_ldlt_.solve(theta_f_.head(q).cast<double>());
+    theta_f_.head(q) = theta_.head(q).cast<float>();
+    out.noalias() -= basis * theta_f_.head(q);
+    out.array() *= weights_->array();
+    const double n = weights_->sum();
+    return n > 0 ? static_cast<double>(out.squaredNorm()) / n : std::numeric_limits<double>::infinity();
+  }
   if (modes_ > 0) {
     proj_.head(modes_).noalias() = lm_->texture_modes.leftCols(modes_).transpose() * out;
     out.noalias() -= lm_->texture_modes.leftCols(modes_) * proj_.head(modes_);

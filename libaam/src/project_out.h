@@ -9,6 +9,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -134,6 +135,17 @@ class ProjectOutRefiner {
   Eigen::MatrixXd hessian_sd_;       // sd_^T sd_
   Eigen::MatrixXf outlier_rows_, outlier_outer_;  // m x (4 + t_s), (4 + t_s)^2: the weighted Hessian's downdate
   const Eigen::VectorXf* weights_ = nullptr;      // this call's (ProjectOutOptions::weights)
+  // The weighted projection (Residual): this call's outliers, their rows of
+  // basis_, B^T W B and its factorisation, the coefficients, and S = B^T W
+  // sd with (B^T W B)^-1 S for the Hessian. Made by PrepareWeights().
+  void PrepareWeights();
+  Eigen::Index outliers_ = 0, basis_kept_ = 0;
+  std::vector<int32_t> outlier_index_;
+  Eigen::MatrixXf basis_out_, gram_f_, coupling_f_;  // gathered rows; the products, before double
+  Eigen::MatrixXd gram_, coupling_, coupling_solved_;
+  Eigen::LDLT<Eigen::MatrixXd> gram_ldlt_;
+  Eigen::VectorXd theta_;
+  Eigen::VectorXf theta_f_;
   int sd_modes_ = -2;                // modes projected out of sd_ (-2: not prepared)
   std::vector<std::array<double, 4>> ref_inverse_;   // per triangle: inverse of [r1-r0, r2-r0]
   std::vector<int> vertex_triangles_, vertex_triangle_begin_;

@@ -8,6 +8,7 @@
 #include "aam/error.h"
 #include "background_search.h"
 #include "kalman.h"
+#include "procrustes.h"
 #include "model_data.h"
 
 namespace aam {
@@ -101,6 +102,54 @@ FitOptions SearchFitOptions(const FitOptions& fit) {
   if (f.norm == ErrorNorm::kRobust) f.norm = ErrorNorm::kL2;
   return f;
 }
+
+// A kept track under partial occlusion: its hidden landmarks have no
+// evidence of their own, so they must move as the visible ones do (the
+// similarity of the visible landmarks from the last frame) within this
+// fraction of the shape's RMS radius, on average. Further off, the model is
+// inventing the hidden part (on aam-synth's cassette at 40 % hidden it
+// drifted 5 px in a frame while the visible part stayed within 1.2 px):
+// the track is reported lost rather than wrong.
+constexpr double kMaxHiddenDrift = 0.05;
+
+// Mean distance of the hidden landmarks of `cur` from where the similarity
+// that best maps the visible ones of `prev` onto `cur` takes them; 0 when
+// no landmark is hidden, or fewer than 3 are visible (nothing to judge by).
+double HiddenDrift(const Shape& prev, const Shape& cur, const std::vector<uint8_t>& visible) {
+  const Eigen::Index n = cur.cols();
+  if (prev.cols() != n || static_cast<Eigen::Index>(visible.size()) != n) return 0;
+  Eigen::Index nv = 0;
+  Eigen::Vector2d mp = Eigen::Vector2d::Zero(), mc = Eigen::Vector2d::Zero();
+  for (Eigen::Index k = 0; k < n; ++k)
+    if (visible[static_cast<size_t>(k)]) {
+      mp += prev.col(k);
+      mc += cur.col(k);
+      ++nv;
+    }
+  if (nv < 3 || nv == n) return 0;
+  mp /= static_cast<double>(nv);
+  mc /= static_cast<double>(nv);
+  // Least-squares similarity x -> [a -b; b a] (x - mp) + mc.
+  double sxx = 0, sa = 0, sb = 0;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    if (!visible[static_cast<size_t>(k)]) continue;
+    const Eigen::Vector2d p = prev.col(k) - mp, c = cur.col(k) - mc;
+    sxx += p.squaredNorm();
+    sa += p.x() * c.x() + p.y() * c.y();
+    sb += p.x() * c.y() - p.y() * c.x();
+  }
+  if (!(sxx > 0)) return 0;
+  const double a = sa / sxx, b = sb / sxx;
+  double drift = 0;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    if (visible[static_cast<size_t>(k)]) continue;
+    const Eigen::Vector2d p = prev.col(k) - mp;
+    const Eigen::Vector2d predicted(a * p.x() - b * p.y() + mc.x(), b * p.x() + a * p.y() + mc.y());
+    drift += (cur.col(k) - predicted).norm();
+  }
+  return drift / static_cast<double>(n - nv);
+}
+
 }  // namespace
 
 struct Tracker::Impl {
@@ -113,8 +162,8 @@ struct Tracker::Impl {
   };
 
   Impl(const Model& model, const TrackerOptions& o)
-      : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, SearchFitOptions(o.fit)), recovery(model, o.init, o.fit), keep_options(o.fit),
-        adopt_options(o.fit), centre_box(MeanShapeBox(model)) {
+      : model(model), options(o), fitter(model, o.fit), initialiser(model, o.init, SearchFitOptions(o.fit)), recovery(model, o.init, o.fit),
+        keep_options(o.fit), adopt_options(o.fit), centre_box(MeanShapeBox(model)) {
     keep_options.quality_factor *= o.keep_factor;
     adopt_options.max_iterations = o.init.final_iterations;
   }
@@ -132,6 +181,7 @@ struct Tracker::Impl {
   Box centre_box;           // NewObjects::kAtCentre, relative to the frame centre
   FitWorkspace workspace;
   FitState start;
+  Shape last_shape;  // a track's landmarks before this frame's fit (HiddenDrift)
   Eigen::VectorXd z, q, r;
   std::vector<Track> tracks;     // [0, active) tracked, then those lost this frame
   std::vector<Track> added;      // found in this frame
@@ -213,9 +263,18 @@ int Tracker::Impl::PropagateTracks() {
   for (size_t i = 0; i < tracks.size();) {
     Track& t = tracks[i];
     t.fresh = false;
-    if (options.temporal_filter && t.kalman.initialised()) FromVector(t.kalman.Predict(), start);
-    else start = t.fit.state;
+    if (options.temporal_filter && t.kalman.initialised()) {
+      FromVector(t.kalman.Predict(), start);
+      start.visible = t.fit.state.visible;  // the robust fit's prior (fitter.h)
+    } else {
+      start = t.fit.state;
+    }
+    last_shape = t.fit.shape_in_image;
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
+    if (t.fit.passed_quality &&
+        HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_visible) >
+            kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
+      t.fit.passed_quality = false;
     if (!t.fit.passed_quality && options.search == SearchMode::kAsync) {
       // No search on this thread: one longer fit from the same start.
       fitter.Fit(pyramid, start, adopt_options, workspace, &t.fit);

@@ -35,6 +35,14 @@ class ImagePyramid {
 struct FitState {
   Similarity image_from_model;  // model frame -> level-0 image pixels
   Eigen::VectorXd params;       // combined parameters c (may be empty = 0)
+  // ErrorNorm::kRobust only: which parts of the object a fit saw, per
+  // texture sample of the model's level-0 reference frame (1 = visible).
+  // A fit to level 0 fills it in its result; as a start it is the prior
+  // on what is hidden (a track's last frame: the occluder rarely jumps),
+  // so an occluded part stays out of the photometric normalisation and
+  // of the coarse levels until it fits again. Empty (or another size):
+  // no prior.
+  std::vector<uint8_t> visible;
 };
 
 // Mean shape placed in a box (its bounding box matches the box).
@@ -54,13 +62,18 @@ enum class ErrorNorm {
   // coherent outliers. The reference frame is cut into ~48 square cells per
   // level; each cell's mean square residual is scored against what that
   // cell leaves on a good fit (noise plus the misregistration its texture
-  // gradient shows). The photometric normalisation is re-estimated
-  // robustly (Huber, then on the inliers); the update is weighted least
-  // squares on the inlying cells (those within 6, or 4x the median score
-  // at the level's start); the project-out stage leaves the outliers out;
-  // the presence test needs >= half of the samples in visible cells (score
-  // <= 6) and their error within the threshold; FitResult reports the
-  // visible fraction and each landmark's visibility. The tracker's default.
+  // gradient shows). The photometric normalisation is re-estimated on
+  // cells (gain and bias fitted on the better half of them, then on the
+  // inliers), and a second light (a shadow edge: gain and bias of its own)
+  // is taken by the textured cells it explains and the flat cells beside
+  // them; the update is weighted least squares on the inlying cells (those
+  // within 6, or 4x the median score at the level's start); the
+  // project-out stage fits its texture on the inliers alone (a weighted
+  // projection); the presence test needs min_visible_fraction of the
+  // samples in visible cells (score <= 6) and their error within the
+  // threshold; FitResult reports the visible fraction and each landmark's
+  // visibility, and FitState::visible carries it to the next frame. The
+  // tracker's default.
   kRobust,
 };
 
@@ -83,6 +96,10 @@ struct FitOptions {
   // (Under a robust norm the presence test uses E over the samples within
   // 3.5 threshold sd's, at least half of them; see passed_quality.)
   double quality_factor = 1.0;       // multiplies the model's E threshold
+  // ErrorNorm::kRobust: the presence test also needs at least this
+  // fraction of the texture samples visible (in [0, 1]). The tracker asks
+  // more of a track it re-acquires than of one it keeps (tracker.h).
+  double min_visible_fraction = 0.5;
   double param_limit_sigma = 3.0;    // clamp |c_i| <= limit * sigma_i
   // Optional last stage when the fit reaches level 0: pose and shape
   // parameters alone, by Gauss-Newton on the texture residual with the
