@@ -55,12 +55,14 @@ void BM_PyramidQcif(benchmark::State& state) {
 }
 BENCHMARK(BM_PyramidQcif);
 
-// Arg (here and for the face): 0 = without the project-out stage (the
-// paper's tracker, the baseline), 1 = the tracker's defaults (with it),
-// 3 = the defaults with the occlusion-robust norm (ErrorNorm::kRobust).
+// Arg (here and for the face): 0 = without the project-out stage, under L2
+// (the paper's tracker, the baseline), 1 = the tracker's defaults under L2
+// (with the stage), 3 = the tracker's defaults (the occlusion-robust norm,
+// ErrorNorm::kRobust).
 aam::TrackerOptions TrackerOptionsFor(int64_t arg) {
   aam::TrackerOptions to;
   if (arg == 0) to.fit.refine_iterations = 0;
+  if (arg == 0 || arg == 1) to.fit.norm = aam::ErrorNorm::kL2;
   if (arg == 3) to.fit.norm = aam::ErrorNorm::kRobust;
   return to;
 }
@@ -168,9 +170,9 @@ BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecon
 // The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards
 // (no jump) at 720x576. Arg: 0 = without the project-out stage (the
-// paper's tracker, the baseline), 1 = the tracker's defaults (a 3-iteration
-// stage, inverse compositional), 2 = the same stage by finite differences,
-// 3 = the defaults with the occlusion-robust norm.
+// paper's tracker, the baseline), 1 = with it (a 3-iteration stage,
+// inverse compositional), 2 = the same stage by finite differences, all
+// under L2; 3 = the tracker's defaults (1 under the occlusion-robust norm).
 void BM_TrackTalking720x576(benchmark::State& state) {
   const char* env = std::getenv("AAM_DATA_DIR");
   const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
@@ -200,7 +202,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   aam::TrackerOptions to;
   if (state.range(0) == 0) to.fit.refine_iterations = 0;
   if (state.range(0) == 2) to.fit.refine_method = aam::FitOptions::RefineMethod::kFiniteDifference;
-  if (state.range(0) == 3) to.fit.norm = aam::ErrorNorm::kRobust;
+  to.fit.norm = state.range(0) == 3 ? aam::ErrorNorm::kRobust : aam::ErrorNorm::kL2;
   aam::Tracker tracker(model, to);
   tracker.Process(frames[0]);  // Algorithm 1 over the first frame
   size_t i = 1;
