@@ -172,17 +172,18 @@ void ExpectKeptThroughout(Occluder occluder) {
 
 // Textured clutter over 30 % of the object (the label) for 60 frames: the
 // robust norm keeps the track throughout, within 1 px, and flags the
-// hidden landmarks (measured: 0 lost, 0.11 px, 236 of 240 hidden points
+// hidden landmarks (measured: 0 lost, 0.10 px, 237 of 240 hidden points
 // flagged, none of 2160 visible ones). L2 loses the object for the whole
 // window.
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
 
 // At 40 % of the object hidden: never a wrong fit reported for the clutter
-// and the hand (measured: clutter tracked throughout at 0.18 px, hand at
-// 0.11 px). The black band is NOT met: the two frames after it appears are
-// reported 2.2 and 2.7 px off (its hidden corners 4 px off, the visible
-// ones 0.7 px), then the object is lost until the band goes (57 frames).
-// The bound below keeps that from growing; the issue asks for none.
+// and the hand (measured: clutter tracked throughout at 0.18 px; the hand
+// lost on 46 frames, 0.11 px on the rest). The black band is NOT met: the
+// frame after it appears is reported 2.7 px off (its hidden corners
+// further than the visible ones), then the object is lost until the band
+// goes (59 frames). The bound below keeps that from growing; the issue
+// asks for none.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
@@ -194,13 +195,13 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
-// 0.11 px, 182 of 186 hidden points flagged and 56 of 2214 visible ones);
+// 0.10 px, 183 of 186 hidden points flagged and 56 of 2214 visible ones);
 // L2 loses 43 of the 60 frames.
 TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
 
 // A saturating specular highlight moving over the object for 60 frames:
 // tracked throughout within 0.5 px (measured 0.29 px; its saturated cells
-// are the outliers). The shadow edge is tracked at 0.36 px with its second
+// are the outliers). The shadow edge is tracked at 0.37 px with its second
 // light, but lost on 8 of its 60 frames: not met (EverySequence's table).
 TEST(Occlusion, AHighlightKeepsTheTrack) {
   const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight), Robust());
@@ -228,9 +229,9 @@ TEST(Occlusion, TheCleanSequenceIsUnchanged) {
 // The same disturbances with other motion, clutter and noise (seeds 2 and
 // 3; the table above is seed 1): at 20 and 30 % hidden, every occluder is
 // still tracked throughout within 1 px and never reported wrong (measured:
-// 0 lost, 0 wrong, 0.06-0.22 px). What does not carry over is printed, not
-// asserted: 40 % black and clutter report 1-4 wrong frames per sequence,
-// the shadow edge and the highlight lose 0-40 frames (README).
+// 0 lost, 0 wrong, 0.06-0.20 px). The lighting sequences are printed, not
+// asserted: the shadow edge holds on both (0.16 and 0.25 px), the
+// highlight loses 44 frames on seed 2 (none on seed 3; README).
 TEST(Occlusion, HeldOutSeedsKeepTheThirtyPercentTracks) {
   for (uint32_t seed : {2u, 3u}) {
     for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand})

@@ -129,6 +129,7 @@ void LevelEvaluator::PrepareCells() {
   cell_prior_.assign(cell_count_.size(), 0);
   prior_second_.assign(cell_count_.size(), 0);
   moments_.assign(cell_count_.size(), Moments{});
+  moments_f_.assign(5 * cell_count_.size(), 0.f);
   cell_state_.assign(cell_count_.size(), 0);
   flood_.assign(cell_count_.size(), 0);
   cell_candidate_.assign(cell_count_.size(), 0);
@@ -302,17 +303,23 @@ void LevelEvaluator::CellMoments() {
   const int32_t* cell = cell_.data();
   const float* g = g_image_.data();
   const float* mo = g_model_.data();
-  for (Moments& k : moments_) k = Moments{};
+  // Float sums (a cell holds at most a few hundred samples of unit-variance
+  // textures), kept in moments_f_ and widened once per cell.
+  float* f = moments_f_.data();
+  std::fill(moments_f_.begin(), moments_f_.end(), 0.f);
   for (Eigen::Index i = 0; i < m; ++i) {
-    Moments& k = moments_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
-    const double x = g[i], y = mo[i];
-    k.g += x;
-    k.gg += x * x;
-    k.m += y;
-    k.mm += y * y;
-    k.gm += x * y;
+    float* k = f + 5 * static_cast<size_t>(cell[ch == 1 ? i : i / ch]);
+    const float x = g[i], y = mo[i];
+    k[0] += x;
+    k[1] += x * x;
+    k[2] += y;
+    k[3] += y * y;
+    k[4] += x * y;
   }
-  for (size_t c = 0; c < moments_.size(); ++c) moments_[c].n = static_cast<double>(cell_count_[c]) * ch;
+  for (size_t c = 0; c < moments_.size(); ++c) {
+    const float* k = f + 5 * c;
+    moments_[c] = Moments{static_cast<double>(cell_count_[c]) * ch, k[0], k[1], k[2], k[3], k[4]};
+  }
 }
 
 double LevelEvaluator::CellMse(size_t c, const Light& l) const {
@@ -365,6 +372,10 @@ void LevelEvaluator::ApplyLights() {
   for (size_t c = 0; c < moments_.size(); ++c) cell_sum_[c] = CellMse(c, lights_[cell_state_[c] == 2 ? 1 : 0]);
   const float a1 = static_cast<float>(lights_[0].a), b1 = static_cast<float>(lights_[0].b);
   const float a2 = static_cast<float>(lights_[1].a), b2 = static_cast<float>(lights_[1].b);
+  if (std::find(cell_state_.begin(), cell_state_.end(), uint8_t{2}) == cell_state_.end()) {
+    dg_ = (a1 * g_image_.array() + b1).matrix() - g_model_;  // one light: vectorised
+    return;
+  }
   for (Eigen::Index i = 0; i < m; ++i) {
     const bool second = cell_state_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])] == 2;
     dg_(i) = (second ? a2 : a1) * g_image_(i) + (second ? b2 : b1) - g_model_(i);
@@ -433,10 +444,11 @@ double LevelEvaluator::MedianScore() {
   return *mid;
 }
 
-Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, double* cost) {
+Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, double* cost, bool samples) {
   const Eigen::Index m = dg_.size();
   const int ch = model_->channels;
   double sum = 0;
+  Eigen::Index inliers = 0, visible = 0;
   for (size_t c = 0; c < cell_sum_.size(); ++c) {
     if (cell_count_[c] == 0) continue;
     const double n = static_cast<double>(cell_count_[c]) * ch, mse = cell_sum_[c];
@@ -445,17 +457,18 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
     // Truncated, with a small slope beyond the cut so that a fit every
     // cell of which is off still sees which way is better.
     sum += n * (score <= cut ? mse : e * (cut + kOutlierSlope * (score - cut)));
+    if (!(cell_out_[c] & 1)) inliers += static_cast<Eigen::Index>(n);
+    if (!(cell_out_[c] & 2)) visible += static_cast<Eigen::Index>(n);
   }
-  Eigen::Index inliers = 0, visible = 0;
-  const int32_t* cell = cell_.data();
-  float* w = weights_.data();
-  float* v = visible_.data();
-  for (Eigen::Index i = 0; i < m; ++i) {
-    const uint8_t f = cell_out_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
-    w[i] = (f & 1) ? 0.f : 1.f;
-    v[i] = (f & 2) ? 0.f : 1.f;
-    inliers += (f & 1) == 0;
-    visible += (f & 2) == 0;
+  if (samples) {
+    const int32_t* cell = cell_.data();
+    float* w = weights_.data();
+    float* v = visible_.data();
+    for (Eigen::Index i = 0; i < m; ++i) {
+      const uint8_t f = cell_out_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
+      w[i] = (f & 1) ? 0.f : 1.f;
+      v[i] = (f & 2) ? 0.f : 1.f;
+    }
   }
   if (cost) *cost = sum / static_cast<double>(m);
   visible_fraction_ = static_cast<double>(visible) / static_cast<double>(m);
@@ -498,7 +511,7 @@ double LevelEvaluator::RobustError(double* cut) {
   //    moved by its better part).
   if (!(*cut > 0)) *cut = std::max(kVisibleScore, kCutOfMedian * MedianScore());
   // 3. The alignment redone on the inlying cells.
-  ClassifyCells(*cut, kVisibleScore, nullptr);
+  ClassifyCells(*cut, kVisibleScore, nullptr, false);
   for (size_t c = 0; c < nc; ++c) cell_state_[c] = (cell_out_[c] & 1) ? 0 : 1;
   if (FitLight(1, &first))
     for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
@@ -512,7 +525,7 @@ double LevelEvaluator::RobustError(double* cut) {
   std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
   bool two = false;
   second = first;
-  ClassifyCells(*cut, kVisibleScore, nullptr);
+  ClassifyCells(*cut, kVisibleScore, nullptr, false);
   Eigen::Index candidates = 0;
   for (size_t c = 0; c < nc; ++c) {
     cell_candidate_[c] = cell_count_[c] > 0 && (cell_out_[c] & 2) && cell_contrast_[c] >= kMinRelightContrast;

@@ -132,7 +132,9 @@ class LevelEvaluator {
   // Outlying cells (score above `cut`), hidden ones (above `visible_cut`), weights(),
   // visibility and the truncated cost from cell_sum_; returns the inlier
   // count.
-  Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
+  // `samples`: also weights() and the visibility per sample (else the cells
+  // alone).
+  Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost, bool samples = true);
   // The cells, their expected residuals and contrasts, and the map to
   // level-0 samples: made by the first robust evaluation after Reset() (so
   // fits under the other norms never pay for them).
@@ -157,6 +159,7 @@ class LevelEvaluator {
   // light state (0 none, 1 first, 2 second) and candidacy (TrimmedLight).
   std::vector<double> cell_sum_, cell_expect_, cell_contrast_;
   std::vector<Moments> moments_;
+  std::vector<float> moments_f_;  // CellMoments' float sums, 5 per cell
   std::vector<uint8_t> cell_out_, cell_prior_, prior_second_, cell_state_, cell_candidate_;
   std::vector<int32_t> flood_;  // AssignLights' stack
   int cell_cols_ = 1;           // cells per row of the grid
