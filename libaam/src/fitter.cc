@@ -406,9 +406,11 @@ void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws
   }
 }
 
-// Phase 4: presence. E against the learnt threshold; under a robust norm E
-// over the inlier samples (|dg| within kInlierCutoff threshold sd's, at
-// least kMinInliers of them), since the norm's own E saturates on outliers.
+// Phase 4: presence. E against the learnt threshold. Under kRobust, E over
+// the visible samples, at least min_visible_fraction of them; under Huber
+// and Lorentzian, E over the inlier samples (|dg| within kInlierCutoff
+// threshold sd's, at least kMinInliers of them), since the norm's own E
+// saturates on outliers.
 bool PassesQuality(const LevelModel& lf, LevelEvaluator& ev, const FitOptions& o, const LevelOutcome& last,
                    const FitResult& result) {
   if (result.termination == Termination::kOutsideImage || last.inside < 0.9) return false;
@@ -457,8 +459,11 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   result->visible_fraction = robust ? fe.visible_fraction() : last.inside;
   fe.PointVisibility(robust, result->point_visible);
 
+  // (Under the robust norm, not on a fit too far off to have inliers to
+  // refine on: the weighted stage would follow its few.)
   if (levels.finest == 0 && o.refine_iterations > 0 && std::isfinite(last.error) &&
-      result->termination != Termination::kOutsideImage)
+      result->termination != Termination::kOutsideImage &&
+      !(robust && ws.evaluators[0].inlier_fraction() < kMinUpdateInliers))
     RefineProjectOut(pyramid.level(0), o, ws, pose, result);
 
   if (robust && levels.finest == 0) fe.SampleVisibility(result->state.visible);

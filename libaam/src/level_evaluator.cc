@@ -129,7 +129,6 @@ void LevelEvaluator::PrepareCells() {
   cell_prior_.assign(cell_count_.size(), 0);
   prior_second_.assign(cell_count_.size(), 0);
   moments_.assign(cell_count_.size(), Moments{});
-  moments_f_.assign(5 * cell_count_.size(), 0.f);
   cell_state_.assign(cell_count_.size(), 0);
   flood_.assign(cell_count_.size(), 0);
   cell_candidate_.assign(cell_count_.size(), 0);
@@ -303,23 +302,17 @@ void LevelEvaluator::CellMoments() {
   const int32_t* cell = cell_.data();
   const float* g = g_image_.data();
   const float* mo = g_model_.data();
-  // Float sums (a cell holds at most a few hundred samples of unit-variance
-  // textures), kept in moments_f_ and widened once per cell.
-  float* f = moments_f_.data();
-  std::fill(moments_f_.begin(), moments_f_.end(), 0.f);
+  for (Moments& k : moments_) k = Moments{};
   for (Eigen::Index i = 0; i < m; ++i) {
-    float* k = f + 5 * static_cast<size_t>(cell[ch == 1 ? i : i / ch]);
-    const float x = g[i], y = mo[i];
-    k[0] += x;
-    k[1] += x * x;
-    k[2] += y;
-    k[3] += y * y;
-    k[4] += x * y;
+    Moments& k = moments_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
+    const double x = g[i], y = mo[i];
+    k.g += x;
+    k.gg += x * x;
+    k.m += y;
+    k.mm += y * y;
+    k.gm += x * y;
   }
-  for (size_t c = 0; c < moments_.size(); ++c) {
-    const float* k = f + 5 * c;
-    moments_[c] = Moments{static_cast<double>(cell_count_[c]) * ch, k[0], k[1], k[2], k[3], k[4]};
-  }
+  for (size_t c = 0; c < moments_.size(); ++c) moments_[c].n = static_cast<double>(cell_count_[c]) * ch;
 }
 
 double LevelEvaluator::CellMse(size_t c, const Light& l) const {

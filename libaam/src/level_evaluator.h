@@ -66,8 +66,9 @@ class LevelEvaluator {
   // of the level-0 reference frame, 0 hidden, 1 seen, 2 seen under the
   // second light (SampleVisibility; another size or null: no prior). The
   // cells most of whose samples were hidden, or under the second light,
-  // take no part in the normalisation (the first light) nor in the
-  // level's cut. Held until the next call.
+  // take no part in the first, trimmed fit of the first light nor in the
+  // level's cut (the later refits take every inlying cell). Held until
+  // the next call.
   void SetVisibilityPrior(const std::vector<uint8_t>* level0_visible);
   // Per sample (pixel) of this level after the last RobustError(): 0
   // hidden, 1 visible, 2 visible under the second light.
@@ -159,7 +160,6 @@ class LevelEvaluator {
   // light state (0 none, 1 first, 2 second) and candidacy (TrimmedLight).
   std::vector<double> cell_sum_, cell_expect_, cell_contrast_;
   std::vector<Moments> moments_;
-  std::vector<float> moments_f_;  // CellMoments' float sums, 5 per cell
   std::vector<uint8_t> cell_out_, cell_prior_, prior_second_, cell_state_, cell_candidate_;
   std::vector<int32_t> flood_;  // AssignLights' stack
   int cell_cols_ = 1;           // cells per row of the grid

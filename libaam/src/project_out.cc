@@ -338,7 +338,7 @@ void ProjectOutRefiner::PrepareWeights() {
   gram_f_.topLeftCorner(q, q).noalias() =
       basis_out_.topLeftCorner(outliers_, q).transpose() * basis_out_.topLeftCorner(outliers_, q);
   gram_.topLeftCorner(q, q) = -gram_f_.topLeftCorner(q, q).cast<double>();
-  gram_.topLeftCorner(q, q).diagonal().array() += 1.0 + 1e-9;
+  gram_.topLeftCorner(q, q).diagonal().array() += 1.0 + 1e-5;  // a ridge above G's float rounding
   gram_ldlt_.compute(gram_.topLeftCorner(q, q));
 }
 

@@ -108,8 +108,9 @@ FitOptions SearchFitOptions(const FitOptions& fit) {
 // similarity of the visible landmarks from the last frame) within this
 // fraction of the shape's RMS radius, on average. Further off, the model is
 // inventing the hidden part (on aam-synth's cassette at 40 % hidden it
-// drifted 5 px in a frame while the visible part stayed within 1.2 px):
-// the track is reported lost rather than wrong.
+// jumped 5 px in a frame while the visible part stayed within 1.2 px):
+// the track is reported lost rather than wrong. It catches a jump, not a
+// slow slide (README, "Occlusion and lighting").
 constexpr double kMaxHiddenDrift = 0.05;
 
 // Mean distance of the hidden landmarks of `cur` from where the similarity
@@ -270,14 +271,17 @@ int Tracker::Impl::PropagateTracks() {
       start = t.fit.state;
     }
     last_shape = t.fit.shape_in_image;
+    auto reject_drift = [&] {
+      if (t.fit.passed_quality && HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_visible) >
+                                      kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
+        t.fit.passed_quality = false;
+    };
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
-    if (t.fit.passed_quality &&
-        HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_visible) >
-            kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
-      t.fit.passed_quality = false;
+    reject_drift();
     if (!t.fit.passed_quality && options.search == SearchMode::kAsync) {
       // No search on this thread: one longer fit from the same start.
       fitter.Fit(pyramid, start, adopt_options, workspace, &t.fit);
+      reject_drift();
       if (t.fit.passed_quality && options.temporal_filter) StartKalman(t);
     } else if (!t.fit.passed_quality) {
       // Re-initialised around its last position, unless the budget is spent.

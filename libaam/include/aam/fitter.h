@@ -36,12 +36,13 @@ struct FitState {
   Similarity image_from_model;  // model frame -> level-0 image pixels
   Eigen::VectorXd params;       // combined parameters c (may be empty = 0)
   // ErrorNorm::kRobust only: which parts of the object a fit saw, per
-  // texture sample of the model's level-0 reference frame (1 = visible).
-  // A fit to level 0 fills it in its result; as a start it is the prior
-  // on what is hidden (a track's last frame: the occluder rarely jumps),
-  // so an occluded part stays out of the photometric normalisation and
-  // of the coarse levels until it fits again. Empty (or another size):
-  // no prior.
+  // pixel of the model's level-0 reference frame (one entry per pixel
+  // whatever the channel count): 0 hidden, 1 seen, 2 seen under a second
+  // light (a shadow). A fit to level 0 fills it in its result; as a start
+  // it is the prior (a track's last frame: the occluder rarely jumps): the
+  // cells hidden or under the second light before take no part in the
+  // first fit of the gain and bias, nor in the level's cut. Empty (or
+  // another size): no prior.
   std::vector<uint8_t> visible;
 };
 
@@ -72,8 +73,8 @@ enum class ErrorNorm {
   // projection); the presence test needs min_visible_fraction of the
   // samples in visible cells (score <= 6) and their error within the
   // threshold; FitResult reports the visible fraction and each landmark's
-  // visibility, and FitState::visible carries it to the next frame. The
-  // tracker's default.
+  // visibility, and FitState::visible carries which cells were hidden or
+  // under the second light to the next frame. The tracker's default.
   kRobust,
 };
 
@@ -97,8 +98,7 @@ struct FitOptions {
   // 3.5 threshold sd's, at least half of them; see passed_quality.)
   double quality_factor = 1.0;       // multiplies the model's E threshold
   // ErrorNorm::kRobust: the presence test also needs at least this
-  // fraction of the texture samples visible (in [0, 1]). The tracker asks
-  // more of a track it re-acquires than of one it keeps (tracker.h).
+  // fraction of the texture samples visible (in [0, 1]).
   double min_visible_fraction = 0.5;
   double param_limit_sigma = 3.0;    // clamp |c_i| <= limit * sigma_i
   // Optional last stage when the fit reaches level 0: pose and shape
