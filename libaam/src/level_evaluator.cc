@@ -350,10 +350,9 @@ void LevelEvaluator::TrimmedLight(uint8_t state, int passes, Light* l) {
     for (size_t c = 0; c < moments_.size(); ++c)
       if (cell_candidate_[c]) abs_(n++) = static_cast<float>(cell_sum_[c] = CellMse(c, *l));
     if (n == 0) return;
-    float* mid = abs_.data() + n / 2;
-    std::nth_element(abs_.data(), mid, abs_.data() + n);
+    const float median = MedianOfScratch(n);
     for (size_t c = 0; c < moments_.size(); ++c)
-      cell_state_[c] = cell_candidate_[c] && cell_sum_[c] <= *mid ? state : uint8_t{0};
+      cell_state_[c] = cell_candidate_[c] && cell_sum_[c] <= median ? state : uint8_t{0};
     if (!FitLight(state, l)) return;
   }
 }
@@ -431,7 +430,10 @@ double LevelEvaluator::MedianScore() {
   for (size_t c = 0; c < cell_sum_.size(); ++c)
     if (cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c])
       abs_(n++) = static_cast<float>(cell_sum_[c] / cell_expect_[c]);
-  if (n == 0) return 0;
+  return n == 0 ? 0 : MedianOfScratch(n);
+}
+
+float LevelEvaluator::MedianOfScratch(Eigen::Index n) {
   float* mid = abs_.data() + n / 2;
   std::nth_element(abs_.data(), mid, abs_.data() + n);
   return *mid;
@@ -489,7 +491,6 @@ double LevelEvaluator::RobustError(double* cut) {
   first = Light{1, 0};
   for (size_t c = 0; c < nc; ++c) cell_candidate_[c] = cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c];
   TrimmedLight(1, kAlignPasses, &first);
-  std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
   for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
   // 2. Cells, not samples, are classified, by their score: mean square
   //    residual over the cell's expected one (Reset). The model's own
@@ -515,7 +516,6 @@ double LevelEvaluator::RobustError(double* cut) {
   //    cells beside them that it fits better (AssignLights); both lights
   //    are refitted on their inlying cells, twice. A flat cell alone keeps
   //    the first light: under a light of its own anything flat fits it.
-  std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
   bool two = false;
   second = first;
   ClassifyCells(*cut, kVisibleScore, nullptr, false);

@@ -130,6 +130,8 @@ class LevelEvaluator {
   // The median score (mse over expected) of the cells the prior leaves to
   // the first light.
   double MedianScore();
+  // The median of abs_'s first n entries (reordered).
+  float MedianOfScratch(Eigen::Index n);
   // Outlying cells (score above `cut`), hidden ones (above `visible_cut`), weights(),
   // visibility and the truncated cost from cell_sum_; returns the inlier
   // count.

@@ -1,6 +1,7 @@
 // Generalised Procrustes analysis (section 2.1 of the paper).
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
@@ -11,6 +12,11 @@ namespace aam::internal {
 
 // RMS distance of the points from their centroid ("size" throughout libaam).
 double RmsRadius(const Shape& shape);
+
+// AlignSimilarity (shape.h) over the points with use[i] != 0 (all when
+// `use` is null), without allocating; false (out untouched) when the
+// sizes differ, no point is used or the used source points coincide.
+bool AlignSimilarityOn(const Shape& from, const Shape& to, const uint8_t* use, Similarity* out);
 
 struct ProcrustesResult {
   // Mean shape, centred, RMS radius 1, oriented like the first sample.

@@ -276,21 +276,16 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
   // The Hessian is fixed: factorised once per call (the prior's weight
   // depends on the start's residual).
   hessian_ = hessian_sd_;
-  if (weights_) {
-    // Without the outliers: sd_^T W sd_ = sd_^T sd_ minus their rows' outer products.
-    Eigen::Index n = 0;
-    for (Eigen::Index i = 0; i < sd_.rows(); ++i)
-      if ((*weights_)(i) == 0.f) outlier_rows_.row(n++) = sd_.row(i);
-    if (n > 0) {
-      outlier_outer_.noalias() = outlier_rows_.topRows(n).transpose() * outlier_rows_.topRows(n);
-      hessian_ -= outlier_outer_.cast<double>();
-    }
-  }
   if (outliers_ > 0) {
+    // Without the outliers (PrepareWeights' list): sd_^T W sd_ = sd_^T sd_
+    // minus their rows' outer products.
+    const Eigen::Index q = basis_kept_, n = outliers_;
+    for (Eigen::Index j = 0; j < n; ++j) outlier_rows_.row(j) = sd_.row(outlier_index_[static_cast<size_t>(j)]);
+    outlier_outer_.noalias() = outlier_rows_.topRows(n).transpose() * outlier_rows_.topRows(n);
+    hessian_ -= outlier_outer_.cast<double>();
     // And what the weighted projection (Residual) takes from the
     // steepest-descent images: S^T G^-1 S with S = B^T W sd = -B_out^T
     // sd_out (sd is orthogonal to B).
-    const Eigen::Index q = basis_kept_, n = outliers_;
     coupling_f_.topRows(q).noalias() = basis_out_.topLeftCorner(n, q).transpose() * outlier_rows_.topRows(n);
     coupling_.topRows(q) = -coupling_f_.topRows(q).cast<double>();
     coupling_solved_.topRows(q) = gram_ldlt_.solve(coupling_.topRows(q));

@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 
 #include "aam/error.h"
+#include "procrustes.h"
 
 namespace aam {
 
@@ -47,22 +48,50 @@ Similarity Inverse(const Similarity& t) {
   return {ia, ib, -(ia * t.tx - ib * t.ty), -(ib * t.tx + ia * t.ty)};
 }
 
-Similarity AlignSimilarity(const Shape& from, const Shape& to) {
-  if (from.cols() != to.cols() || from.cols() < 2)
-    throw Error("AlignSimilarity: need two shapes of equal size >= 2 points");
-  Eigen::Vector2d cf = from.rowwise().mean(), ct = to.rowwise().mean();
+namespace internal {
+bool AlignSimilarityOn(const Shape& from, const Shape& to, const uint8_t* use, Similarity* out) {
+  if (from.cols() != to.cols()) return false;
+  Eigen::Vector2d cf = Eigen::Vector2d::Zero(), ct = Eigen::Vector2d::Zero();
+  if (!use) {
+    if (from.cols() == 0) return false;
+    cf = from.rowwise().mean();
+    ct = to.rowwise().mean();
+  } else {
+    Eigen::Index n = 0;
+    for (Eigen::Index i = 0; i < from.cols(); ++i)
+      if (use[i]) {
+        cf += from.col(i);
+        ct += to.col(i);
+        ++n;
+      }
+    if (n == 0) return false;
+    cf /= static_cast<double>(n);
+    ct /= static_cast<double>(n);
+  }
   double sxx = 0, num_a = 0, num_b = 0;
   for (Eigen::Index i = 0; i < from.cols(); ++i) {
+    if (use && !use[i]) continue;
     Eigen::Vector2d p = from.col(i) - cf, q = to.col(i) - ct;
     sxx += p.squaredNorm();
     num_a += p.dot(q);
     num_b += p.x() * q.y() - p.y() * q.x();
   }
-  if (!(sxx > 0)) throw Error("AlignSimilarity: source shape has all points coincident");
+  if (!(sxx > 0)) return false;
   Similarity t{num_a / sxx, num_b / sxx, 0, 0};
   Eigen::Vector2d off = ct - t * cf;
   t.tx = off.x();
   t.ty = off.y();
+  *out = t;
+  return true;
+}
+}  // namespace internal
+
+Similarity AlignSimilarity(const Shape& from, const Shape& to) {
+  if (from.cols() != to.cols() || from.cols() < 2)
+    throw Error("AlignSimilarity: need two shapes of equal size >= 2 points");
+  Similarity t;
+  if (!internal::AlignSimilarityOn(from, to, nullptr, &t))
+    throw Error("AlignSimilarity: source shape has all points coincident");
   return t;
 }
 

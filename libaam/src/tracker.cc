@@ -119,35 +119,12 @@ constexpr double kMaxHiddenDrift = 0.05;
 double HiddenDrift(const Shape& prev, const Shape& cur, const std::vector<uint8_t>& visible) {
   const Eigen::Index n = cur.cols();
   if (prev.cols() != n || static_cast<Eigen::Index>(visible.size()) != n) return 0;
-  Eigen::Index nv = 0;
-  Eigen::Vector2d mp = Eigen::Vector2d::Zero(), mc = Eigen::Vector2d::Zero();
-  for (Eigen::Index k = 0; k < n; ++k)
-    if (visible[static_cast<size_t>(k)]) {
-      mp += prev.col(k);
-      mc += cur.col(k);
-      ++nv;
-    }
-  if (nv < 3 || nv == n) return 0;
-  mp /= static_cast<double>(nv);
-  mc /= static_cast<double>(nv);
-  // Least-squares similarity x -> [a -b; b a] (x - mp) + mc.
-  double sxx = 0, sa = 0, sb = 0;
-  for (Eigen::Index k = 0; k < n; ++k) {
-    if (!visible[static_cast<size_t>(k)]) continue;
-    const Eigen::Vector2d p = prev.col(k) - mp, c = cur.col(k) - mc;
-    sxx += p.squaredNorm();
-    sa += p.x() * c.x() + p.y() * c.y();
-    sb += p.x() * c.y() - p.y() * c.x();
-  }
-  if (!(sxx > 0)) return 0;
-  const double a = sa / sxx, b = sb / sxx;
+  const Eigen::Index nv = std::count_if(visible.begin(), visible.end(), [](uint8_t v) { return v != 0; });
+  Similarity t;
+  if (nv < 3 || nv == n || !internal::AlignSimilarityOn(prev, cur, visible.data(), &t)) return 0;
   double drift = 0;
-  for (Eigen::Index k = 0; k < n; ++k) {
-    if (visible[static_cast<size_t>(k)]) continue;
-    const Eigen::Vector2d p = prev.col(k) - mp;
-    const Eigen::Vector2d predicted(a * p.x() - b * p.y() + mc.x(), b * p.x() + a * p.y() + mc.y());
-    drift += (cur.col(k) - predicted).norm();
-  }
+  for (Eigen::Index k = 0; k < n; ++k)
+    if (!visible[static_cast<size_t>(k)]) drift += (Eigen::Vector2d(cur.col(k)) - t * Eigen::Vector2d(prev.col(k))).norm();
   return drift / static_cast<double>(n - nv);
 }
 
