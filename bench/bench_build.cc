@@ -35,6 +35,7 @@ void BM_BuildImm180(benchmark::State& state) {
   aam::BuildOptions o;
   o.levels = 3;
   o.reference_scale = 0.5;
+  o.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
   o.combined_variance = 0.8;
   o.texture_variance = 0.6;
   o.predictor = state.range(0) ? aam::Predictor::kRegression : aam::Predictor::kJacobian;

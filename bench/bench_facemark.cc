@@ -234,6 +234,7 @@ int Run() {
   aam::BuildOptions bo;
   bo.levels = 3;
   bo.reference_scale = 0.5;
+  bo.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
   bo.combined_variance = 0.8;
   bo.texture_variance = 0.6;
   bo.threads = 1;

@@ -124,6 +124,7 @@ const aam::Model* Face() {
     aam::BuildOptions bo;
     bo.levels = 3;
     bo.reference_scale = 0.5;
+    bo.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
     bo.combined_variance = 0.8;
     bo.texture_variance = 0.6;
     model = std::make_unique<aam::Model>(aam::BuildModel(aam::LoadTrainingSet(train), bo));

@@ -20,6 +20,7 @@ BuildOptions FaceOptions() {
   BuildOptions o;
   o.levels = 3;
   o.reference_scale = 0.5;
+  o.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
   o.combined_variance = 0.8;
   o.texture_variance = 0.6;
   return o;

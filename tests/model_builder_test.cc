@@ -103,7 +103,7 @@ TEST(BuildModel, SummaryOfTheCassetteModelIsSane) {
             << s.levels[1].texture_pixels << " (ratio " << ratio << ")\n";
 
   const BuildOptions defaults;
-  ExpectVarianceFractions(s.shape_variance, defaults.shape_variance, "shape");
+  ASSERT_FALSE(s.shape_variance.empty());  // the automatic choice: ShapeModesAreChosenFromTheirSizeInPixels
   for (size_t l = 0; l < s.levels.size(); ++l) {
     const std::string lv = " level " + std::to_string(l);
     ExpectVarianceFractions(s.levels[l].texture_variance, defaults.texture_variance, "texture" + lv);
@@ -162,6 +162,42 @@ TEST(BuildModel, TrainingSamplesAreReconstructedFromTheirOwnParameters) {
   EXPECT_LE(r.max_texture_e, kTextureResidualTol);
   // A training image at its own parameters passes the model's presence test.
   EXPECT_LT(r.max_texture_e, model.Summary().levels[0].fit_error_threshold);
+}
+
+// Five shapes that differ from the first cassette view by two known
+// deformations outside the similarities: a stretch (x, -y) whose amplitude
+// has a standard deviation of 2 px per landmark over the set, and a shear
+// (y, x) of 0.15 px. The automatic choice keeps what exceeds shape_mode_px.
+TEST(BuildModel, ShapeModesAreChosenFromTheirSizeInPixels) {
+  const TrainingSet cassette = CassetteSet();
+  const Shape& base = cassette.samples[0].points;
+  const Eigen::Vector2d c = base.rowwise().mean();
+  const Shape centred = base.colwise() - c;
+  const double radius = std::sqrt(centred.squaredNorm() / static_cast<double>(base.cols()));
+  Shape stretch(2, base.cols()), shear(2, base.cols());  // RMS 1 px per landmark
+  stretch << centred.row(0), -centred.row(1);
+  shear << centred.row(1), centred.row(0);
+  stretch /= radius;
+  shear /= radius;
+  // Uncorrelated amplitudes of mean 0 and (1/N) variance 2 * k^2.
+  const double a[5] = {-2, -1, 0, 1, 2}, b[5] = {1, -2, 0, 2, -1};
+  const double ka = 2.0 / std::sqrt(2.0), kb = 0.15 / std::sqrt(2.0);
+  TrainingSet ts;
+  for (int i = 0; i < 5; ++i)
+    ts.samples.push_back({"deformed " + std::to_string(i), cassette.samples[static_cast<size_t>(i)].image,
+                          base + ka * a[i] * stretch + kb * b[i] * shear});
+
+  BuildOptions o;  // automatic, modes of at least 0.3 px
+  ASSERT_EQ(o.shape_variance, 0);
+  const ModelSummary one = BuildModel(ts, o).Summary();
+  ASSERT_EQ(one.shape_variance.size(), 1u);
+  EXPECT_NEAR(one.shape_variance[0], 4.0 / (4.0 + 0.15 * 0.15), 2e-3);
+  o.shape_mode_px = 0.1;
+  EXPECT_EQ(BuildModel(ts, o).Summary().shape_variance.size(), 2u);
+  o.shape_mode_px = 2.5;  // nothing that large: the largest mode still
+  EXPECT_EQ(BuildModel(ts, o).Summary().shape_variance.size(), 1u);
+  o.shape_variance = 0.999;  // a fraction: shape_mode_px is not used
+  EXPECT_EQ(BuildModel(ts, o).Summary().shape_variance.size(), 2u);
 }
 
 TEST(BuildModel, AllModesReconstructTrainingSamplesExactly) {
@@ -287,7 +323,9 @@ TEST(BuildOptions, InvalidOptionsAreRejectedNamingTheField) {
       {"texture_pixel_budget", [](BuildOptions& o) { o.texture_pixel_budget = 100; }},
       {"levels", [](BuildOptions& o) { o.levels = 7; }},
       {"shape_variance", [](BuildOptions& o) { o.shape_variance = 1.5; }},
-      {"shape_variance", [](BuildOptions& o) { o.shape_variance = 0; }},
+      {"shape_variance", [](BuildOptions& o) { o.shape_variance = -0.1; }},
+      {"shape_mode_px", [](BuildOptions& o) { o.shape_mode_px = 0; }},
+      {"shape_mode_px", [](BuildOptions& o) { o.shape_mode_px = std::nan(""); }},
       {"texture_variance", [](BuildOptions& o) { o.texture_variance = -0.1; }},
       {"texture_variance", [](BuildOptions& o) { o.texture_variance = std::nan(""); }},
       {"combined_variance", [](BuildOptions& o) { o.combined_variance = 1.01; }},

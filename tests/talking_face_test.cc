@@ -81,6 +81,23 @@ TEST(TalkingFace, TracksFrames100To199) {
   EXPECT_LT(s.worst, kWorstPx);
 }
 
+// `aam-build DIR` without options: the automatic shape modes keep what
+// moves the landmarks by 0.3 px or more (5 modes of these frames). The
+// paper's 0.95 of the variance kept 3 and tracked at 3.50 px, worst frame
+// 5.44 px; measured now 2.57 px, worst 4.28 px.
+TEST(TalkingFace, TheDefaultBuildTracksFrames100To199) {
+  AAM_REQUIRE_DATA("talking_face");
+  const fs::path dir = fs::path(test::DataDir()) / "talking_face";
+  const Model model = BuildModel(Frames(dir, {0, 10, 20, 30, 40, 50, 60, 70, 80, 90}), BuildOptions{});
+  const TrackScore s = Track100To199(dir, model);
+  std::cout << "talking face, default build: lost " << s.lost << ", mean " << s.mean << " px, worst frame "
+            << s.worst << " px\n";
+  constexpr double kMeanPx = 2.8, kWorstPx = 5.0;
+  EXPECT_EQ(s.lost, 0);
+  EXPECT_LE(s.mean, kMeanPx);
+  EXPECT_LT(s.worst, kWorstPx);
+}
+
 // A model of four frames reproduces each of them almost exactly (E 1e-4),
 // so a presence threshold learnt from their own fits rejected every frame
 // it had not seen: it lost 83 of frames 100-199, though it fitted the

@@ -33,7 +33,12 @@ constexpr char kUsage[] =
     "  --levels N               pyramid levels, 1-6 (default: from the object's size,\n"
     "                           as many as keep 400 texture pixels and a 10-px radius\n"
     "                           at the coarsest, at most 4)\n"
-    "  --shape-variance F       fraction of shape variance kept, (0, 1] (default 0.95)\n"
+    "  --shape-variance F       fraction of shape variance kept, (0, 1] (default:\n"
+    "                           automatic, the modes that move the landmarks by at least\n"
+    "                           --shape-mode-px)\n"
+    "  --shape-mode-px P        the automatic choice: keep the shape modes whose standard\n"
+    "                           deviation moves the landmarks by >= P px, RMS at the\n"
+    "                           X\n"
     "  --texture-variance F     fraction of texture variance kept (default 0.95)\n"
     "  --combined-variance F    fraction of combined variance kept (default 0.95)\n"
     "  --colour                 model the texture in colour (BGR) instead of grey\n"
@@ -97,6 +102,8 @@ int Run(int argc, char** argv) {
       options.levels = ParseInt(a, args.Value(), 1, 6);
     } else if (args.Is("--shape-variance")) {
       options.shape_variance = ParseDouble(a, args.Value(), 1e-6, 1);
+    } else if (args.Is("--shape-mode-px")) {
+      options.shape_mode_px = ParseDouble(a, args.Value(), 1e-3, 100);
     } else if (args.Is("--texture-variance")) {
       options.texture_variance = ParseDouble(a, args.Value(), 1e-6, 1);
     } else if (args.Is("--combined-variance")) {

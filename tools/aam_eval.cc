@@ -54,7 +54,8 @@ constexpr char kUsage[] =
     "  --predictor P         jacobian | regression (default jacobian)\n"
     "  --perturb P           box perturbation, fraction of the box size (default 0.1)\n"
     "  --seed N              seed of the perturbations and the build (default 1)\n"
-    "  --levels N, --reference-scale F, --shape-variance F, --texture-variance F,\n"
+    "  --levels N, --reference-scale F, --shape-variance F, --shape-mode-px P,\n"
+    "  --texture-variance F,\n"
     "  --combined-variance F  model-building options, as aam-build (any subcommand)\n"
     "  --box-search          fit from the box by Algorithm 1 narrowed to the box (the\n"
     "                        search ranges of a prior) instead of one fit from it\n"
@@ -275,6 +276,7 @@ bool ParseCommon(aam::tools::ArgList& args, Common& c) {
   else if (args.Is("--levels")) c.build.levels = ParseInt(a, args.Value(), 1, 6);
   else if (args.Is("--reference-scale")) c.build.reference_scale = ParseDouble(a, args.Value(), 0.05, 8);
   else if (args.Is("--shape-variance")) c.build.shape_variance = ParseDouble(a, args.Value(), 0.01, 1);
+  else if (args.Is("--shape-mode-px")) c.build.shape_mode_px = ParseDouble(a, args.Value(), 1e-3, 100);
   else if (args.Is("--texture-variance")) c.build.texture_variance = ParseDouble(a, args.Value(), 0.01, 1);
   else if (args.Is("--combined-variance")) c.build.combined_variance = ParseDouble(a, args.Value(), 0.01, 1);
   else return false;

@@ -31,7 +31,9 @@ void BuildOptions::Validate() const {
   };
   if (levels < 0 || levels > 6)
     throw Error("BuildOptions.levels must be 0 (automatic) or in [1, 6], got " + std::to_string(levels));
-  fraction("shape_variance", shape_variance);
+  if (shape_variance != 0) fraction("shape_variance (0 = automatic)", shape_variance);
+  if (!(shape_mode_px > 0 && shape_mode_px <= 100))
+    throw Error("BuildOptions.shape_mode_px must be in (0, 100], got " + std::to_string(shape_mode_px));
   fraction("texture_variance", texture_variance);
   fraction("combined_variance", combined_variance);
   if (!(reference_scale == 0 || (reference_scale >= 0.05 && reference_scale <= 8)))
@@ -295,7 +297,15 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& options, const
   }
   d.mean_size = size_sum / N;
   internal::ProcrustesResult gpa = internal::GeneralisedProcrustes(shapes);
-  internal::Pca shape_pca = internal::ComputePca(gpa.aligned, options.shape_variance);
+  // The aligned shapes have RMS radius 1, so a mode of eigenvalue l moves the
+  // n landmarks by sqrt(l / n) * mean_size pixels (RMS) at one standard
+  // deviation.
+  const double min_mode_px = options.shape_variance == 0 ? options.shape_mode_px : 0;
+  const double min_eigenvalue = d.num_points * (min_mode_px / d.mean_size) * (min_mode_px / d.mean_size);
+  internal::Pca shape_pca = internal::ComputePca(
+      gpa.aligned, options.shape_variance == 0 ? 1.0 : options.shape_variance, 0, min_eigenvalue);
+  // A set that varies, but by less than shape_mode_px: its largest mode.
+  if (shape_pca.modes.cols() == 0 && min_eigenvalue > 0) shape_pca = internal::ComputePca(gpa.aligned, 1.0, 1);
   // Identical shapes (after alignment) give no shape mode: a model that
   // cannot deform, whose predictor has nothing to learn from.
   if (shape_pca.modes.cols() == 0 || !(shape_pca.total_variance > kMinShapeVariance))

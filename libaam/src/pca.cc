@@ -6,7 +6,7 @@
 
 namespace aam::internal {
 
-Pca ComputePca(const Eigen::MatrixXd& data, double variance_fraction, int max_modes) {
+Pca ComputePca(const Eigen::MatrixXd& data, double variance_fraction, int max_modes, double min_eigenvalue) {
   const Eigen::Index d = data.rows(), N = data.cols();
   if (N < 2) throw Error("PCA: need at least two observations");
   if (!(variance_fraction > 0 && variance_fraction <= 1))
@@ -35,7 +35,7 @@ Pca ComputePca(const Eigen::MatrixXd& data, double variance_fraction, int max_mo
   }
   eigenvalues = eigenvalues.cwiseMax(0.0);
   pca.total_variance = eigenvalues.sum();
-  const double floor = 1e-12 * std::max(pca.total_variance, 1e-300);
+  const double floor = std::max(1e-12 * std::max(pca.total_variance, 1e-300), min_eigenvalue);
   Eigen::Index keep = 0;
   double cum = 0;
   while (keep < eigenvalues.size() && eigenvalues(keep) > floor) {

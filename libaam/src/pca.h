@@ -15,8 +15,10 @@ struct Pca {
 // PCA of the columns of `data` (d x N observations), covariance with 1/N as
 // Eq. (13). Modes are kept, largest first, until their cumulative share of the
 // variance reaches `variance_fraction` (at most max_modes when > 0; modes with
-// zero variance are never kept). Uses the N x N Gram matrix when N < d.
+// zero variance, or with an eigenvalue below min_eigenvalue, are never kept).
+// Uses the N x N Gram matrix when N < d.
 // Throws aam::Error for N < 2 or a fraction outside (0, 1].
-Pca ComputePca(const Eigen::MatrixXd& data, double variance_fraction, int max_modes = 0);
+Pca ComputePca(const Eigen::MatrixXd& data, double variance_fraction, int max_modes = 0,
+               double min_eigenvalue = 0);
 
 }  // namespace aam::internal

@@ -42,7 +42,14 @@ struct BuildOptions {
   // least 400 texture pixels and a 10-pixel RMS radius at the coarsest
   // level, at most 4 (BuildModel reports the choice: Model::num_levels()).
   int levels = 0;
-  double shape_variance = 0.95;      // fraction kept, as the paper
+  // Shape modes kept: 0 = chosen from the data, the modes whose standard
+  // deviation moves the landmarks by at least shape_mode_px (RMS over the
+  // landmarks, at the training images' mean object size): variation below
+  // the annotation's own precision is not kept as shape. A fraction in
+  // (0, 1] keeps modes up to that share of the variance instead (the paper:
+  // 0.95), and shape_mode_px is not used.
+  double shape_variance = 0;
+  double shape_mode_px = 0.3;
   double texture_variance = 0.95;
   double combined_variance = 0.95;
   bool colour = false;               // RGB texture (the paper's future work)
