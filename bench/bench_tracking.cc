@@ -192,11 +192,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   };
   aam::TrainingSet train;
   for (int i = 0; i <= 90; i += 10) train.samples.push_back(sample(i));
-  aam::BuildOptions bo;
-  bo.shape_variance = 0.99;
-  bo.combined_variance = 0.99;
-  bo.texture_variance = 0.98;
-  const aam::Model model = aam::BuildModel(train, bo);
+  const aam::Model model = aam::BuildModel(train, aam::BuildOptions{});  // issue 13: the default build
   std::vector<cv::Mat> frames;
   for (int i = 100; i < 200; ++i) frames.push_back(sample(i).image);
   for (int i = 198; i > 100; --i) frames.push_back(frames[static_cast<size_t>(i - 100)]);
