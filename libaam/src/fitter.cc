@@ -72,7 +72,10 @@ namespace internal {
 
 struct FitScratch {
   uint64_t model_identity = 0;  // the model the buffers below are sized for
-  std::vector<LevelEvaluator> evaluators;
+  // Per level: the evaluator on the accepted state, and the one a trial
+  // step is evaluated on (swapped when the step is accepted, so a rejected
+  // step never has to re-sample the accepted state).
+  std::vector<LevelEvaluator> evaluators, trial_evaluators;
   // Per level: current and trial parameters, the predicted update, and the
   // map that carries c to the next finer level (least squares on shape).
   std::vector<Eigen::VectorXd> cur, trial;
@@ -113,6 +116,7 @@ struct FitScratch {
     model_identity = 0;  // claimed only once every buffer fits (Prepare may throw)
     const size_t L = m.levels.size();
     evaluators.resize(L);
+    trial_evaluators.resize(L);
     cur.resize(L);
     trial.resize(L);
     dp.resize(L);
@@ -129,6 +133,7 @@ struct FitScratch {
     for (size_t l = 0; l < L; ++l) {
       const LevelModel& lm = m.levels[l];
       evaluators[l].Reset(m, static_cast<int>(l));
+      trial_evaluators[l].Reset(m, static_cast<int>(l));
       predictors[l] = lm.predictor;
       const Eigen::Index np = lm.combined_eigenvalues.size();
       cur[l].setZero(np);
@@ -319,6 +324,7 @@ void RobustUpdate(const ModelData& d, const LevelEvaluator& ev, size_t li, FitSc
 LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& img, const FitOptions& o, size_t li,
                       FitScratch& ws, Similarity& pose) {
   LevelEvaluator& ev = ws.evaluators[li];
+  LevelEvaluator& tv = ws.trial_evaluators[li];
   const Eigen::Index np = lm.combined_eigenvalues.size();
   Eigen::VectorXd& cur = ws.cur[li];
   Eigen::VectorXd& trial = ws.trial[li];
@@ -342,27 +348,22 @@ LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& i
       ClampParams(lm, o.param_limit_sigma, trial);
       const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
       const Similarity trial_pose = pose * Inverse(PoseIncrement(inc, k));
-      ev.Evaluate(img, trial_pose, trial);
-      const double e = LevelError(ev, o, scale, &robust_cut);
+      tv.Evaluate(img, trial_pose, trial);
+      const double e = LevelError(tv, o, scale, &robust_cut);
       if (std::isfinite(e) && e < out.error) {
         rel = (out.error - e) / std::max(out.error, 1e-300);
         pose = trial_pose;
         cur.swap(trial);
+        std::swap(ev, tv);
         out.error = e;
         out.inside = ev.inside_fraction();
         accepted = true;
       }
     }
     if (!accepted) {
+      // ev is still on the accepted state (its shape, and under a robust
+      // norm its residual, which the presence test reads).
       out.termination = Termination::kNoImprovement;
-      // Back on the accepted state: its shape for the result, and under a
-      // robust norm its residual too (the presence test reads it).
-      if (o.norm == ErrorNorm::kL2) {
-        ev.PlaceShape(pose, cur);
-      } else {
-        ev.Evaluate(img, pose, cur);
-        LevelError(ev, o, scale, &robust_cut);
-      }
       break;
     }
     ++out.iterations;
@@ -434,8 +435,11 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   const LevelRange levels = LevelsToFit(d, pyramid, o);
   const bool robust = o.norm == ErrorNorm::kRobust;
   if (robust)  // before anything is written: `result` may hold `start`
-    for (int level = levels.coarsest; level >= levels.finest; --level)
-      ws.evaluators[static_cast<size_t>(level)].SetVisibilityPrior(start.visible.empty() ? nullptr : &start.visible);
+    for (int level = levels.coarsest; level >= levels.finest; --level) {
+      const size_t li = static_cast<size_t>(level);
+      ws.evaluators[li].SetVisibilityPrior(start.visible.empty() ? nullptr : &start.visible);
+      ws.trial_evaluators[li].CopyVisibilityPrior(ws.evaluators[li]);
+    }
   StartAtCoarsest(d, start, levels.coarsest, o, ws);
 
   Similarity pose = start.image_from_model;

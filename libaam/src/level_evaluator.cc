@@ -173,6 +173,12 @@ void LevelEvaluator::SetVisibilityPrior(const std::vector<uint8_t>* level0_visib
   }
 }
 
+void LevelEvaluator::CopyVisibilityPrior(const LevelEvaluator& from) {
+  if (!cells_ready_) PrepareCells();
+  cell_prior_ = from.cell_prior_;
+  prior_second_ = from.prior_second_;
+}
+
 void LevelEvaluator::SampleVisibility(std::vector<uint8_t>& visible) const {
   const int ch = model_->channels;
   const Eigen::Index n = visible_.size() / ch;

@@ -70,6 +70,9 @@ class LevelEvaluator {
   // level's cut (the later refits take every inlying cell). Held until
   // the next call.
   void SetVisibilityPrior(const std::vector<uint8_t>* level0_visible);
+  // The prior another evaluator of the same level holds (no allocation
+  // once both have evaluated under kRobust).
+  void CopyVisibilityPrior(const LevelEvaluator& from);
   // Per sample (pixel) of this level after the last RobustError(): 0
   // hidden, 1 visible, 2 visible under the second light.
   void SampleVisibility(std::vector<uint8_t>& visible) const;
