@@ -153,6 +153,22 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
   }
 }
 
+// A landmark just inside a 20 % occluder's edge: its flag is the vote of
+// the samples near it, the closest counting most. Counted alike, black 20 %
+// flagged 165 of 184 hidden landmarks (90 %) and the hand 123 of 146 (84 %);
+// measured now 184/184 and 135/146. Clutter 20 % stays at 159 of 202 (79 %,
+// below the 90 %: README "Occlusion and lighting"), not asserted.
+TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
+  for (Occluder o : {Occluder::kBlack, Occluder::kHand, Occluder::kClutter}) {
+    const TrackRun r = Track(Sequence(o, 0.2, Lighting::kNone), Robust());
+    std::cout << synth::OccluderName(o) << " 20 %: " << Describe(r) << "\n";
+    if (o == Occluder::kClutter) continue;
+    EXPECT_EQ(r.lost, 0) << synth::OccluderName(o);
+    EXPECT_GE(r.hidden_flagged, 0.9 * r.hidden) << synth::OccluderName(o);
+    EXPECT_LE(r.shown_flagged, 0.05 * r.shown) << synth::OccluderName(o);
+  }
+}
+
 // An occluder over 30 % of the object for 60 frames: the robust norm keeps
 // the track throughout within 1 px, reports no wrong fit and flags >= 90 %
 // of the hidden landmarks and <= 5 % of the visible ones; L2 loses more
@@ -194,7 +210,7 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
-// 0.10 px, 183 of 186 hidden points flagged and 56 of 2214 visible ones);
+// 0.10 px, 185 of 186 hidden points flagged and 53 of 2214 visible ones);
 // L2 loses 43 of the 60 frames.
 TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
 

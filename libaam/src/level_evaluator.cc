@@ -57,8 +57,8 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
   visible_.setOnes(m);
   visible_fraction_ = 1;
   inlier_fraction_ = 1;
-  near_count_.assign(static_cast<size_t>(model.num_points), 0);
-  near_inliers_.assign(static_cast<size_t>(model.num_points), 0);
+  near_count_.assign(static_cast<size_t>(model.num_points), 0.f);
+  near_inliers_.assign(static_cast<size_t>(model.num_points), 0.f);
   cells_ready_ = false;  // PrepareCells(), on the first robust evaluation
 }
 
@@ -573,21 +573,26 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible)
     return;
   }
   // Samples "near" a landmark: those of its triangles whose barycentric
-  // weight for it is at least 0.5.
-  std::fill(near_count_.begin(), near_count_.end(), 0);
-  std::fill(near_inliers_.begin(), near_inliers_.end(), 0);
-  std::vector<int32_t>& count = near_count_;
-  std::vector<int32_t>& inl = near_inliers_;
+  // weight b for it is above 0.5, each counted with weight b - 0.5, so the
+  // samples closest to it count most. (Counted alike, a landmark just
+  // inside an occluder's edge was judged by samples on both sides: on the
+  // 20 % occluders of seeds 1-5, scratch runs, 77 % (black) and 87 % (hand)
+  // of the hidden landmarks were flagged, against 98 and 94 % so.)
+  std::fill(near_count_.begin(), near_count_.end(), 0.f);
+  std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);
+  std::vector<float>& count = near_count_;
+  std::vector<float>& inl = near_inliers_;
   const int ch = model_->channels;
   const WarpTable& w = lm_->warp;
   for (size_t t = 0; t + 1 < w.triangle_begin.size(); ++t) {
     const std::array<int, 3>& tri = model_->triangles[t];
     for (int32_t p = w.triangle_begin[t]; p < w.triangle_begin[t + 1]; ++p)
       for (int v = 0; v < 3; ++v) {
-        if (w.barycentric[3 * static_cast<size_t>(p) + static_cast<size_t>(v)] < 0.5f) continue;
+        const float b = w.barycentric[3 * static_cast<size_t>(p) + static_cast<size_t>(v)];
+        if (b <= 0.5f) continue;
         const size_t k = static_cast<size_t>(tri[static_cast<size_t>(v)]);
-        ++count[k];
-        inl[k] += visible_(static_cast<Eigen::Index>(p) * ch) != 0.f;
+        count[k] += b - 0.5f;
+        if (visible_(static_cast<Eigen::Index>(p) * ch) != 0.f) inl[k] += b - 0.5f;
       }
   }
   for (size_t k = 0; k < n; ++k) visible[k] = count[k] == 0 ? uint8_t{1} : uint8_t(2 * inl[k] >= count[k]);

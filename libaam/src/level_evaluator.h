@@ -170,7 +170,7 @@ class LevelEvaluator {
   int cell_cols_ = 1;           // cells per row of the grid
   std::vector<int32_t> to_level0_;  // per sample: the nearest level-0 sample, or -1
   double inlier_fraction_ = 1;
-  mutable std::vector<int32_t> near_count_, near_inliers_;  // per landmark: PointVisibility's scratch
+  mutable std::vector<float> near_count_, near_inliers_;  // per landmark: PointVisibility's scratch
 };
 
 // Pose increment dp[0..3] = (a - 1, b, tx, ty) as a similarity, scaled by k.
