@@ -175,6 +175,29 @@ TEST_F(Tools, OutOfRangeIntegersAreNamedAsSuch) {
   EXPECT_NE(r.err.find("'3x' is not an integer"), std::string::npos) << r.err;
 }
 
+// aam-build says how many shape modes it chose, and by what rule, when
+// the options leave it to it: the count of the model it wrote. With a
+// fraction, or a threshold larger than every mode, it says so accordingly.
+TEST_F(Tools, BuildReportsTheShapeModesItChose) {
+  const std::string out = work_ + "/modes.aam";
+  const Ran automatic = Run("aam-build", "--out " + Quote(out) + " " + Quote(work_ + "/synth/train"));
+  ASSERT_EQ(automatic.status, 0) << automatic.err;
+  const size_t modes = aam::Model::Load(out).Summary().shape_variance.size();
+  const std::string expect = "chosen: " + std::to_string(modes) + (modes == 1 ? " shape mode" : " shape modes") +
+                             ", those that move the landmarks by >= 0.3 px";
+  EXPECT_NE(automatic.out.find(expect), std::string::npos) << automatic.out;
+  const Ran large = Run("aam-build", "--shape-mode-px 50 --out " + Quote(out) + " " + Quote(work_ + "/synth/train"));
+  ASSERT_EQ(large.status, 0) << large.err;
+  EXPECT_NE(large.out.find("chosen: 1 shape mode, those that move the landmarks by >= 50 px"), std::string::npos)
+      << large.out;
+  const Ran fraction = Run("aam-build", "--shape-variance 0.95 --out " + Quote(out) + " " + Quote(work_ + "/synth/train"));
+  ASSERT_EQ(fraction.status, 0) << fraction.err;
+  EXPECT_EQ(fraction.out.find(", those that move the landmarks"), std::string::npos) << fraction.out;
+  const Ran bad = Run("aam-build", "--shape-mode-px 0 --out " + Quote(out) + " " + Quote(work_ + "/synth/train"));
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_NE(bad.err.find("--shape-mode-px"), std::string::npos) << bad.err;
+}
+
 // aam-build --name stores the class; aam-info shows it; a name that cannot
 // be a roi-type is refused before any image is read, and nothing written.
 TEST_F(Tools, BuildNameIsTheModelsClass) {

@@ -38,7 +38,7 @@ constexpr char kUsage[] =
     "                           --shape-mode-px)\n"
     "  --shape-mode-px P        the automatic choice: keep the shape modes whose standard\n"
     "                           deviation moves the landmarks by >= P px, RMS at the\n"
-    "                           X\n"
+    "                           training images' mean size (default 0.3)\n"
     "  --texture-variance F     fraction of texture variance kept (default 0.95)\n"
     "  --combined-variance F    fraction of combined variance kept (default 0.95)\n"
     "  --colour                 model the texture in colour (BGR) instead of grey\n"
@@ -193,6 +193,10 @@ int Run(int argc, char** argv) {
     if (options.levels == 0) std::printf("%s %d levels", options.reference_scale == 0 ? ";" : "", model.num_levels());
     std::printf(" (--reference-scale, --texture-budget and --levels override)\n");
   }
+  if (options.shape_variance == 0)
+    std::printf("chosen: %zu shape mode%s, those that move the landmarks by >= %g px (--shape-variance and "
+                "--shape-mode-px override; the largest when none does)\n",
+                summary.shape_variance.size(), summary.shape_variance.size() == 1 ? "" : "s", options.shape_mode_px);
   const int threads = aam::EffectiveThreads(options.threads);
   std::printf("build time: %.1f s (%zu images, %d thread%s); wrote %s\n", build_seconds,
               training.samples.size(), threads, threads == 1 ? "" : "s", out_path.c_str());

@@ -84,9 +84,10 @@ class LevelEvaluator {
   // E / m over the visible samples of the last RobustError() (infinity
   // when fewer than `min_fraction` of the samples are visible).
   double RobustInlierError(double min_fraction) const;
-  // Per landmark (num_points entries): 1 when most samples near it (its
-  // triangles' samples with barycentric weight >= 0.5 for it) are visible
-  // in the last RobustError(); all 1 when `robust` is false.
+  // Per landmark (num_points entries): 1 when the samples near it (its
+  // triangles' samples with barycentric weight b > 0.5 for it, each
+  // counted with weight b - 0.5) are at least half visible in the last
+  // RobustError(); all 1 when `robust` is false.
   void PointVisibility(bool robust, std::vector<uint8_t>& visible) const;
 
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }

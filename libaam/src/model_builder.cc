@@ -31,7 +31,9 @@ void BuildOptions::Validate() const {
   };
   if (levels < 0 || levels > 6)
     throw Error("BuildOptions.levels must be 0 (automatic) or in [1, 6], got " + std::to_string(levels));
-  if (shape_variance != 0) fraction("shape_variance (0 = automatic)", shape_variance);
+  if (shape_variance != 0 && !(shape_variance > 0 && shape_variance <= 1))
+    throw Error("BuildOptions.shape_variance must be 0 (automatic) or in (0, 1], got " +
+                std::to_string(shape_variance));
   if (!(shape_mode_px > 0 && shape_mode_px <= 100))
     throw Error("BuildOptions.shape_mode_px must be in (0, 100], got " + std::to_string(shape_mode_px));
   fraction("texture_variance", texture_variance);

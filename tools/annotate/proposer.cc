@@ -349,8 +349,9 @@ void Proposer::Update(const std::vector<Annotated>& annotated) {
     // The builder's defaults (what `aam-build DIR` does); fewer levels when
     // the object is too small for two.
     // A person- or object-specific model of a few images keeps nearly all
-    // their variation (the settings of `aam-eval talking`): its fits place
-    // the points better than the builder's defaults (0.95) do.
+    // their variation (the settings `aam-eval talking` used before the
+    // builder chose its shape modes from the data; README "Annotation
+    // effort": the two now track alike).
     BuildOptions options;
     options.shape_variance = 0.99;
     options.combined_variance = 0.99;

@@ -47,7 +47,7 @@ struct BuildOptions {
   // landmarks, at the training images' mean object size): variation below
   // the annotation's own precision is not kept as shape. A fraction in
   // (0, 1] keeps modes up to that share of the variance instead (the paper:
-  // 0.95), and shape_mode_px is not used.
+  // 0.95), and shape_mode_px is not used (Validate() still checks it).
   double shape_variance = 0;
   double shape_mode_px = 0.3;
   double texture_variance = 0.95;
