@@ -104,6 +104,8 @@ TEST(BuildModel, SummaryOfTheCassetteModelIsSane) {
 
   const BuildOptions defaults;
   ASSERT_FALSE(s.shape_variance.empty());  // the automatic choice: ShapeModesAreChosenFromTheirSizeInPixels
+  ASSERT_EQ(s.shape_mode_px.size(), s.shape_variance.size());
+  for (double px : s.shape_mode_px) EXPECT_GE(px, defaults.shape_mode_px);
   for (size_t l = 0; l < s.levels.size(); ++l) {
     const std::string lv = " level " + std::to_string(l);
     ExpectVarianceFractions(s.levels[l].texture_variance, defaults.texture_variance, "texture" + lv);
@@ -192,6 +194,9 @@ TEST(BuildModel, ShapeModesAreChosenFromTheirSizeInPixels) {
   const ModelSummary one = BuildModel(ts, o).Summary();
   ASSERT_EQ(one.shape_variance.size(), 1u);
   EXPECT_NEAR(one.shape_variance[0], 4.0 / (4.0 + 0.15 * 0.15), 2e-3);
+  ASSERT_EQ(one.shape_mode_px.size(), 1u);
+  std::cout << "stretch mode: " << one.shape_mode_px[0] << " px (made 2 px)\n";
+  EXPECT_NEAR(one.shape_mode_px[0], 2.0, 0.1);
   o.shape_mode_px = 0.1;
   EXPECT_EQ(BuildModel(ts, o).Summary().shape_variance.size(), 2u);
   o.shape_mode_px = 2.5;  // nothing that large: the largest mode still

@@ -36,6 +36,7 @@ struct TrackRun {
   int reacquired_after = -1;  // first frame after the window tracked, if lost in it
   // Landmark visibility flags on tracked frames against the truth.
   int hidden = 0, hidden_flagged = 0, shown = 0, shown_flagged = 0;
+  int shown_in_window = 0, shown_flagged_in_window = 0;  // the visible ones within the window
   double window_mean() const { return tracked_window ? window_sum / tracked_window : 1e9; }
   double outside_mean() const { return tracked_outside ? outside_sum / tracked_outside : 1e9; }
 };
@@ -76,6 +77,8 @@ TrackRun TrackUncached(const synth::CassetteOptions& so, const TrackerOptions& t
       } else {
         ++r.shown;
         r.shown_flagged += flagged;
+        r.shown_in_window += in;
+        r.shown_flagged_in_window += in && flagged;
       }
     }
     if (in) {
@@ -106,7 +109,8 @@ std::string Describe(const TrackRun& r) {
          std::to_string(r.wrong) + ", window mean " + std::to_string(r.window_mean()) + " px (max " +
          std::to_string(r.window_max) + "), outside " + std::to_string(r.outside_mean()) + " px; hidden points flagged " +
          std::to_string(r.hidden_flagged) + "/" + std::to_string(r.hidden) + ", visible points flagged " +
-         std::to_string(r.shown_flagged) + "/" + std::to_string(r.shown);
+         std::to_string(r.shown_flagged) + "/" + std::to_string(r.shown) + " (in the window " +
+         std::to_string(r.shown_flagged_in_window) + "/" + std::to_string(r.shown_in_window) + ")";
 }
 
 TrackerOptions Robust() {

@@ -257,8 +257,8 @@ void PrintModelSummary(std::FILE* out, const ModelSummary& s) {
   double cum = 0;
   for (size_t i = 0; i < s.shape_variance.size(); ++i) {
     cum += s.shape_variance[i];
-    std::fprintf(out, "  mode %2zu: %5.1f %%  (cumulative %5.1f %%)\n", i + 1,
-                 100 * s.shape_variance[i], 100 * cum);
+    std::fprintf(out, "  mode %2zu: %5.1f %%  (cumulative %5.1f %%), %.2f px\n", i + 1,
+                 100 * s.shape_variance[i], 100 * cum, i < s.shape_mode_px.size() ? s.shape_mode_px[i] : 0.0);
   }
   for (size_t l = 0; l < s.levels.size(); ++l) {
     const ModelSummary::Level& lv = s.levels[l];

@@ -575,9 +575,9 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible)
   // Samples "near" a landmark: those of its triangles whose barycentric
   // weight b for it is above 0.5, each counted with weight b - 0.5, so the
   // samples closest to it count most. (Counted alike, a landmark just
-  // inside an occluder's edge was judged by samples on both sides: on the
-  // 20 % occluders of seeds 1-5, scratch runs, 77 % (black) and 87 % (hand)
-  // of the hidden landmarks were flagged, against 98 and 94 % so.)
+  // inside an occluder's edge was judged by samples on both sides: in
+  // occlusion_test, black 20 % flagged 165 of 184 hidden landmarks and hand
+  // 20 % 123 of 146, against 184 and 135 so.)
   std::fill(near_count_.begin(), near_count_.end(), 0.f);
   std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);
   std::vector<float>& count = near_count_;

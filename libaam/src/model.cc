@@ -83,6 +83,9 @@ ModelSummary Model::Summary() const {
   s.channels = d.channels;
   s.mean_size = d.mean_size;
   s.shape_variance = Fractions(d.shape.eigenvalues, d.shape.total_variance);
+  // The model frame has RMS radius 1 (procrustes.h).
+  for (Eigen::Index i = 0; i < d.shape.eigenvalues.size(); ++i)
+    s.shape_mode_px.push_back(std::sqrt(std::max(0.0, d.shape.eigenvalues(i)) / d.num_points) * d.mean_size);
   s.ws = d.ws;
   s.predictor = d.predictor;
   for (const internal::LevelModel& l : d.levels) {

@@ -53,6 +53,10 @@ struct ModelSummary {
   int channels = 1;
   double mean_size = 0;                     // training object size, pixels
   std::vector<double> shape_variance;       // fraction per kept mode
+  // Per kept mode: its standard deviation as the RMS landmark displacement
+  // it causes at mean_size, in pixels (what BuildOptions::shape_mode_px
+  // compares).
+  std::vector<double> shape_mode_px;
   double ws = 1;                            // the Ws = r I weight of Eq. (6)
   Predictor predictor = Predictor::kRegression;
   std::vector<Level> levels;                // level 0 = full resolution
