@@ -15,6 +15,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <random>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -167,6 +168,59 @@ void BM_InitialiseFace640x480(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(init.Detect(pyramid));
 }
 BENCHMARK(BM_InitialiseFace640x480)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// A fit from a +-10 % box on the IMM test persons 25-30 (the box search,
+// Algorithm 1 narrowed to the box, then the project-out stage), cycling
+// over the 36 images with fixed boxes. stage: 0 = none (the baseline),
+// 1 = the inverse-compositional stage alone (20 iterations), 2 = the same
+// and 4 polish steps (FitOptions::refine_polish_iterations, the default),
+// 3 = the stage by finite differences (20 iterations); all with the
+// README's prior 100. threads: the box search's (the stage runs on one).
+void BM_FitImmFromBox(benchmark::State& state) {
+  const aam::Model* model = Face();
+  if (!model) {
+    state.SkipWithError("../shared/data is absent (set AAM_DATA_DIR)");
+    return;
+  }
+  std::vector<std::string> names;
+  for (auto& e : std::filesystem::directory_iterator(DataDir() + "/imm_face_db"))
+    if (e.path().extension() == ".jpg" && std::stoi(e.path().filename().string().substr(0, 2)) >= 25)
+      names.push_back(e.path().string());
+  std::sort(names.begin(), names.end());
+  const aam::TrainingSet test = aam::LoadTrainingSet(names);
+  std::vector<aam::ImagePyramid> pyramids(test.samples.size());
+  std::vector<aam::SearchArea> areas(test.samples.size());
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-0.1, 0.1);
+  for (size_t i = 0; i < test.samples.size(); ++i) {
+    pyramids[i].Build(test.samples[i].image, model->num_levels(), model->channels());
+    const aam::Box gt = aam::BoundingBox(test.samples[i].points);
+    const double dx = u(rng), dy = u(rng), ds = u(rng);
+    const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
+    areas[i].region = {gt.x + 0.5 * gt.width + dx * gt.width - 0.5 * w,
+                       gt.y + 0.5 * gt.height + dy * gt.height - 0.5 * h, w, h};
+  }
+  aam::FitOptions fo;
+  if (state.range(0) > 0) {
+    fo.refine_iterations = 20;
+    fo.refine_shape_prior = 100;
+  }
+  fo.refine_polish_iterations = state.range(0) == 2 ? 4 : 0;
+  if (state.range(0) == 3) fo.refine_method = aam::FitOptions::RefineMethod::kFiniteDifference;
+  aam::InitOptions io;
+  io.threads = static_cast<int>(state.range(1));
+  const aam::Initialiser init(*model, io, fo);
+  size_t i = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(init.Detect(pyramids[i], areas[i]));
+    i = i + 1 < pyramids.size() ? i + 1 : 0;
+  }
+}
+BENCHMARK(BM_FitImmFromBox)
+    ->ArgsProduct({{0, 1, 2, 3}, {1, 2}})
+    ->ArgNames({"stage", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // The FGNet talking face: a person-specific model from frames 0, 10, ..., 90
 // (as `aam-eval talking`), tracking frames 100..199 forwards then backwards

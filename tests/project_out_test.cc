@@ -134,6 +134,72 @@ TEST(ProjectOutRefiner, SteepestDescentImagesAgreeWithFiniteDifferences) {
   }
 }
 
+// The polish (ProjectOutOptions::polish_iterations) against what it should
+// reach, E's minimum, where E's gradient vanishes: measured by central
+// differences of E itself (0.001 reference pixels of vertex motion per
+// parameter, independent of the stage's Jacobians). The image holds a
+// pattern the model cannot represent, so the residual is not zero at the
+// minimum and its direction matters: the inverse-compositional steps, which
+// use the mean texture's gradient, stop where the residual is orthogonal to
+// its steepest-descent images; the finite-difference method, which
+// differentiates E on the image, is the reference it is compared with.
+TEST(ProjectOutRefiner, ThePolishEndsWhereTheGradientOfEVanishes) {
+  const ModelData model = test::ToyModel(1);
+  auto unmodelled = [](double u, double v) {
+    return test::ToyPattern(u, v) + 12 * std::sin(4.1 * u + 0.7) * std::cos(3.3 * v - 0.4);
+  };
+  const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, kTrueShape, unmodelled);
+  ProjectOutRefiner refiner;
+  refiner.Reset(model, 0);
+  auto energy = [&](Similarity pose, Eigen::VectorXd b) {
+    ProjectOutOptions zero;
+    zero.max_iterations = 0;
+    double e = 0;
+    refiner.Refine(img, zero, pose, b, &e);
+    return e;
+  };
+  // |dE/dp| per unit of vertex motion, relative to E.
+  auto gradient = [&](const Similarity& pose, const Eigen::VectorXd& b) {
+    const double h = 1e-3;
+    double sum = 0;
+    for (int j = 0; j < 6; ++j) {
+      Eigen::VectorXd delta = Eigen::VectorXd::Zero(6);
+      delta(j) = j < 4 ? 1.0 : 1.0 / test::kToyRefScale;
+      double e[2];
+      for (int side = 0; side < 2; ++side) {
+        Similarity p = pose;
+        Eigen::VectorXd c = b;
+        refiner.ComposeInverseIncrement(img, delta, side == 0 ? h : -h, p, c);
+        e[side] = energy(p, c);
+      }
+      sum += std::pow((e[1] - e[0]) / (2 * h), 2);
+    }
+    return std::sqrt(sum) / energy(pose, b);
+  };
+  ProjectOutOptions o;
+  o.max_iterations = 100;
+  o.min_relative_decrease = 0;
+  double grad[3], e[3];
+  const char* names[3] = {"inverse compositional", "with the polish", "finite differences"};
+  for (int k = 0; k < 3; ++k) {
+    Similarity pose;
+    Eigen::VectorXd b;
+    Offset(model, pose, b);
+    o.polish_iterations = k == 1 ? 100 : 0;
+    o.method = k == 2 ? ProjectOutOptions::Method::kFiniteDifference : ProjectOutOptions::Method::kInverseCompositional;
+    refiner.Refine(img, o, pose, b, &e[k]);
+    grad[k] = gradient(pose, b);
+    std::cout << names[k] << ": E/m " << e[k] << ", |grad E| / E " << grad[k] << " per reference pixel\n";
+  }
+  // Measured: |grad E| / E 1.42 -> 0.14 per reference pixel (finite
+  // differences 0.05); the polish closes 99.5 % of the gap in E between
+  // the inverse-compositional end and the finite-difference one.
+  EXPECT_GT(grad[0], 0.5) << "the inverse-compositional fixed point should be off the minimum here";
+  EXPECT_LT(grad[1], 0.15 * grad[0]);
+  EXPECT_LT(e[1], e[0]);
+  EXPECT_LT((e[1] - e[2]) / (e[0] - e[2]), 0.02);
+}
+
 TEST(ProjectOutRefiner, ZeroIterationsLeaveTheStateAndReportItsError) {
   const ModelData model = test::ToyModel(1);
   const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, kTrueShape, test::ToyPattern);

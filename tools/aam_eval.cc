@@ -66,6 +66,8 @@ constexpr char kUsage[] =
     "                        at most N Gauss-Newton iterations (default 0 = off)\n"
     "  --refine-modes K      texture modes projected out (default -1 = all of level 0)\n"
     "  --refine-prior W      weight of the shape prior in the refinement (default 0)\n"
+    "  --refine-polish N     after the inverse-compositional iterations, at most N\n"
+    "                        steps along the image's own gradient of E (default 4)\n"
     "  --refine-method M     ic (inverse compositional, default) | fd (finite\n"
     "                        differences on the image, the slower reference)\n"
     "  --norm N              the fit's error norm: l2 (default) | huber | robust (the\n"
@@ -88,9 +90,10 @@ constexpr char kUsage[] =
     "  --train LIST          training frames (default 0,10,...,90)\n"
     "  --frames LIST         tracked frames, in order (default 100-199)\n"
     "  --track-iterations N  the tracker's iterations per level (default 3)\n"
-    "  --refine N, --refine-prior W, --refine-method M  the tracker's project-out\n"
-    "                        stage, as for imm (default: the tracker's, 3 iterations,\n"
-    "                        inverse compositional; --refine 0 turns it off)\n"
+    "  --refine N, --refine-prior W, --refine-method M, --refine-polish N\n"
+    "                        the tracker's project-out stage, as for imm (default:\n"
+    "                        the tracker's, 3 iterations, inverse compositional, no\n"
+    "                        polish; --refine 0 turns it off)\n"
     "  --norm N              the tracker's error norm, as for imm\n"
     "  --predictor P         jacobian | regression (default jacobian)\n"
     "  --ced OUT.png, --csv OUT.csv, --model-out M, --model M, --verbose: as for imm\n"
@@ -387,6 +390,8 @@ int RunImm(int argc, char** argv) {
     else if (args.Is("--refine")) fit_options.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-modes")) fit_options.refine_texture_modes = ParseInt(args.arg(), args.Value(), -1, 100000);
     else if (args.Is("--refine-prior")) fit_options.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    else if (args.Is("--refine-polish"))
+      fit_options.refine_polish_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-method")) fit_options.refine_method = ParseRefineMethod(args.Value());
     else if (args.Is("--norm")) fit_options.norm = ParseNorm(args.Value());
     else if (args.Is("--auto-stride")) auto_stride = ParseInt(args.arg(), args.Value(), 1, 100000);
@@ -590,6 +595,8 @@ int RunTalking(int argc, char** argv) {
     else if (args.Is("--refine")) tracker_options.fit.refine_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-prior"))
       tracker_options.fit.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    else if (args.Is("--refine-polish"))
+      tracker_options.fit.refine_polish_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
     else if (args.Is("--refine-method")) tracker_options.fit.refine_method = ParseRefineMethod(args.Value());
     else if (args.Is("--norm")) tracker_options.fit.norm = ParseNorm(args.Value());
     else if (args.Is("--track-iterations"))
@@ -625,6 +632,7 @@ int RunTalking(int argc, char** argv) {
     bool tracked = false;
     aam::TrackState state = aam::TrackState::kLost;
     double error = kInf, max_point = kInf, ms = 0, fit_error = 0, threshold = 0;
+    double floor = 0;  // the ground truth projected on the model (the best any fit can do)
   };
   std::vector<Row> rows;
   aam::tools::ProgressBar bar("tracking");
@@ -633,6 +641,9 @@ int RunTalking(int argc, char** argv) {
     const aam::TrainingSample truth = LoadTalkingFrame(c.data_dir, frames[k]);
     Row row;
     row.frame = frames[k];
+    const aam::FitState projected = aam::StartFromShape(model, truth.points);
+    row.floor =
+        MeanPointError(projected.image_from_model * model.ShapeInstance(0, projected.params), truth.points);
     aam::tools::Stopwatch clock;
     const std::vector<aam::TrackedObject>& objects = tracker.Process(truth.image);
     row.ms = 1000 * clock.Seconds();
@@ -669,12 +680,13 @@ int RunTalking(int argc, char** argv) {
   }
   bar.Done();
 
-  std::vector<double> errors, all_errors, ms;
+  std::vector<double> errors, all_errors, ms, floors;
   int losses = 0, reinit = 0, over6 = 0;
   double worst_point = 0;
   for (size_t k = 0; k < rows.size(); ++k) {
     const Row& r = rows[k];
     ms.push_back(r.ms);
+    floors.push_back(r.floor);
     all_errors.push_back(r.error);
     if (!r.tracked) {
       ++losses;
@@ -693,6 +705,8 @@ int RunTalking(int argc, char** argv) {
               "worst single point %.1f\n",
               Mean(errors), Median(errors), Max(errors), worst_point);
   std::printf("  frames with error > 6 px: %d\n", over6);
+  std::printf("  model floor (ground truth projected on the model, pose fitted): mean %.2f px, max %.2f\n",
+              Mean(floors), Max(floors));
   std::printf("  time: %.1f ms/frame mean, %.1f median, %.1f max (first frame %.1f ms incl. initialisation)\n",
               Mean(ms), Median(ms), Max(ms), ms.empty() ? 0.0 : ms[0]);
   if (!c.csv_path.empty()) {

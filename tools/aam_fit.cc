@@ -22,7 +22,7 @@ constexpr char kTool[] = "aam-fit";
 constexpr int kExitNotFound = 2;
 constexpr char kUsage[] =
     "usage: aam-fit --model MODEL [--init auto|box:X,Y,W,H|shape:FILE.pts]\n"
-    "               [--box-search] [--refine N] [--refine-prior W]\n"
+    "               [--box-search] [--refine N] [--refine-prior W] [--refine-polish N]\n"
     "               [--out OUT.pts] [--overlay OUT.png] [--max-iterations N] IMAGE\n"
     "\n"
     "Fits MODEL to IMAGE coarse to fine and prints the fit error E/m, the quality\n"
@@ -39,6 +39,8 @@ constexpr char kUsage[] =
     "                        level 0 (pose and shape alone; default 0 = off)\n"
     "  --refine-prior W      weight of its Gaussian shape prior (default 0; the README\n"
     "                        IMM settings: --refine 20 --refine-prior 100)\n"
+    "  --refine-polish N     after the stage's inverse-compositional iterations, at\n"
+    "                        most N steps along the image's own gradient (default 4)\n"
     "  --out OUT.pts         write the fitted landmarks (ibug .pts, image pixels)\n"
     "  --overlay OUT.png     write the image with the fitted mesh and points\n"
     "  --max-iterations N    iterations per pyramid level (default 20)\n"
@@ -91,6 +93,8 @@ int Run(int argc, char** argv) {
       fit_options.refine_iterations = aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000);
     } else if (args.Is("--refine-prior")) {
       fit_options.refine_shape_prior = aam::tools::ParseDouble(args.arg(), args.Value(), 0, 1e6);
+    } else if (args.Is("--refine-polish")) {
+      fit_options.refine_polish_iterations = aam::tools::ParseInt(args.arg(), args.Value(), 0, 1000);
     } else if (args.IsOption()) {
       throw UsageError("unknown option '" + args.arg() + "'");
     } else if (!image_path.empty()) {

@@ -66,6 +66,8 @@ void FitOptions::Validate() const {
   if (refine_texture_modes < -1) throw Error("FitOptions.refine_texture_modes must be >= -1");
   if (!(refine_shape_prior >= 0 && std::isfinite(refine_shape_prior)))
     throw Error("FitOptions.refine_shape_prior must be >= 0");
+  if (refine_polish_iterations < 0 || refine_polish_iterations > 1000)
+    throw Error("FitOptions.refine_polish_iterations must be in [0, 1000]");
 }
 
 namespace internal {
@@ -107,7 +109,10 @@ struct FitScratch {
   Eigen::MatrixXf gathered;  // (4 + p) x m: the outliers' (or inliers') Jacobian columns
   // The project-out stage at level 0 works on the shape parameters b_s:
   // b_s = Phi_s^T S c, and back by least squares on the shape.
+  // Its steepest-descent images and tables cost more than a fit without the
+  // stage: they are made when a stage first runs on this workspace.
   ProjectOutRefiner refiner;
+  bool refiner_ready = false;
   Eigen::VectorXd shape_params;
   Eigen::MatrixXd shape_params_from_params, params_from_shape_params;
 
@@ -143,7 +148,7 @@ struct FitScratch {
       from_level0[l] = shape_map(lm.shape_from_params, m.levels[0].shape_from_params);
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
-    refiner.Reset(m, 0);
+    refiner_ready = false;  // made by the first project-out stage (RefineProjectOut)
     const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
     shape_params.setZero(m.shape.modes.cols());
     shape_params_from_params = m.shape.modes.transpose() * s0;
@@ -384,13 +389,18 @@ void ShapeToImage(const Eigen::VectorXd& shape_in_level, int level, Shape& out) 
 }
 
 // Phase 3 (optional): the project-out stage at level 0 on pose and b_s.
-void RefineProjectOut(const cv::Mat& level0, const FitOptions& o, FitScratch& ws, Similarity& pose,
-                      FitResult* result) {
+void RefineProjectOut(const ModelData& d, const cv::Mat& level0, const FitOptions& o, FitScratch& ws,
+                      Similarity& pose, FitResult* result) {
+  if (!ws.refiner_ready) {
+    ws.refiner.Reset(d, 0);
+    ws.refiner_ready = true;
+  }
   const bool robust = o.norm == ErrorNorm::kRobust;
   internal::ProjectOutOptions po;
   po.max_iterations = o.refine_iterations;
   po.texture_modes = o.refine_texture_modes;
   po.shape_prior = o.refine_shape_prior;
+  po.polish_iterations = o.refine_polish_iterations;
   po.shape_limit_sigma = o.param_limit_sigma;
   po.method = o.refine_method == FitOptions::RefineMethod::kFiniteDifference
                   ? internal::ProjectOutOptions::Method::kFiniteDifference
@@ -468,7 +478,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
   if (levels.finest == 0 && o.refine_iterations > 0 && std::isfinite(last.error) &&
       result->termination != Termination::kOutsideImage &&
       !(robust && ws.evaluators[0].inlier_fraction() < kMinUpdateInliers))
-    RefineProjectOut(pyramid.level(0), o, ws, pose, result);
+    RefineProjectOut(d, pyramid.level(0), o, ws, pose, result);
 
   if (robust && levels.finest == 0) fe.SampleVisibility(result->state.visible);
   else result->state.visible.clear();

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 #include <string>
 
 #include "aam/error.h"
@@ -182,8 +183,51 @@ std::vector<Config> Populate(const Model& model, int width, int height, const In
 
 }  // namespace
 
+namespace internal {
+
+// Idle workspaces. A Detect() takes as many as it has threads and gives
+// them back when it returns (or throws); concurrent calls take different
+// ones. At most kMaxIdle are kept.
+struct WorkspacePool {
+  static constexpr size_t kMaxIdle = 16;
+  std::mutex mutex;
+  std::vector<FitWorkspace> idle;
+};
+
+}  // namespace internal
+
+namespace {
+
+class BorrowedWorkspaces {
+ public:
+  BorrowedWorkspaces(internal::WorkspacePool& pool, size_t n) : pool_(pool) {
+    {
+      std::lock_guard<std::mutex> lock(pool_.mutex);
+      while (!pool_.idle.empty() && list_.size() < n) {
+        list_.push_back(std::move(pool_.idle.back()));
+        pool_.idle.pop_back();
+      }
+    }
+    while (list_.size() < n) list_.emplace_back();
+  }
+  ~BorrowedWorkspaces() {
+    std::lock_guard<std::mutex> lock(pool_.mutex);
+    for (FitWorkspace& w : list_)
+      if (pool_.idle.size() < internal::WorkspacePool::kMaxIdle) pool_.idle.push_back(std::move(w));
+  }
+  BorrowedWorkspaces(const BorrowedWorkspaces&) = delete;
+  BorrowedWorkspaces& operator=(const BorrowedWorkspaces&) = delete;
+  FitWorkspace& operator[](size_t i) { return list_[i]; }
+
+ private:
+  internal::WorkspacePool& pool_;
+  std::vector<FitWorkspace> list_;
+};
+
+}  // namespace
+
 Initialiser::Initialiser(const Model& model, const InitOptions& options, const FitOptions& fit_options)
-    : fitter_(model, fit_options), options_(options) {
+    : fitter_(model, fit_options), options_(options), pool_(std::make_shared<internal::WorkspacePool>()) {
   options_.Validate();
 }
 
@@ -251,7 +295,8 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   // Steps 2-12: m transient iterations per configuration; the bounded set
   // keeps the n best. Each worker keeps its own set; merged below.
   std::vector<CandidateSet> sets(static_cast<size_t>(threads), CandidateSet(n));
-  std::vector<FitWorkspace> wss(static_cast<size_t>(threads));
+  internal::WorkspacePool own;  // a moved-from initialiser has no pool
+  BorrowedWorkspaces wss(pool_ ? *pool_ : own, static_cast<size_t>(threads));
   std::vector<FitResult> results(static_cast<size_t>(threads));
   std::vector<FitState> states(theta.size());
   auto cancelled = [&] { return area.cancel != nullptr && area.cancel->load(std::memory_order_relaxed); };

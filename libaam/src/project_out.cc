@@ -36,6 +36,22 @@ Plane GaussianBlur(const Plane& in, double sigma) {
 constexpr int kMaxHalvings = 3;
 }  // namespace
 
+namespace {
+
+// dW/dp_j at a sample: its triangle's vertex directions (column j of the
+// 2n x (4 + t_s) `directions`) blended by its barycentric weights.
+Eigen::Vector2d BlendDirection(const Eigen::MatrixXd& directions, const std::array<int, 3>& tri, const float* wgt,
+                               Eigen::Index j) {
+  double jx = 0, jy = 0;
+  for (int v = 0; v < 3; ++v) {
+    jx += wgt[v] * directions(2 * tri[static_cast<size_t>(v)], j);
+    jy += wgt[v] * directions(2 * tri[static_cast<size_t>(v)] + 1, j);
+  }
+  return {jx, jy};
+}
+
+}  // namespace
+
 void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient_sigma) {
   model_ = &model;
   lm_ = &model.levels.at(static_cast<size_t>(level));
@@ -121,6 +137,26 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
       }
     }
   }
+  // The polish's neighbour table: the same differences as above, for a
+  // texture sampled from the image.
+  neighbours_.assign(static_cast<size_t>(npix), {0, 0, 0, 0});
+  neighbour_scale_.assign(static_cast<size_t>(npix), {0.f, 0.f});
+  {
+    Eigen::Array<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> index =
+        Eigen::Array<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>::Constant(h, w, -1);
+    for (int i = 0; i < npix; ++i) index(warp.pixel_y[static_cast<size_t>(i)], warp.pixel_x[static_cast<size_t>(i)]) = i;
+    for (int i = 0; i < npix; ++i) {
+      const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
+      for (int axis = 0; axis < 2; ++axis) {
+        const int dx = axis == 0 ? 1 : 0, dy = 1 - dx;
+        const bool lo = inside(x - dx, y - dy), hi = inside(x + dx, y + dy);
+        const int32_t l = lo ? index(y - dy, x - dx) : i, u = hi ? index(y + dy, x + dx) : i;
+        neighbours_[static_cast<size_t>(i)][2 * axis] = l;
+        neighbours_[static_cast<size_t>(i)][2 * axis + 1] = u;
+        neighbour_scale_[static_cast<size_t>(i)][axis] = lo && hi ? 0.5f : (lo || hi ? 1.f : 0.f);
+      }
+    }
+  }
   // How each vertex moves per unit of each parameter at the identity warp:
   // the similarity about the reference centroid (a - 1, b, tx, ty), then
   // the shape modes in reference pixels.
@@ -155,6 +191,26 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
     vertex_triangles_.insert(vertex_triangles_.end(), list.begin(), list.end());
     vertex_triangle_begin_.push_back(static_cast<int>(vertex_triangles_.size()));
   }
+  // Per sample, dW/dp: the barycentric blend of its triangle's vertex
+  // directions (the rows of sd_ before the gradient).
+  sample_dx_.resize(m, np);
+  sample_dy_.resize(m, np);
+  for (size_t t = 0; t + 1 < warp.triangle_begin.size(); ++t) {
+    const std::array<int, 3>& tri = model.triangles[t];
+    for (int i = warp.triangle_begin[t]; i < warp.triangle_begin[t + 1]; ++i) {
+      const float* wgt = &warp.barycentric[3 * static_cast<size_t>(i)];
+      for (Eigen::Index j = 0; j < np; ++j) {
+        const Eigen::Vector2d d = BlendDirection(directions_, tri, wgt, j);
+        for (int k = 0; k < ch; ++k) {
+          sample_dx_(i * ch + k, j) = static_cast<float>(d.x());
+          sample_dy_(i * ch + k, j) = static_cast<float>(d.y());
+        }
+      }
+    }
+  }
+  texture_gx_.setZero(m);
+  texture_gy_.setZero(m);
+  polish_grad_.setZero(np);
   motion_.resize(n2);
   composed_.resize(2, n);
   instance_.resize(2, n);
@@ -175,13 +231,9 @@ void ProjectOutRefiner::PrepareSteepestDescent(int modes) {
     for (int i = warp.triangle_begin[t]; i < warp.triangle_begin[t + 1]; ++i) {
       const float* wgt = &warp.barycentric[3 * static_cast<size_t>(i)];
       for (Eigen::Index j = 0; j < np; ++j) {
-        double jx = 0, jy = 0;
-        for (int v = 0; v < 3; ++v) {
-          jx += wgt[v] * directions_(2 * tri[static_cast<size_t>(v)], j);
-          jy += wgt[v] * directions_(2 * tri[static_cast<size_t>(v)] + 1, j);
-        }
+        const Eigen::Vector2d d = BlendDirection(directions_, tri, wgt, j);
         for (int k = 0; k < ch; ++k)
-          sd_(i * ch + k, j) = static_cast<float>(gradient_(0, i * ch + k) * jx + gradient_(1, i * ch + k) * jy);
+          sd_(i * ch + k, j) = static_cast<float>(gradient_(0, i * ch + k) * d.x() + gradient_(1, i * ch + k) * d.y());
       }
     }
   }
@@ -301,21 +353,73 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
     for (Eigen::Index j = 0; j < np; ++j) grad_(j) = static_cast<double>(sd_.col(j).dot(r_));
     // The prior pulls b - delta_b towards 0.
     for (Eigen::Index i = 0; i < ts; ++i) grad_(4 + i) += prior_ * inv_lambda_(i) * b(i);
-    step_ = ldlt_.solve(grad_);
-    if (!step_.allFinite()) break;
-    // Converged when no vertex would move by a hundredth of a reference
-    // pixel: the trial sampling would be wasted (and on a steady track it
-    // is most of the stage's cost).
-    motion_.noalias() = directions_ * step_;
-    if (motion_.cwiseAbs().maxCoeff() < kMinStepReferencePx) break;
-    const double rel = LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
-      Compose(k, trial_pose, trial_b);
-    });
+    const double rel = ComposedStep(img, pose, b);
     if (rel < 0) break;
     if (rel < o.min_relative_decrease) { ++it; break; }
   }
+  if (o.polish_iterations > 0) it += PolishForwardCompositional(img, o.polish_iterations, pose, b);
   if (error) *error = e_;
   return it;
+}
+
+int ProjectOutRefiner::PolishForwardCompositional(const cv::Mat& img, int iterations, Similarity& pose,
+                                                  Eigen::VectorXd& b) {
+  const Eigen::Index ts = b.size();
+  const int ch = model_->channels;
+  const Eigen::Index npix = lm_->warp.num_pixels();
+  // The evaluator's texture is the last one sampled, which may be a
+  // rejected trial: sample the accepted state again.
+  e_ = Residual(img, pose, b, r_);
+  if (!std::isfinite(e_)) return 0;
+  shape_level_ = ev_.shape_in_level();
+  cost_ = Cost(e_, b);
+  int it = 0;
+  for (; it < iterations; ++it) {
+    // The gradient of g, the normalised texture at the current state, on
+    // the reference frame (sample i ch + k: pixel i, channel k).
+    const Eigen::VectorXf& g = ev_.image_texture();
+    for (Eigen::Index i = 0; i < npix; ++i) {
+      const std::array<int32_t, 4>& nb = neighbours_[static_cast<size_t>(i)];
+      const std::array<float, 2>& sc = neighbour_scale_[static_cast<size_t>(i)];
+      for (int k = 0; k < ch; ++k) {
+        texture_gx_(i * ch + k) = sc[0] * (g(nb[1] * ch + k) - g(nb[0] * ch + k));
+        texture_gy_(i * ch + k) = sc[1] * (g(nb[3] * ch + k) - g(nb[2] * ch + k));
+      }
+    }
+    // The gradient of E: J^T r with J the image's own Jacobian (forward
+    // compositional): grad g . dW/dp through the normalisation, whose
+    // derivative takes the constant and the g direction out of a change,
+    // dg -> dg - mean(dg) - g (g . dg) / m; then projected off the basis as
+    // r is. r is already projected (and weighted) and the constant is in
+    // the basis, so J^T r = (grad g . dW/dp)^T s with s = r - g (g . r) / m:
+    // Dx^T (gx .* s) + Dy^T (gy .* s), two m x (4 + t_s) products.
+    const float along = static_cast<float>(g.dot(r_) / static_cast<double>(g.size()));
+    r_minus_ = r_ - along * g;
+    d_ = texture_gx_.cwiseProduct(r_minus_);
+    r_minus_ = texture_gy_.cwiseProduct(r_minus_);
+    polish_grad_.noalias() = sample_dx_.transpose() * d_;
+    polish_grad_.noalias() += sample_dy_.transpose() * r_minus_;
+    grad_ = polish_grad_.cast<double>();
+    for (Eigen::Index i = 0; i < ts; ++i) grad_(4 + i) += prior_ * inv_lambda_(i) * b(i);
+    // The Hessian stays the inverse-compositional one (ldlt_, with this
+    // call's prior and outliers): positive definite, so the step descends
+    // E, and a fixed point is where E's own gradient vanishes.
+    if (ComposedStep(img, pose, b) < 0) break;
+  }
+  return it;
+}
+
+double ProjectOutRefiner::ComposedStep(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b) {
+  step_ = ldlt_.solve(grad_);
+  if (!step_.allFinite()) return -1;
+  // Converged when no vertex would move by a hundredth of a reference
+  // pixel: the trial sampling would be wasted (and on a steady track it is
+  // most of the stage's cost).
+  motion_.noalias() = directions_ * step_;
+  if (motion_.cwiseAbs().maxCoeff() < kMinStepReferencePx) return -1;
+  return LineSearch(img, pose, b, [&](double k, Similarity& trial_pose, Eigen::VectorXd& trial_b) {
+    Compose(k, trial_pose, trial_b);
+  });
 }
 
 void ProjectOutRefiner::PrepareWeights() {

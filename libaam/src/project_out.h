@@ -41,6 +41,16 @@ struct ProjectOutOptions {
   // reference it is measured against.
   enum class Method { kInverseCompositional, kFiniteDifference };
   Method method = Method::kInverseCompositional;
+  // After the inverse-compositional iterations, at most this many steps
+  // whose gradient is E's own, J^T r with J the gradient of the image's
+  // sampled texture on the reference frame times dW/dp (forward
+  // compositional), and whose Hessian is still the fixed one. The
+  // inverse-compositional fixed point is where the residual is orthogonal
+  // to the mean face's steepest-descent images, which is not E's minimum
+  // when the face is not the mean face; these steps go on to it. Each
+  // costs one sampling and two m x (4 + t_s) matrix-vector products.
+  // Ignored by kFiniteDifference, whose Jacobian is the image's already.
+  int polish_iterations = 0;
   // Optional per-sample weights, 1 = inlier and 0 = outlier (the robust
   // fit's, ErrorNorm::kRobust): outliers leave the residual, its error and
   // (inverse compositional) the Hessian. Null = every sample counts. Must
@@ -97,6 +107,9 @@ class ProjectOutRefiner {
                              Eigen::VectorXd& b, double* error);
   int RefineInverseCompositional(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
                                  Eigen::VectorXd& b, double* error);
+  // ProjectOutOptions::polish_iterations from the current state (after
+  // Start); returns the iterations taken.
+  int PolishForwardCompositional(const cv::Mat& img, int iterations, Similarity& pose, Eigen::VectorXd& b);
   // Clamps b, samples the start, sets the prior's weight and the cost;
   // false (with *error = inf) when the start is outside the image.
   bool Start(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose, Eigen::VectorXd& b, double* error);
@@ -107,6 +120,10 @@ class ProjectOutRefiner {
   // decrease, or -1 (state unchanged) when none does.
   template <typename MakeTrial>
   double LineSearch(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b, MakeTrial make_trial);
+  // The step ldlt_^-1 grad_ composed with the current warp (Compose) under
+  // the line search: its relative decrease, or -1 (state unchanged) when it
+  // is not finite, moves no vertex by kMinStepReferencePx, or lowers nothing.
+  double ComposedStep(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b);
   // The steepest-descent images of the reference frame with the constant,
   // the mean texture and the first `modes` texture modes projected out, and
   // their Gauss-Newton Hessian.
@@ -133,6 +150,15 @@ class ProjectOutRefiner {
   Eigen::MatrixXf sd_;               // m x (4 + t_s) steepest-descent images (projected)
   Eigen::MatrixXf basis_;            // m x q orthonormal: constant, mean texture, modes
   Eigen::MatrixXd hessian_sd_;       // sd_^T sd_
+  // The polish (forward compositional gradient): per sample, the vertex
+  // motion's x and y per unit parameter (m x (4 + t_s)); per reference
+  // pixel, its neighbours for the gradient of a sampled texture (lo, hi per
+  // axis; the pixel itself at the mask's edge) and the differences'
+  // divisor; scratch for the texture's gradient and J^T r.
+  Eigen::MatrixXf sample_dx_, sample_dy_;
+  std::vector<std::array<int32_t, 4>> neighbours_;
+  std::vector<std::array<float, 2>> neighbour_scale_;
+  Eigen::VectorXf texture_gx_, texture_gy_, polish_grad_;
   Eigen::MatrixXf outlier_rows_, outlier_outer_;  // m x (4 + t_s), (4 + t_s)^2: the weighted Hessian's downdate
   const Eigen::VectorXf* weights_ = nullptr;      // this call's (ProjectOutOptions::weights)
   // The weighted projection (Residual): this call's outliers, their rows of

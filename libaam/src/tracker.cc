@@ -52,6 +52,7 @@ const char* SearchActivityName(SearchActivity a) {
 TrackerOptions::TrackerOptions() {
   fit.max_iterations = 3;
   fit.refine_iterations = 3;
+  fit.refine_polish_iterations = 0;
   fit.norm = ErrorNorm::kRobust;
 }
 

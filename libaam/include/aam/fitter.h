@@ -121,6 +121,15 @@ struct FitOptions {
   // image at every iteration: 2 (4 + shape modes) samplings; a reference).
   enum class RefineMethod { kInverseCompositional, kFiniteDifference };
   RefineMethod refine_method = RefineMethod::kInverseCompositional;
+  // kInverseCompositional only: after its iterations, at most this many
+  // steps along E's own gradient (the image's texture gradient times the
+  // warp Jacobian, forward compositional) with the same fixed Hessian, one
+  // sampling each plus two m x (4 + shape modes) products. The
+  // inverse-compositional steps stop where the residual is orthogonal to
+  // the mean face's steepest-descent images, not at E's minimum; these
+  // reach it. 4 was chosen by cross-validation (IMM training persons and
+  // the talking face's frames 0-99; README "Fitting and tracking").
+  int refine_polish_iterations = 4;
   void Validate() const;
 };
 

@@ -3,6 +3,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -63,6 +64,10 @@ struct SearchReport {
   bool cancelled = false;
 };
 
+namespace internal {
+struct WorkspacePool;
+}
+
 // Thread safety: Detect() is const and may be called concurrently.
 class Initialiser {
  public:
@@ -86,6 +91,10 @@ class Initialiser {
  private:
   Fitter fitter_;
   InitOptions options_;
+  // The fitters' workspaces, kept between Detect() calls (shared by copies):
+  // a search's buffers and the project-out stage's steepest-descent images
+  // are made once, not on every call.
+  std::shared_ptr<internal::WorkspacePool> pool_;
 };
 
 }  // namespace aam

@@ -65,7 +65,10 @@ struct TrackerOptions {
   // (talking face: 2.99 -> 2.55 px at 0.46 -> 0.73 ms per frame, README
   // "Speed"); fit.norm to ErrorNorm::kRobust, which keeps tracks under
   // partial occlusion and reports landmark visibility at under 2x the cost
-  // of L2 (README "Occlusion and lighting").
+  // of L2 (README "Occlusion and lighting"); fit.refine_polish_iterations
+  // to 0: the polish moved the talking face's cross-validation by 2 %
+  // (2.04 -> 2.00 px) but the occlusion sequences both ways, with wrong
+  // frames where there were none (README "Fitting and tracking").
   FitOptions fit;
   InitOptions init;               // init.max_objects is not read: max_objects below is
   NewObjects new_objects = NewObjects::kSearchFrame;
