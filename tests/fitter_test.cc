@@ -513,6 +513,8 @@ TEST(FitOptions, InvalidOptionsAreRejected) {
       {"refine_iterations", [](FitOptions& o) { o.refine_iterations = -1; }},
       {"refine_texture_modes", [](FitOptions& o) { o.refine_texture_modes = -2; }},
       {"refine_shape_prior", [](FitOptions& o) { o.refine_shape_prior = -1; }},
+      {"refine_polish_iterations", [](FitOptions& o) { o.refine_polish_iterations = -1; }},
+      {"refine_polish_iterations", [](FitOptions& o) { o.refine_polish_iterations = 1001; }},
       {"refine_shape_prior", [](FitOptions& o) { o.refine_shape_prior = INFINITY; }},
   };
   for (const Case& c : cases) {

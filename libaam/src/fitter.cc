@@ -119,6 +119,7 @@ struct FitScratch {
   void Prepare(const ModelData& m) {
     if (model_identity == m.identity && m.identity != 0) return;
     model_identity = 0;  // claimed only once every buffer fits (Prepare may throw)
+    refiner_ready = false;  // made by the first project-out stage (RefineProjectOut)
     const size_t L = m.levels.size();
     evaluators.resize(L);
     trial_evaluators.resize(L);
@@ -148,7 +149,6 @@ struct FitScratch {
       from_level0[l] = shape_map(lm.shape_from_params, m.levels[0].shape_from_params);
       to_level0[l] = shape_map(m.levels[0].shape_from_params, lm.shape_from_params);
     }
-    refiner_ready = false;  // made by the first project-out stage (RefineProjectOut)
     const Eigen::MatrixXd& s0 = m.levels[0].shape_from_params;
     shape_params.setZero(m.shape.modes.cols());
     shape_params_from_params = m.shape.modes.transpose() * s0;

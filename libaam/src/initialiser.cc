@@ -187,7 +187,7 @@ namespace internal {
 
 // Idle workspaces. A Detect() takes as many as it has threads and gives
 // them back when it returns (or throws); concurrent calls take different
-// ones. At most kMaxIdle are kept.
+// ones. At most kMaxIdle are kept (or one search's, if it had more threads).
 struct WorkspacePool {
   static constexpr size_t kMaxIdle = 16;
   std::mutex mutex;
@@ -212,8 +212,13 @@ class BorrowedWorkspaces {
   }
   ~BorrowedWorkspaces() {
     std::lock_guard<std::mutex> lock(pool_.mutex);
-    for (FitWorkspace& w : list_)
-      if (pool_.idle.size() < internal::WorkspacePool::kMaxIdle) pool_.idle.push_back(std::move(w));
+    // At least one search's worth, however many threads it had.
+    const size_t keep = std::max(internal::WorkspacePool::kMaxIdle, list_.size());
+    try {
+      for (FitWorkspace& w : list_)
+        if (pool_.idle.size() < keep) pool_.idle.push_back(std::move(w));
+    } catch (...) {  // no memory to grow the pool: the rest are freed instead
+    }
   }
   BorrowedWorkspaces(const BorrowedWorkspaces&) = delete;
   BorrowedWorkspaces& operator=(const BorrowedWorkspaces&) = delete;

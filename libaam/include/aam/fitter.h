@@ -123,8 +123,10 @@ struct FitOptions {
   RefineMethod refine_method = RefineMethod::kInverseCompositional;
   // kInverseCompositional only: after its iterations, at most this many
   // steps along E's own gradient (the image's texture gradient times the
-  // warp Jacobian, forward compositional) with the same fixed Hessian, one
-  // sampling each plus two m x (4 + shape modes) products. The
+  // warp Jacobian, forward compositional) with the same fixed Hessian: a
+  // sampling of the start, then per step two m x (4 + shape modes)
+  // products and the line search's samplings (one when the step is
+  // taken whole). The
   // inverse-compositional steps stop where the residual is orthogonal to
   // the mean face's steepest-descent images, not at E's minimum; these
   // reach it. 4 was chosen by cross-validation (IMM training persons and
