@@ -127,6 +127,30 @@ TEST_F(Tools, FitAutoWritesLandmarksAndAnOverlay) {
   EXPECT_EQ(overlay.rows, synth::kQcifHeight);
 }
 
+// aam-fit's default project-out stage (--refine 20 --refine-prior 100)
+// against --refine 0, the combined model alone, over every 5th frame of the
+// sequence: the mean landmark error is lower with it (measured on
+// aam-synth --frames 60: 0.045 against 0.063 px over all 60 frames; on a
+// given frame it may also take no step or do a little worse).
+TEST_F(Tools, FitsDefaultProjectOutStageLowersTheError) {
+  double sum[2] = {0, 0};
+  int n = 0;
+  for (int frame = 0; frame < kFrames; frame += 5, ++n) {
+    char name[64];
+    std::snprintf(name, sizeof(name), "/synth/sequence/frame_%05d.png", frame);
+    for (int off = 0; off < 2; ++off) {
+      const std::string pts = work_ + "/stage" + std::to_string(off) + ".pts";
+      const Ran r = Run("aam-fit", "--model " + Quote(Model()) + (off ? " --refine 0" : "") + " --out " +
+                                       Quote(pts) + " " + Quote(work_ + name));
+      ASSERT_EQ(r.status, 0) << r.err;
+      sum[off] += MeanError(ReadPts(pts).points, TruthOf(frame));
+    }
+  }
+  std::cout << "aam-fit on " << n << " frames: mean landmark error " << sum[0] / n << " px by default, "
+            << sum[1] / n << " px with --refine 0\n";
+  EXPECT_LT(sum[0], 0.9 * sum[1]);
+}
+
 TEST_F(Tools, FitFromABoxOrAShape) {
   const Box t = BoundingBox(Truth());
   // A box a little off, like a detector's.

@@ -35,10 +35,10 @@ constexpr char kUsage[] =
     "  --box-search          with --init box: Algorithm 1 narrowed to the box (its\n"
     "                        positions, scales and modes) instead of one fit from it;\n"
     "                        slower, far more accurate on unseen faces (README)\n"
-    "  --refine N            finish with N iterations of the project-out stage at\n"
-    "                        level 0 (pose and shape alone; default 0 = off)\n"
-    "  --refine-prior W      weight of its Gaussian shape prior (default 0; the README\n"
-    "                        IMM settings: --refine 20 --refine-prior 100)\n"
+    "  --refine N            finish with at most N iterations of the project-out stage\n"
+    "                        at level 0 (pose and shape alone; default 20, 0 = off)\n"
+    "  --refine-prior W      weight of its Gaussian shape prior (default 100; both\n"
+    "                        chosen by cross-validation on the IMM faces, README)\n"
     "  --refine-polish N     after the stage's inverse-compositional iterations, at\n"
     "                        most N steps along the image's own gradient (default 4)\n"
     "  --out OUT.pts         write the fitted landmarks (ibug .pts, image pixels)\n"
@@ -69,6 +69,11 @@ void PrintResult(const aam::FitResult& r) {
 int Run(int argc, char** argv) {
   std::string model_path, image_path, out_pts, overlay_path, init = "auto";
   aam::FitOptions fit_options;
+  // The project-out stage is on: with its polish it costs about 1.3 ms and
+  // takes the IMM faces from 0.065 to 0.054 and cassette frames from 0.060
+  // to 0.045 px (README "Fitting and tracking").
+  fit_options.refine_iterations = 20;
+  fit_options.refine_shape_prior = 100;
   int threads = 0;
   bool box_search = false;
   for (aam::tools::ArgList args(argc, argv); args.Next();) {
