@@ -129,9 +129,9 @@ TEST_F(Tools, FitAutoWritesLandmarksAndAnOverlay) {
 
 // aam-fit's default project-out stage (--refine 20 --refine-prior 100)
 // against --refine 0, the combined model alone, over every 5th frame of the
-// sequence: the mean landmark error is lower with it (measured on
-// aam-synth --frames 60: 0.045 against 0.063 px over all 60 frames; on a
-// given frame it may also take no step or do a little worse).
+// sequence: the mean landmark error is lower with it (measured: 0.042
+// against 0.061 px; on a given frame it may also take no step or do a
+// little worse).
 TEST_F(Tools, FitsDefaultProjectOutStageLowersTheError) {
   double sum[2] = {0, 0};
   int n = 0;

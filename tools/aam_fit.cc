@@ -69,9 +69,10 @@ void PrintResult(const aam::FitResult& r) {
 int Run(int argc, char** argv) {
   std::string model_path, image_path, out_pts, overlay_path, init = "auto";
   aam::FitOptions fit_options;
-  // The project-out stage is on: with its polish it costs about 1.3 ms and
-  // takes the IMM faces from 0.065 to 0.054 and cassette frames from 0.060
-  // to 0.045 px (README "Fitting and tracking").
+  // The project-out stage is on: with its polish it costs about 1.3 ms on
+  // a face and takes the IMM faces from 0.065 to 0.054 and cassette frames
+  // from 0.061 to 0.042 px (models/README.md; tools_test
+  // FitsDefaultProjectOutStageLowersTheError).
   fit_options.refine_iterations = 20;
   fit_options.refine_shape_prior = 100;
   int threads = 0;

@@ -119,26 +119,11 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
     const Plane blurred_mask = GaussianBlur(mask, gradient_sigma);
     for (Plane& p : planes) p = GaussianBlur(p, gradient_sigma) / blurred_mask.max(1e-6f);
   }
+  // Per pixel, its neighbours along x and y within the mask for central
+  // differences (one-sided at the mask's edge, none across it), used for
+  // the mean texture's gradient here and for the sampled texture's in the
+  // polish.
   auto inside = [&](int x, int y) { return x >= 0 && y >= 0 && x < w && y < h && mask(y, x) > 0; };
-  gradient_.setZero(2, m);
-  for (int i = 0; i < npix; ++i) {
-    const int x = warp.pixel_x[static_cast<size_t>(i)], y = warp.pixel_y[static_cast<size_t>(i)];
-    for (int axis = 0; axis < 2; ++axis) {
-      const int dx = axis == 0 ? 1 : 0, dy = 1 - dx;
-      const bool lo = inside(x - dx, y - dy), hi = inside(x + dx, y + dy);
-      for (int k = 0; k < ch; ++k) {
-        const Plane& p = planes[static_cast<size_t>(k)];
-        const float c = p(y, x);
-        double g = 0;
-        if (lo && hi) g = 0.5 * (p(y + dy, x + dx) - p(y - dy, x - dx));
-        else if (hi) g = p(y + dy, x + dx) - c;
-        else if (lo) g = c - p(y - dy, x - dx);
-        gradient_(axis, i * ch + k) = g;
-      }
-    }
-  }
-  // The polish's neighbour table: the same differences as above, for a
-  // texture sampled from the image.
   neighbours_.assign(static_cast<size_t>(npix), {0, 0, 0, 0});
   neighbour_scale_.assign(static_cast<size_t>(npix), {0.f, 0.f});
   {
@@ -157,6 +142,18 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
       }
     }
   }
+  // The smoothed mean texture back on the samples, and its gradient.
+  Eigen::VectorXf smoothed(m);
+  for (int i = 0; i < npix; ++i)
+    for (int k = 0; k < ch; ++k)
+      smoothed(i * ch + k) =
+          planes[static_cast<size_t>(k)](warp.pixel_y[static_cast<size_t>(i)], warp.pixel_x[static_cast<size_t>(i)]);
+  texture_gx_.resize(m);
+  texture_gy_.resize(m);
+  TextureGradient(smoothed);
+  gradient_.resize(2, m);
+  gradient_.row(0) = texture_gx_.cast<double>().transpose();
+  gradient_.row(1) = texture_gy_.cast<double>().transpose();
   // How each vertex moves per unit of each parameter at the identity warp:
   // the similarity about the reference centroid (a - 1, b, tx, ty), then
   // the shape modes in reference pixels.
@@ -208,8 +205,6 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
       }
     }
   }
-  texture_gx_.setZero(m);
-  texture_gy_.setZero(m);
   polish_grad_.setZero(np);
   motion_.resize(n2);
   composed_.resize(2, n);
@@ -365,8 +360,6 @@ int ProjectOutRefiner::RefineInverseCompositional(const cv::Mat& img, const Proj
 int ProjectOutRefiner::PolishForwardCompositional(const cv::Mat& img, int iterations, Similarity& pose,
                                                   Eigen::VectorXd& b) {
   const Eigen::Index ts = b.size();
-  const int ch = model_->channels;
-  const Eigen::Index npix = lm_->warp.num_pixels();
   // The evaluator's texture is the last one sampled, which may be a
   // rejected trial: sample the accepted state again.
   e_ = Residual(img, pose, b, r_);
@@ -376,16 +369,9 @@ int ProjectOutRefiner::PolishForwardCompositional(const cv::Mat& img, int iterat
   int it = 0;
   for (; it < iterations; ++it) {
     // The gradient of g, the normalised texture at the current state, on
-    // the reference frame (sample i ch + k: pixel i, channel k).
+    // the reference frame.
     const Eigen::VectorXf& g = ev_.image_texture();
-    for (Eigen::Index i = 0; i < npix; ++i) {
-      const std::array<int32_t, 4>& nb = neighbours_[static_cast<size_t>(i)];
-      const std::array<float, 2>& sc = neighbour_scale_[static_cast<size_t>(i)];
-      for (int k = 0; k < ch; ++k) {
-        texture_gx_(i * ch + k) = sc[0] * (g(nb[1] * ch + k) - g(nb[0] * ch + k));
-        texture_gy_(i * ch + k) = sc[1] * (g(nb[3] * ch + k) - g(nb[2] * ch + k));
-      }
-    }
+    TextureGradient(g);
     // The gradient of E: J^T r with J the image's own Jacobian (forward
     // compositional): grad g . dW/dp through the normalisation, whose
     // derivative takes the constant and the g direction out of a change,
@@ -407,6 +393,19 @@ int ProjectOutRefiner::PolishForwardCompositional(const cv::Mat& img, int iterat
     if (ComposedStep(img, pose, b) < 0) break;
   }
   return it;
+}
+
+void ProjectOutRefiner::TextureGradient(const Eigen::VectorXf& g) {
+  const int ch = model_->channels;
+  for (size_t i = 0; i < neighbours_.size(); ++i) {
+    const std::array<int32_t, 4>& nb = neighbours_[i];
+    const std::array<float, 2>& sc = neighbour_scale_[i];
+    const Eigen::Index s = static_cast<Eigen::Index>(i) * ch;
+    for (int k = 0; k < ch; ++k) {
+      texture_gx_(s + k) = sc[0] * (g(nb[1] * ch + k) - g(nb[0] * ch + k));
+      texture_gy_(s + k) = sc[1] * (g(nb[3] * ch + k) - g(nb[2] * ch + k));
+    }
+  }
 }
 
 double ProjectOutRefiner::ComposedStep(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b) {

@@ -47,8 +47,9 @@ struct ProjectOutOptions {
   // compositional), and whose Hessian is still the fixed one. The
   // inverse-compositional fixed point is where the residual is orthogonal
   // to the mean face's steepest-descent images, which is not E's minimum
-  // when the face is not the mean face; these steps go on to it. Each
-  // costs one sampling and two m x (4 + t_s) matrix-vector products.
+  // when the face is not the mean face; these steps go on to it. A
+  // sampling of the start, then per step two m x (4 + t_s) matrix-vector
+  // products and the line search's samplings (one when taken whole).
   // Ignored by kFiniteDifference, whose Jacobian is the image's already.
   int polish_iterations = 0;
   // Optional per-sample weights, 1 = inlier and 0 = outlier (the robust
@@ -120,6 +121,9 @@ class ProjectOutRefiner {
   // decrease, or -1 (state unchanged) when none does.
   template <typename MakeTrial>
   double LineSearch(const cv::Mat& img, Similarity& pose, Eigen::VectorXd& b, MakeTrial make_trial);
+  // texture_gx_, texture_gy_: the gradient of a texture of the reference
+  // frame (sample i ch + k: pixel i, channel k) by neighbours_.
+  void TextureGradient(const Eigen::VectorXf& g);
   // The step ldlt_^-1 grad_ composed with the current warp (Compose) under
   // the line search: its relative decrease, or -1 (state unchanged) when it
   // is not finite, moves no vertex by kMinStepReferencePx, or lowers nothing.
@@ -150,11 +154,11 @@ class ProjectOutRefiner {
   Eigen::MatrixXf sd_;               // m x (4 + t_s) steepest-descent images (projected)
   Eigen::MatrixXf basis_;            // m x q orthonormal: constant, mean texture, modes
   Eigen::MatrixXd hessian_sd_;       // sd_^T sd_
-  // The polish (forward compositional gradient): per sample, the vertex
-  // motion's x and y per unit parameter (m x (4 + t_s)); per reference
-  // pixel, its neighbours for the gradient of a sampled texture (lo, hi per
-  // axis; the pixel itself at the mask's edge) and the differences'
-  // divisor; scratch for the texture's gradient and J^T r.
+  // Per reference pixel, its neighbours for a texture's gradient (lo, hi
+  // per axis; the pixel itself at the mask's edge) and the differences'
+  // factor (TextureGradient). The polish (forward compositional gradient):
+  // per sample, the vertex motion's x and y per unit parameter
+  // (m x (4 + t_s)); scratch for the texture's gradient and J^T r.
   Eigen::MatrixXf sample_dx_, sample_dy_;
   std::vector<std::array<int32_t, 4>> neighbours_;
   std::vector<std::array<float, 2>> neighbour_scale_;
