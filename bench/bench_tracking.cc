@@ -110,11 +110,13 @@ std::string DataDir() {
   return std::filesystem::is_directory(dir + "/imm_face_db") ? dir : "";
 }
 
-const aam::Model* Face() {
-  static std::unique_ptr<aam::Model> model;
-  static bool tried = false;
-  if (!tried) {
-    tried = true;
+// A model of IMM persons 01-24: the README's face settings, or (defaults)
+// aam-build's defaults, no options.
+const aam::Model* Face(bool defaults = false) {
+  static std::unique_ptr<aam::Model> models[2];
+  static bool tried[2] = {false, false};
+  if (!tried[defaults]) {
+    tried[defaults] = true;
     const std::string dir = DataDir();
     if (dir.empty()) return nullptr;
     std::vector<std::string> train;
@@ -123,14 +125,30 @@ const aam::Model* Face() {
         train.push_back(e.path().string());
     std::sort(train.begin(), train.end());
     aam::BuildOptions bo;
-    bo.levels = 3;
-    bo.reference_scale = 0.5;
-    bo.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
-    bo.combined_variance = 0.8;
-    bo.texture_variance = 0.6;
-    model = std::make_unique<aam::Model>(aam::BuildModel(aam::LoadTrainingSet(train), bo));
+    if (!defaults) {
+      bo.levels = 3;
+      bo.reference_scale = 0.5;
+      bo.shape_variance = 0.95;  // README: the IMM faces keep the paper's fraction
+      bo.combined_variance = 0.8;
+      bo.texture_variance = 0.6;
+    }
+    models[defaults] = std::make_unique<aam::Model>(aam::BuildModel(aam::LoadTrainingSet(train), bo));
   }
-  return model.get();
+  return models[defaults].get();
+}
+
+// The IMM test persons 25-30, as pyramids of `model`'s levels.
+std::vector<aam::ImagePyramid> ImmTestPyramids(const aam::Model& model, aam::TrainingSet* test) {
+  std::vector<std::string> names;
+  for (auto& e : std::filesystem::directory_iterator(DataDir() + "/imm_face_db"))
+    if (e.path().extension() == ".jpg" && std::stoi(e.path().filename().string().substr(0, 2)) >= 25)
+      names.push_back(e.path().string());
+  std::sort(names.begin(), names.end());
+  *test = aam::LoadTrainingSet(names);
+  std::vector<aam::ImagePyramid> pyramids(test->samples.size());
+  for (size_t i = 0; i < test->samples.size(); ++i)
+    pyramids[i].Build(test->samples[i].image, model.num_levels(), model.channels());
+  return pyramids;
 }
 
 void BM_TrackFace640x480(benchmark::State& state) {
@@ -182,18 +200,12 @@ void BM_FitImmFromBox(benchmark::State& state) {
     state.SkipWithError("../shared/data is absent (set AAM_DATA_DIR)");
     return;
   }
-  std::vector<std::string> names;
-  for (auto& e : std::filesystem::directory_iterator(DataDir() + "/imm_face_db"))
-    if (e.path().extension() == ".jpg" && std::stoi(e.path().filename().string().substr(0, 2)) >= 25)
-      names.push_back(e.path().string());
-  std::sort(names.begin(), names.end());
-  const aam::TrainingSet test = aam::LoadTrainingSet(names);
-  std::vector<aam::ImagePyramid> pyramids(test.samples.size());
+  aam::TrainingSet test;
+  const std::vector<aam::ImagePyramid> pyramids = ImmTestPyramids(*model, &test);
   std::vector<aam::SearchArea> areas(test.samples.size());
   std::mt19937 rng(1);
   std::uniform_real_distribution<double> u(-0.1, 0.1);
   for (size_t i = 0; i < test.samples.size(); ++i) {
-    pyramids[i].Build(test.samples[i].image, model->num_levels(), model->channels());
     const aam::Box gt = aam::BoundingBox(test.samples[i].points);
     const double dx = u(rng), dy = u(rng), ds = u(rng);
     const double w = gt.width * (1 + ds), h = gt.height * (1 + ds);
@@ -219,6 +231,36 @@ void BM_FitImmFromBox(benchmark::State& state) {
 BENCHMARK(BM_FitImmFromBox)
     ->ArgsProduct({{0, 1, 2, 3}, {1, 2}})
     ->ArgNames({"stage", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Algorithm 1 over the whole 640x480 image, no box, with aam-fit's default
+// project-out stage (what `aam-fit --model M IMAGE` runs), cycling over the
+// 36 images of the IMM test persons 25-30. model: 0 = the README's face
+// settings (the baseline), 1 = aam-build's defaults (issue 13: <= 100 ms).
+void BM_AutoSearchImm(benchmark::State& state) {
+  const aam::Model* model = Face(state.range(0) == 1);
+  if (!model) {
+    state.SkipWithError("../shared/data is absent (set AAM_DATA_DIR)");
+    return;
+  }
+  aam::TrainingSet test;
+  const std::vector<aam::ImagePyramid> pyramids = ImmTestPyramids(*model, &test);
+  aam::FitOptions fo;
+  fo.refine_iterations = 20;
+  fo.refine_shape_prior = 100;
+  aam::InitOptions io;
+  io.threads = static_cast<int>(state.range(1));
+  const aam::Initialiser init(*model, io, fo);
+  size_t i = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(init.Detect(pyramids[i]));
+    i = i + 1 < pyramids.size() ? i + 1 : 0;
+  }
+}
+BENCHMARK(BM_AutoSearchImm)
+    ->ArgsProduct({{0, 1}, {1, 2}})
+    ->ArgNames({"model", "threads"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

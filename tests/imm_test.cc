@@ -113,6 +113,51 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
   EXPECT_GE(FractionBelow(auto_e, 0.10), kAutoFound);
 }
 
+// Issue 13, "defaults that fit the data": a model built with no options at
+// all (BuildOptions{}) finds the unseen faces by Algorithm 1 over the whole
+// image, with the project-out stage aam-fit runs by default. Before the
+// per-level convergence tolerance and the combined-mode cap the same build
+// found 86 % (measured: 2.6 s per image over 169 092 starts); measured 100 %
+// after, and 94 % on the training persons' 4-fold cross-validation that
+// chose the cap (README "Defaults").
+TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
+  AAM_REQUIRE_DATA("imm_face_db");
+  const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
+  std::vector<std::string> train, test;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() != ".jpg") continue;
+    const int person = std::stoi(e.path().filename().string().substr(0, 2));
+    (person <= 24 ? train : test).push_back(e.path().string());
+  }
+  std::sort(train.begin(), train.end());
+  std::sort(test.begin(), test.end());
+  ASSERT_EQ(train.size(), 144u);
+  ASSERT_EQ(test.size(), 36u);
+  const Model model = BuildModel(LoadTrainingSet(train), BuildOptions{});
+  // The model's own coarsest level converges from far enough that the
+  // search stays small (it was 5 % of the radius).
+  const ModelSummary summary = model.Summary();
+  EXPECT_GE(summary.levels.back().convergence_translation, 0.2);
+  const TrainingSet faces = LoadTrainingSet(test);
+  InitOptions io;
+  io.threads = 2;
+  FitOptions fit;
+  fit.refine_iterations = 20;  // aam-fit's defaults
+  fit.refine_shape_prior = 100;
+  const Initialiser initialiser(model, io, fit);
+  std::vector<double> auto_e;
+  ImagePyramid pyramid;
+  for (const TrainingSample& s : faces.samples) {
+    pyramid.Build(s.image, model.num_levels(), model.channels());
+    const std::vector<FitResult> found = initialiser.Detect(pyramid);
+    auto_e.push_back(found.empty() ? 1e9 : NormalisedError(found[0].shape_in_image, s.points));
+  }
+  std::cout << "default-built model: " << model.num_params(0) << " combined modes at level 0, coarsest range "
+            << summary.levels.back().convergence_translation << "; auto: < 0.10 " << FractionBelow(auto_e, 0.10)
+            << ", mean " << Mean(auto_e) << "\n";
+  EXPECT_GE(FractionBelow(auto_e, 0.10), 0.95);
+}
+
 // Issue "Occlusion and lighting": the spot-light images (the 5th of each
 // person) fit within 1.15x the error of the same persons' frontal neutral
 // ones (the 1st), person-independent, under the robust norm (the tracker's

@@ -210,6 +210,7 @@ TEST(BuildModel, AllModesReconstructTrainingSamplesExactly) {
   BuildOptions o;
   o.shape_variance = 1.0;
   o.combined_variance = 1.0;
+  o.max_combined_modes = 0;  // no cap
   const Model shape_exact = BuildModel(ts, o);
   const Reconstruction a = Reconstruct(shape_exact, ts);
   std::cout << "shape/combined 100 %: shape error max " << a.max_px << " px; texture E/m max "
@@ -225,6 +226,34 @@ TEST(BuildModel, AllModesReconstructTrainingSamplesExactly) {
   EXPECT_LE(b.max_texture_e, kExactTextureResidualTol);
   // Keeping more texture variance leaves less texture residual.
   EXPECT_LT(b.max_texture_e, a.max_texture_e);
+}
+
+// The mode caps bound each PCA after its fraction, at every level; the
+// combined cap is on by default (6) and 0 lifts it.
+TEST(BuildModel, ModeCapsBoundEveryLevel) {
+  const TrainingSet ts = CassetteSet();
+  BuildOptions o;
+  o.shape_variance = 1.0;
+  o.texture_variance = 1.0;
+  o.combined_variance = 1.0;
+  EXPECT_EQ(o.max_combined_modes, 6);
+  o.max_combined_modes = 0;
+  const ModelSummary all = BuildModel(ts, o).Summary();
+  o.max_shape_modes = 1;
+  o.max_texture_modes = 2;
+  o.max_combined_modes = 2;
+  const Model capped = BuildModel(ts, o);
+  const ModelSummary few = capped.Summary();
+  ASSERT_GT(all.shape_variance.size(), 1u);
+  EXPECT_EQ(few.shape_variance.size(), 1u);
+  ASSERT_EQ(few.levels.size(), all.levels.size());
+  for (size_t l = 0; l < few.levels.size(); ++l) {
+    ASSERT_GT(all.levels[l].texture_variance.size(), 2u) << "level " << l;
+    ASSERT_GT(all.levels[l].combined_variance.size(), 2u) << "level " << l;
+    EXPECT_EQ(few.levels[l].texture_variance.size(), 2u) << "level " << l;
+    EXPECT_EQ(few.levels[l].combined_variance.size(), 2u) << "level " << l;
+    EXPECT_EQ(capped.num_params(static_cast<int>(l)), 2) << "level " << l;
+  }
 }
 
 // The presence threshold of a model of a few images allows a held-out
@@ -337,6 +366,9 @@ TEST(BuildOptions, InvalidOptionsAreRejectedNamingTheField) {
       {"reference_scale", [](BuildOptions& o) { o.reference_scale = 0.01; }},
       {"reference_scale", [](BuildOptions& o) { o.reference_scale = 100; }},
       {"threads", [](BuildOptions& o) { o.threads = -1; }},
+      {"max_shape_modes", [](BuildOptions& o) { o.max_shape_modes = -1; }},
+      {"max_texture_modes", [](BuildOptions& o) { o.max_texture_modes = -1; }},
+      {"max_combined_modes", [](BuildOptions& o) { o.max_combined_modes = -1; }},
   };
   for (const Case& c : cases) {
     BuildOptions o;

@@ -1,6 +1,7 @@
 // aam-build: builds an Active Appearance Model from annotated images and
 // writes it with Model::Save.
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -41,6 +42,10 @@ constexpr char kUsage[] =
     "                           training images' mean size (default 0.3)\n"
     "  --texture-variance F     fraction of texture variance kept (default 0.95)\n"
     "  --combined-variance F    fraction of combined variance kept (default 0.95)\n"
+    "  --shape-modes N, --texture-modes N, --combined-modes N\n"
+    "                           at most N modes of each, after the fractions; 0 = no\n"
+    "                           cap (defaults 0, 0 and 6: more combined modes shrink\n"
+    "                           the fit's convergence range)\n"
     "  --colour                 model the texture in colour (BGR) instead of grey\n"
     "  --predictor P            regression | jacobian (default jacobian)\n"
     "  --surface S              auto | hull | annotated: the triangulated model surface\n"
@@ -108,6 +113,12 @@ int Run(int argc, char** argv) {
       options.texture_variance = ParseDouble(a, args.Value(), 1e-6, 1);
     } else if (args.Is("--combined-variance")) {
       options.combined_variance = ParseDouble(a, args.Value(), 1e-6, 1);
+    } else if (args.Is("--shape-modes")) {
+      options.max_shape_modes = ParseInt(a, args.Value(), 0, 10000);
+    } else if (args.Is("--texture-modes")) {
+      options.max_texture_modes = ParseInt(a, args.Value(), 0, 10000);
+    } else if (args.Is("--combined-modes")) {
+      options.max_combined_modes = ParseInt(a, args.Value(), 0, 10000);
     } else if (args.Is("--colour") || args.Is("--color")) {
       options.colour = true;
     } else if (args.Is("--predictor")) {
@@ -192,6 +203,21 @@ int Run(int argc, char** argv) {
                   summary.levels[0].reference_height, summary.levels[0].texture_pixels, options.texture_pixel_budget);
     if (options.levels == 0) std::printf("%s %d levels", options.reference_scale == 0 ? ";" : "", model.num_levels());
     std::printf(" (--reference-scale, --texture-budget and --levels override)\n");
+  }
+  if (options.max_combined_modes > 0) {
+    std::string capped;
+    for (size_t l = 0; l < summary.levels.size(); ++l) {
+      double kept = 0;
+      for (double v : summary.levels[l].combined_variance) kept += v;
+      if (kept < options.combined_variance - 1e-9)
+        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" +
+                  std::to_string(static_cast<int>(std::lround(100 * kept))) + " %)";
+    }
+    if (!capped.empty())
+      std::printf("chosen: at most %d combined modes, so the variance kept is below %g %% at level%s %s "
+                  "(--combined-modes 0 lifts the cap)\n",
+                  options.max_combined_modes, 100 * options.combined_variance,
+                  capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
   }
   if (options.shape_variance == 0)
     std::printf("chosen: %zu shape mode%s, those that move the landmarks by >= %g px (--shape-variance and "

@@ -57,7 +57,8 @@ constexpr char kUsage[] =
     "  --levels N, --reference-scale F, --shape-variance F (default: automatic),\n"
     "  --shape-mode-px P (default 0.3),\n"
     "  --texture-variance F,\n"
-    "  --combined-variance F  model-building options, as aam-build (any subcommand)\n"
+    "  --combined-variance F, --shape-modes N, --texture-modes N,\n"
+    "  --combined-modes N    model-building options, as aam-build (any subcommand)\n"
     "  --box-search          fit from the box by Algorithm 1 narrowed to the box (the\n"
     "                        search ranges of a prior) instead of one fit from it\n"
     "  --from-truth          diagnostic: one fit started at the ground truth projected\n"
@@ -283,6 +284,9 @@ bool ParseCommon(aam::tools::ArgList& args, Common& c) {
   else if (args.Is("--shape-mode-px")) c.build.shape_mode_px = ParseDouble(a, args.Value(), 1e-3, 100);
   else if (args.Is("--texture-variance")) c.build.texture_variance = ParseDouble(a, args.Value(), 0.01, 1);
   else if (args.Is("--combined-variance")) c.build.combined_variance = ParseDouble(a, args.Value(), 0.01, 1);
+  else if (args.Is("--shape-modes")) c.build.max_shape_modes = ParseInt(a, args.Value(), 0, 10000);
+  else if (args.Is("--texture-modes")) c.build.max_texture_modes = ParseInt(a, args.Value(), 0, 10000);
+  else if (args.Is("--combined-modes")) c.build.max_combined_modes = ParseInt(a, args.Value(), 0, 10000);
   else return false;
   return true;
 }

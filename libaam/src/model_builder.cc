@@ -38,6 +38,15 @@ void BuildOptions::Validate() const {
     throw Error("BuildOptions.shape_mode_px must be in (0, 100], got " + std::to_string(shape_mode_px));
   fraction("texture_variance", texture_variance);
   fraction("combined_variance", combined_variance);
+  if (max_shape_modes < 0 || max_shape_modes > 10000)
+    throw Error("BuildOptions.max_shape_modes must be 0 (no cap) or in [1, 10000], got " +
+                std::to_string(max_shape_modes));
+  if (max_texture_modes < 0 || max_texture_modes > 10000)
+    throw Error("BuildOptions.max_texture_modes must be 0 (no cap) or in [1, 10000], got " +
+                std::to_string(max_texture_modes));
+  if (max_combined_modes < 0 || max_combined_modes > 10000)
+    throw Error("BuildOptions.max_combined_modes must be 0 (no cap) or in [1, 10000], got " +
+                std::to_string(max_combined_modes));
   if (!(reference_scale == 0 || (reference_scale >= 0.05 && reference_scale <= 8)))
     throw Error("BuildOptions.reference_scale must be 0 (automatic) or in [0.05, 8], got " +
                 std::to_string(reference_scale));
@@ -123,7 +132,8 @@ double Percentile(std::vector<double> v, double q) {
 // kept to the same variance fraction. Training fits are of the very images
 // the model was built from, and with a few of them the model reproduces
 // each almost exactly, so their own errors say little about a new frame.
-std::vector<double> HeldOutTextureErrors(const Eigen::MatrixXf& textures, double variance_fraction) {
+std::vector<double> HeldOutTextureErrors(const Eigen::MatrixXf& textures, double variance_fraction,
+                                         int max_modes) {
   const int N = static_cast<int>(textures.cols());
   std::vector<double> errors;
   if (N < 2) return errors;
@@ -136,7 +146,7 @@ std::vector<double> HeldOutTextureErrors(const Eigen::MatrixXf& textures, double
     for (size_t k = 0; k < in.size(); ++k) train.col(static_cast<Eigen::Index>(k)) = textures.col(in[k]).cast<double>();
     // One sample left in: a model of its texture alone, no modes.
     internal::Pca pca;
-    if (in.size() >= 2) pca = internal::ComputePca(train, variance_fraction);
+    if (in.size() >= 2) pca = internal::ComputePca(train, variance_fraction, max_modes);
     else pca.mean = train.col(0);
     for (int i : out) {
       Eigen::VectorXd r = textures.col(i).cast<double>() - pca.mean;
@@ -192,7 +202,14 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
   fo.max_iterations = 15;
   Fitter fitter(draft, fo);
   const int ns = std::min<int>(static_cast<int>(pyramids.size()), 40);
-  const double kTol = 0.06;  // RMS point error, model units (RMS radius = 1)
+  // Converged: within 0.06 of the RMS radius (model units) at level 0, and
+  // at level L within the same distance in that level's own pixels,
+  // 0.06 x 2^L: a coarse level only has to hand the finer levels a start
+  // inside their basins, and it cannot place landmarks more finely than its
+  // pixels. (One tolerance for all levels judged the coarsest level of the
+  // IMM faces' default model at 5 % of the radius, so that Algorithm 1
+  // tried 169 092 starts per image.)
+  const double kTol = 0.06 * std::ldexp(1.0, level);
   enum Kind { kTrans, kScale, kRot, kFar };
   struct Trial { Kind kind; double amount; double angle; int sample; };
   const std::vector<double> trans = {0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8};
@@ -305,7 +322,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& options, const
   const double min_mode_px = options.shape_variance == 0 ? options.shape_mode_px : 0;
   const double min_eigenvalue = d.num_points * (min_mode_px / d.mean_size) * (min_mode_px / d.mean_size);
   internal::Pca shape_pca = internal::ComputePca(
-      gpa.aligned, options.shape_variance == 0 ? 1.0 : options.shape_variance, 0, min_eigenvalue);
+      gpa.aligned, options.shape_variance == 0 ? 1.0 : options.shape_variance, options.max_shape_modes, min_eigenvalue);
   // A set that varies, but by less than shape_mode_px: its largest mode.
   if (shape_pca.modes.cols() == 0 && min_eigenvalue > 0) shape_pca = internal::ComputePca(gpa.aligned, 1.0, 1);
   // Identical shapes (after alignment) give no shape mode: a model that
@@ -371,8 +388,8 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& options, const
                               textures.col(i).data());
     });
     internal::NormaliseTrainingTextures(textures);
-    held_out[static_cast<size_t>(level)] = HeldOutTextureErrors(textures, o.texture_variance);
-    internal::Pca tex_pca = internal::ComputePca(textures.cast<double>(), o.texture_variance);
+    held_out[static_cast<size_t>(level)] = HeldOutTextureErrors(textures, o.texture_variance, o.max_texture_modes);
+    internal::Pca tex_pca = internal::ComputePca(textures.cast<double>(), o.texture_variance, o.max_texture_modes);
     lm.texture_mean = tex_pca.mean.cast<float>();
     lm.texture_modes = tex_pca.modes.cast<float>();
     lm.texture_eigenvalues = tex_pca.eigenvalues;
@@ -389,7 +406,7 @@ Model BuildModel(const TrainingSet& training, const BuildOptions& options, const
     b.topRows(ts) = ws * bs;
     b.bottomRows(tg) = bg;
     report("combined model", lf);
-    internal::Pca comb = internal::ComputePca(b, o.combined_variance);
+    internal::Pca comb = internal::ComputePca(b, o.combined_variance, o.max_combined_modes);
     lm.combined_modes = comb.modes;
     lm.combined_eigenvalues = comb.eigenvalues;
     lm.combined_total_variance = comb.total_variance;

@@ -52,6 +52,15 @@ struct BuildOptions {
   double shape_mode_px = 0.3;
   double texture_variance = 0.95;
   double combined_variance = 0.95;
+  // At most this many modes (0 = no cap), after the fractions above. Every
+  // combined mode is one more parameter each fit estimates from the
+  // residual: the IMM faces' 144 images keep 51 at 0.95, and Algorithm 1
+  // then finds 91 % of the faces within 0.10 where 6 modes find 94 %
+  // (4-fold cross-validation on persons 01-24, README "Defaults"). Models
+  // of a few images (10 frames of the talking face keep 5) are not capped.
+  int max_shape_modes = 0;
+  int max_texture_modes = 0;
+  int max_combined_modes = 6;
   bool colour = false;               // RGB texture (the paper's future work)
   // The Jacobian is the default: it generalises better beyond the training
   // images (see README, "Regression or Jacobian").
