@@ -197,12 +197,14 @@ void ExpectKeptThroughout(Occluder occluder) {
 // window.
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
 
+// Measured on seeds 2-5 (README): 6 wrong frames over the 12 sequences.
+constexpr int kHeldOutFortyPercentWrong = 6;
+
 // At 40 % of the object hidden: never a wrong fit reported (measured:
 // clutter and hand tracked throughout at 0.18 and 0.14 px, black lost on 58
-// frames, 1.25 px on the rest). On other seeds (seeds 2-5) black and
-// clutter report 2-4 wrong frames in all, just after the occluder appears
-// (README): the black band's bound is 2, not 0, so that this test does not
-// hang on seed 1's luck.
+// frames, 1.25 px on the rest). On seeds 2-5 black and clutter report 6
+// wrong frames in all (FortyPercentHiddenOnHeldOutSeeds): the black band's
+// bound is 2, not 0, so that this test does not hang on seed 1's luck.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
@@ -210,6 +212,22 @@ TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
     if (o == Occluder::kBlack) EXPECT_LE(r.wrong, 2) << "black";
     else EXPECT_EQ(r.wrong, 0) << synth::OccluderName(o);
   }
+}
+
+// The same 40 % sequences on the held-out seeds 2-5 (other motion, clutter
+// and noise): what the README's "not met" line about 40 % counts. The bound
+// is the measured total, so a change that adds wrong frames fails here.
+TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
+  int wrong = 0;
+  for (uint32_t seed : {2u, 3u, 4u, 5u}) {
+    for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
+      const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone, seed), Robust());
+      std::cout << "seed " << seed << " " << synth::OccluderName(o) << " 40 %: " << Describe(r) << "\n";
+      wrong += r.wrong;
+    }
+  }
+  std::cout << "wrong frames over seeds 2-5, 12 sequences: " << wrong << "\n";
+  EXPECT_LE(wrong, kHeldOutFortyPercentWrong);
 }
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
