@@ -119,7 +119,7 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
 // per-level convergence tolerance and the combined-mode cap the same build
 // found 86 % (measured: 2.6 s per image over 169 092 starts); measured 100 %
 // after, and 94 % on the training persons' 4-fold cross-validation that
-// chose the cap (README "Defaults").
+// chose the cap (README "Fitting and tracking").
 TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
   AAM_REQUIRE_DATA("imm_face_db");
   const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
