@@ -57,8 +57,8 @@ struct BuildOptions {
   // residual: the IMM faces' 144 images keep 51 at 0.95, and Algorithm 1
   // then finds 91 % of the faces within 0.10 where 6 modes find 94 %
   // (4-fold cross-validation on persons 01-24, README "Fitting and
-  // tracking"). Models
-  // of a few images (10 frames of the talking face keep 5) are not capped.
+  // tracking"). Models of a few images (10 frames of the talking face
+  // keep 5) are not capped.
   int max_shape_modes = 0;
   int max_texture_modes = 0;
   int max_combined_modes = 6;
