@@ -149,6 +149,7 @@ aam::BuildOptions PersonSpecific() {
   o.shape_variance = 0.99;
   o.combined_variance = 0.99;
   o.texture_variance = 0.98;
+  o.max_combined_modes = 0;  // as before the default cap of 6
   return o;
 }
 

@@ -13,7 +13,7 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 valgrind --tool=callgrind --callgrind-out-file="$out/cg" --toggle-collect='aam::Tracker::Process(cv::Mat const&, std::vector*' \
   "$build/tools/aam-eval" talking --data "$data/talking_face" --threads 1 \
-  --shape-variance 0.99 --combined-variance 0.99 --texture-variance 0.98 >"$out/log" 2>&1 \
+  --shape-variance 0.99 --combined-variance 0.99 --texture-variance 0.98 --combined-modes 0 >"$out/log" 2>&1 \
   || { cat "$out/log" >&2; exit 1; }
 grep -E "tracked|mean point error" "$out/log" | head -3
 ir=$(callgrind_annotate "$out/cg" 2>/dev/null | sed -n 's/^ *\([0-9,]*\) .*PROGRAM TOTALS.*/\1/p' | tr -d ,)

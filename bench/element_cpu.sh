@@ -25,7 +25,7 @@ if [ ! -f "$out/talking.aam" ]; then
     ln -sf "$PWD/$data/images/franck_$i.jpg" "$out/train/franck_$i.jpg"
     ln -sf "$PWD/$data/points/franck_$i.pts" "$out/train/franck_$i.pts"
   done
-  "$build/tools/aam-build" --shape-variance 0.99 --combined-variance 0.99 --texture-variance 0.98 \
+  "$build/tools/aam-build" --shape-variance 0.99 --combined-variance 0.99 --texture-variance 0.98 --combined-modes 0 \
     --out "$out/talking.aam" "$out/train" >/dev/null
 fi
 if [ ! -f "$out/seq.i420" ]; then

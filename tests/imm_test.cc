@@ -116,7 +116,7 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
 // Issue 13, "defaults that fit the data": a model built with no options at
 // all (BuildOptions{}) finds the unseen faces by Algorithm 1 over the whole
 // image, with the project-out stage aam-fit runs by default. Before the
-// per-level convergence tolerance and the combined-mode cap the same build
+// coarse-to-fine convergence judgement and the combined-mode cap the same build
 // found 86 % (measured: 2.6 s per image over 169 092 starts); measured 100 %
 // after, and 94 % on the training persons' 4-fold cross-validation that
 // chose the cap (README "Fitting and tracking").
@@ -134,10 +134,8 @@ TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
   ASSERT_EQ(train.size(), 144u);
   ASSERT_EQ(test.size(), 36u);
   const Model model = BuildModel(LoadTrainingSet(train), BuildOptions{});
-  // The model's own coarsest level converges from far enough that the
-  // search stays small (it was 5 % of the radius).
   const ModelSummary summary = model.Summary();
-  EXPECT_GE(summary.levels.back().convergence_translation, 0.2);
+  EXPECT_EQ(model.num_params(0), 6);  // the default cap binds (42 modes at 95 %)
   const TrainingSet faces = LoadTrainingSet(test);
   InitOptions io;
   io.threads = 2;
@@ -145,6 +143,10 @@ TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
   fit.refine_iterations = 20;  // aam-fit's defaults
   fit.refine_shape_prior = 100;
   const Initialiser initialiser(model, io, fit);
+  // The coarsest level converges from far enough that the search over a
+  // 640x480 image stays small (it tried 169 092 starts).
+  const int starts = initialiser.NumConfigurations(640, 480, io);
+  EXPECT_LE(starts, 5000);
   std::vector<double> auto_e;
   ImagePyramid pyramid;
   for (const TrainingSample& s : faces.samples) {
@@ -153,7 +155,7 @@ TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
     auto_e.push_back(found.empty() ? 1e9 : NormalisedError(found[0].shape_in_image, s.points));
   }
   std::cout << "default-built model: " << model.num_params(0) << " combined modes at level 0, coarsest range "
-            << summary.levels.back().convergence_translation << "; auto: < 0.10 " << FractionBelow(auto_e, 0.10)
+            << summary.levels.back().convergence_translation << ", " << starts << " starts; auto: < 0.10 " << FractionBelow(auto_e, 0.10)
             << ", mean " << Mean(auto_e) << "\n";
   EXPECT_GE(FractionBelow(auto_e, 0.10), 0.95);
 }

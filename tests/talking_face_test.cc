@@ -72,6 +72,7 @@ TEST(TalkingFace, TracksFrames100To199) {
   bo.shape_variance = 0.99;
   bo.combined_variance = 0.99;
   bo.texture_variance = 0.98;
+  bo.max_combined_modes = 0;  // all that 99 % needs (7), not the default cap
   const Model model = BuildModel(ts, bo);
   const TrackScore s = Track100To199(dir, model);
   std::cout << "talking face: lost " << s.lost << ", mean " << s.mean << " px, worst frame " << s.worst << " px\n";
@@ -190,6 +191,7 @@ TEST(TalkingFace, KeepsTheTrackWithTheMouthOrAnEyeHidden) {
   bo.shape_variance = 0.99;
   bo.combined_variance = 0.99;
   bo.texture_variance = 0.98;
+  bo.max_combined_modes = 0;  // all that 99 % needs (7), not the default cap
   const Model model = BuildModel(Frames(dir, {0, 10, 20, 30, 40, 50, 60, 70, 80, 90}), bo);
   const TrackScore clean = Track100To199(dir, model);
   TrackerOptions l2;

@@ -1,7 +1,6 @@
 // aam-build: builds an Active Appearance Model from annotated images and
 // writes it with Model::Save.
 
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -66,6 +65,13 @@ constexpr char kUsage[] =
     "\n"
     "Prints the model summary (as aam-info) and the build time. Exit status 0 on\n"
     "success, 1 on any error.\n";
+
+// A fraction as a percentage with one decimal, e.g. "79.9 %".
+std::string Percent1(double fraction) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.1f %%", 100 * fraction);
+  return buf;
+}
 
 std::vector<std::string> ReadTrainList(const std::string& path) {
   std::ifstream in(path);
@@ -210,8 +216,7 @@ int Run(int argc, char** argv) {
       double kept = 0;
       for (double v : summary.levels[l].combined_variance) kept += v;
       if (kept < options.combined_variance - 1e-9)
-        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" +
-                  std::to_string(static_cast<int>(std::lround(100 * kept))) + " %)";
+        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
     }
     if (!capped.empty())
       std::printf("chosen: at most %d combined modes, so the variance kept is below %g %% at level%s %s "
@@ -219,10 +224,27 @@ int Run(int argc, char** argv) {
                   options.max_combined_modes, 100 * options.combined_variance,
                   capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
   }
-  if (options.shape_variance == 0)
+  const size_t shape_modes = summary.shape_variance.size();
+  if (options.max_shape_modes > 0 && shape_modes == static_cast<size_t>(options.max_shape_modes))
+    std::printf("chosen: %zu shape mode%s, the --shape-modes cap\n", shape_modes, shape_modes == 1 ? "" : "s");
+  else if (options.shape_variance == 0)
     std::printf("chosen: %zu shape mode%s, those that move the landmarks by >= %g px (--shape-variance and "
                 "--shape-mode-px override; the largest when none does)\n",
-                summary.shape_variance.size(), summary.shape_variance.size() == 1 ? "" : "s", options.shape_mode_px);
+                shape_modes, shape_modes == 1 ? "" : "s", options.shape_mode_px);
+  if (options.max_texture_modes > 0) {
+    std::string capped;
+    for (size_t l = 0; l < summary.levels.size(); ++l) {
+      double kept = 0;
+      for (double v : summary.levels[l].texture_variance) kept += v;
+      if (kept < options.texture_variance - 1e-9)
+        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
+    }
+    if (!capped.empty())
+      std::printf("chosen: at most %d texture modes (--texture-modes), so the variance kept is below %g %% at "
+                  "level%s %s\n",
+                  options.max_texture_modes, 100 * options.texture_variance,
+                  capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
+  }
   const int threads = aam::EffectiveThreads(options.threads);
   std::printf("build time: %.1f s (%zu images, %d thread%s); wrote %s\n", build_seconds,
               training.samples.size(), threads, threads == 1 ? "" : "s", out_path.c_str());

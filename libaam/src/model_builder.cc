@@ -201,15 +201,19 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
   fo.finest_level = level;
   fo.max_iterations = 15;
   Fitter fitter(draft, fo);
+  // A start converges from level L when the fit from there on down to level
+  // 0 settles where the fit from the truth does: a coarse level only has to
+  // hand the finer ones a start inside their basins (Algorithm 1 spaces its
+  // grid by the coarsest level's ranges and then fits coarse to fine).
+  // Judging the level's own fit against the same 0.06 instead asked more of
+  // its few pixels than the finer levels need: the IMM faces' default model
+  // measured 5 % of the radius at level 2, and the search tried 169 092
+  // starts per image. The E threshold is still the level's own (below).
+  FitOptions fine = fo;
+  fine.finest_level = 0;
+  const Fitter to_fine(draft, fine);
   const int ns = std::min<int>(static_cast<int>(pyramids.size()), 40);
-  // Converged: within 0.06 of the RMS radius (model units) at level 0, and
-  // at level L within the same distance in that level's own pixels,
-  // 0.06 x 2^L: a coarse level only has to hand the finer levels a start
-  // inside their basins, and it cannot place landmarks more finely than its
-  // pixels. (One tolerance for all levels judged the coarsest level of the
-  // IMM faces' default model at 5 % of the radius, so that Algorithm 1
-  // tried 169 092 starts per image.)
-  const double kTol = 0.06 * std::ldexp(1.0, level);
+  const double kTol = 0.06;  // RMS point error, model units (RMS radius = 1)
   enum Kind { kTrans, kScale, kRot, kFar };
   struct Trial { Kind kind; double amount; double angle; int sample; };
   const std::vector<double> trans = {0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8};
@@ -227,15 +231,19 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
   // Where the fitter settles when started at each sample's true parameters:
   // convergence is judged against that (the basin of the optimum), not
   // against the annotation, which a compact model cannot reproduce exactly.
-  std::vector<Shape> settled(static_cast<size_t>(ns));
+  std::vector<Shape> settled(static_cast<size_t>(ns)), settled_fine(static_cast<size_t>(ns));
   std::vector<FitWorkspace> wss(static_cast<size_t>(internal::ResolveThreads(threads)));
   internal::ParallelFor(ns, static_cast<int>(wss.size()), [&](int s, int w) {
+    const FitState truth{poses[static_cast<size_t>(s)], params_level0[static_cast<size_t>(s)]};
     FitResult r;
-    fitter.Fit(pyramids[static_cast<size_t>(s)], FitState{poses[static_cast<size_t>(s)], params_level0[static_cast<size_t>(s)]},
-               wss[static_cast<size_t>(w)], &r);
+    fitter.Fit(pyramids[static_cast<size_t>(s)], truth, wss[static_cast<size_t>(w)], &r);
     settled[static_cast<size_t>(s)] = r.shape_in_image;
+    if (level > 0) to_fine.Fit(pyramids[static_cast<size_t>(s)], truth, wss[static_cast<size_t>(w)], &r);
+    settled_fine[static_cast<size_t>(s)] = r.shape_in_image;
   });
-  std::vector<double> errors(trials.size()), final_e(trials.size());
+  // errors: the level's own fit (for the E threshold); converged_errors: the
+  // fit on down to level 0 (for the ranges); the same at level 0.
+  std::vector<double> errors(trials.size()), final_e(trials.size()), converged_errors(trials.size());
   internal::ParallelFor(static_cast<int>(trials.size()), static_cast<int>(wss.size()), [&](int i, int w) {
     const Trial& tr = trials[static_cast<size_t>(i)];
     const Similarity& truth = poses[static_cast<size_t>(tr.sample)];
@@ -253,6 +261,17 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
     double rms = std::sqrt((r.shape_in_image - target).colwise().squaredNorm().mean());
     errors[static_cast<size_t>(i)] = rms / truth.scale();
     final_e[static_cast<size_t>(i)] = r.error;
+    if (level > 0) {
+      // Only the range amounts need the fit on down (not the far trials).
+      if (tr.kind == kFar) {
+        converged_errors[static_cast<size_t>(i)] = errors[static_cast<size_t>(i)];
+        return;
+      }
+      to_fine.Fit(pyramids[static_cast<size_t>(tr.sample)], start, wss[static_cast<size_t>(w)], &r);
+      const Shape& fine_target = settled_fine[static_cast<size_t>(tr.sample)];
+      rms = std::sqrt((r.shape_in_image - fine_target).colwise().squaredNorm().mean());
+    }
+    converged_errors[static_cast<size_t>(i)] = rms / truth.scale();
   });
   auto range = [&](Kind k, const std::vector<double>& amounts, double unit) {
     double best = 0;
@@ -261,7 +280,7 @@ void Calibrate(const Model& draft, int level, const std::vector<ImagePyramid>& p
       for (size_t i = 0; i < trials.size(); ++i) {
         if (trials[i].kind != k || std::abs(std::abs(trials[i].amount) - a * unit) > 1e-9) continue;
         ++total;
-        ok += errors[i] < kTol;
+        ok += converged_errors[i] < kTol;
       }
       if (total == 0 || ok < 0.9 * total) break;
       best = a * unit;

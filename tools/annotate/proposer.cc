@@ -356,6 +356,7 @@ void Proposer::Update(const std::vector<Annotated>& annotated) {
     options.shape_variance = 0.99;
     options.combined_variance = 0.99;
     options.texture_variance = 0.98;
+    options.max_combined_modes = 0;  // no cap: nearly all of it
     try {
       next->model = BuildModel(training, options);
     } catch (const Error&) {

@@ -54,11 +54,12 @@ struct BuildOptions {
   double combined_variance = 0.95;
   // At most this many modes (0 = no cap), after the fractions above. Every
   // combined mode is one more parameter each fit estimates from the
-  // residual: the IMM faces' 144 images keep 51 at 0.95, and Algorithm 1
-  // then finds 91 % of the faces within 0.10 where 6 modes find 94 %
-  // (4-fold cross-validation on persons 01-24, README "Fitting and
-  // tracking"). Models of a few images (10 frames of the talking face
-  // keep 5) are not capped.
+  // residual: the IMM faces' training persons keep 42 at 0.95, and
+  // Algorithm 1 then finds 91 % of the faces within 0.10 where 6 modes find
+  // 94 % (4-fold cross-validation on persons 01-24, README "Fitting and
+  // tracking"). The default model of 10 talking-face frames keeps 5, so the
+  // cap leaves it alone; higher fractions can reach it (0.99 keeps 7 there:
+  // set 0 to keep them all).
   int max_shape_modes = 0;
   int max_texture_modes = 0;
   int max_combined_modes = 6;
