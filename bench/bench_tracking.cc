@@ -6,8 +6,9 @@
 // cassette at QCIF, with the image-pyramid build alone as the in-run
 // baseline; Algorithm 1 over a whole QCIF frame (1 and 2 threads); a face
 // model built from the IMM images tracked on 640x480 frames, and the
-// talking-face model on its 720x576 video (both skipped when ../shared/data
-// is absent).
+// talking-face model on its 720x576 video; the IMM fit from a box and the
+// whole-image search of the README's face model and of a model built with
+// no options (all skipped when ../shared/data is absent).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
