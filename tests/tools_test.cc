@@ -222,6 +222,27 @@ TEST_F(Tools, BuildReportsTheShapeModesItChose) {
   EXPECT_NE(bad.err.find("--shape-mode-px"), std::string::npos) << bad.err;
 }
 
+// The mode caps: --combined-modes 1 keeps one combined mode at every level
+// and aam-build says the cap bound; without it the same build keeps more
+// and says nothing; a negative cap is refused, naming the option.
+TEST_F(Tools, BuildCapsTheModesAndSaysSo) {
+  const std::string out = work_ + "/capped.aam";
+  const std::string train = Quote(work_ + "/synth/train");
+  const Ran open = Run("aam-build", "--combined-variance 1 --combined-modes 0 --out " + Quote(out) + " " + train);
+  ASSERT_EQ(open.status, 0) << open.err;
+  const aam::Model all = aam::Model::Load(out);
+  ASSERT_GT(all.num_params(0), 1);
+  EXPECT_EQ(open.out.find("chosen: at most"), std::string::npos) << open.out;
+  const Ran capped = Run("aam-build", "--combined-variance 1 --combined-modes 1 --out " + Quote(out) + " " + train);
+  ASSERT_EQ(capped.status, 0) << capped.err;
+  const aam::Model one = aam::Model::Load(out);
+  for (int l = 0; l < one.num_levels(); ++l) EXPECT_EQ(one.num_params(l), 1) << "level " << l;
+  EXPECT_NE(capped.out.find("chosen: at most 1 combined mode, so"), std::string::npos) << capped.out;
+  const Ran bad = Run("aam-build", "--combined-modes -1 --out " + Quote(out) + " " + train);
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_NE(bad.err.find("--combined-modes"), std::string::npos) << bad.err;
+}
+
 // aam-build --name stores the class; aam-info shows it; a name that cannot
 // be a roi-type is refused before any image is read, and nothing written.
 TEST_F(Tools, BuildNameIsTheModelsClass) {

@@ -219,9 +219,10 @@ int Run(int argc, char** argv) {
         capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
     }
     if (!capped.empty())
-      std::printf("chosen: at most %d combined modes, so the variance kept is below %g %% at level%s %s "
+      std::printf("chosen: at most %d combined mode%s, so the variance kept is below %g %% at level%s %s "
                   "(--combined-modes 0 lifts the cap)\n",
-                  options.max_combined_modes, 100 * options.combined_variance,
+                  options.max_combined_modes, options.max_combined_modes == 1 ? "" : "s",
+                  100 * options.combined_variance,
                   capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
   }
   const size_t shape_modes = summary.shape_variance.size();
@@ -240,9 +241,10 @@ int Run(int argc, char** argv) {
         capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
     }
     if (!capped.empty())
-      std::printf("chosen: at most %d texture modes (--texture-modes), so the variance kept is below %g %% at "
-                  "level%s %s\n",
-                  options.max_texture_modes, 100 * options.texture_variance,
+      std::printf("chosen: at most %d texture mode%s (--texture-modes), so the variance kept is below %g %% "
+                  "at level%s %s\n",
+                  options.max_texture_modes, options.max_texture_modes == 1 ? "" : "s",
+                  100 * options.texture_variance,
                   capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
   }
   const int threads = aam::EffectiveThreads(options.threads);
