@@ -55,18 +55,24 @@ Box PerturbedBox(const Shape& points, std::mt19937& rng, std::uniform_real_distr
              h};
 }
 
-TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
-  AAM_REQUIRE_DATA("imm_face_db");
+// The person-independent split: the images of persons 01-24 (training) and
+// 25-30 (test), each sorted by name.
+void ImmSplit(std::vector<std::string>* train_files, std::vector<std::string>* test_files) {
   const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
-  std::vector<std::string> train, test;
   for (const auto& e : fs::directory_iterator(dir)) {
     if (e.path().extension() != ".jpg") continue;
     const int person = std::stoi(e.path().filename().string().substr(0, 2));
-    if (person <= 24) train.push_back(e.path().string());
-    else if (person <= 30) test.push_back(e.path().string());
+    if (person <= 24) train_files->push_back(e.path().string());
+    else if (person <= 30) test_files->push_back(e.path().string());
   }
-  std::sort(train.begin(), train.end());
-  std::sort(test.begin(), test.end());
+  std::sort(train_files->begin(), train_files->end());
+  std::sort(test_files->begin(), test_files->end());
+}
+
+TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
+  AAM_REQUIRE_DATA("imm_face_db");
+  std::vector<std::string> train, test;
+  ImmSplit(&train, &test);
   ASSERT_EQ(train.size(), 144u);
   ASSERT_EQ(test.size(), 36u);
   const Model model = BuildModel(LoadTrainingSet(train), FaceOptions());
@@ -122,20 +128,13 @@ TEST(ImmFaces, PersonIndependentFitFromBoxAndAutomaticSearch) {
 // chose the cap (README "Fitting and tracking").
 TEST(ImmFaces, DefaultBuiltModelFindsUnseenFacesAutomatically) {
   AAM_REQUIRE_DATA("imm_face_db");
-  const fs::path dir = fs::path(test::DataDir()) / "imm_face_db";
   std::vector<std::string> train, test;
-  for (const auto& e : fs::directory_iterator(dir)) {
-    if (e.path().extension() != ".jpg") continue;
-    const int person = std::stoi(e.path().filename().string().substr(0, 2));
-    (person <= 24 ? train : test).push_back(e.path().string());
-  }
-  std::sort(train.begin(), train.end());
-  std::sort(test.begin(), test.end());
+  ImmSplit(&train, &test);
   ASSERT_EQ(train.size(), 144u);
   ASSERT_EQ(test.size(), 36u);
   const Model model = BuildModel(LoadTrainingSet(train), BuildOptions{});
   const ModelSummary summary = model.Summary();
-  EXPECT_EQ(model.num_params(0), 6);  // the default cap binds (42 modes at 95 %)
+  EXPECT_EQ(model.num_params(0), 6);  // the default cap binds (51 modes at 95 %)
   const TrainingSet faces = LoadTrainingSet(test);
   InitOptions io;
   io.threads = 2;

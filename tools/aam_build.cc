@@ -73,6 +73,23 @@ std::string Percent1(double fraction) {
   return buf;
 }
 
+// Says where a mode cap (--combined-modes, --texture-modes) kept less than
+// the variance fraction asked for: the levels it bound at and what they kept.
+void PrintCapBinding(const aam::ModelSummary& summary, const char* what, const char* flag, int cap,
+                     double fraction, std::vector<double> aam::ModelSummary::Level::*variance) {
+  if (cap <= 0) return;
+  std::string capped;
+  for (size_t l = 0; l < summary.levels.size(); ++l) {
+    double kept = 0;
+    for (double v : summary.levels[l].*variance) kept += v;
+    if (kept < fraction - 1e-9) capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
+  }
+  if (capped.empty()) return;
+  std::printf("chosen: at most %d %s mode%s, so the variance kept is below %g %% at level%s %s (%s 0 lifts the cap)\n",
+              cap, what, cap == 1 ? "" : "s", 100 * fraction, capped.find(',') == std::string::npos ? "" : "s",
+              capped.c_str(), flag);
+}
+
 std::vector<std::string> ReadTrainList(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw aam::Error(path + ": cannot open training list");
@@ -210,21 +227,8 @@ int Run(int argc, char** argv) {
     if (options.levels == 0) std::printf("%s %d levels", options.reference_scale == 0 ? ";" : "", model.num_levels());
     std::printf(" (--reference-scale, --texture-budget and --levels override)\n");
   }
-  if (options.max_combined_modes > 0) {
-    std::string capped;
-    for (size_t l = 0; l < summary.levels.size(); ++l) {
-      double kept = 0;
-      for (double v : summary.levels[l].combined_variance) kept += v;
-      if (kept < options.combined_variance - 1e-9)
-        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
-    }
-    if (!capped.empty())
-      std::printf("chosen: at most %d combined mode%s, so the variance kept is below %g %% at level%s %s "
-                  "(--combined-modes 0 lifts the cap)\n",
-                  options.max_combined_modes, options.max_combined_modes == 1 ? "" : "s",
-                  100 * options.combined_variance,
-                  capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
-  }
+  PrintCapBinding(summary, "combined", "--combined-modes", options.max_combined_modes, options.combined_variance,
+                  &aam::ModelSummary::Level::combined_variance);
   const size_t shape_modes = summary.shape_variance.size();
   if (options.max_shape_modes > 0 && shape_modes == static_cast<size_t>(options.max_shape_modes))
     std::printf("chosen: %zu shape mode%s, the --shape-modes cap\n", shape_modes, shape_modes == 1 ? "" : "s");
@@ -232,21 +236,8 @@ int Run(int argc, char** argv) {
     std::printf("chosen: %zu shape mode%s, those that move the landmarks by >= %g px (--shape-variance and "
                 "--shape-mode-px override; the largest when none does)\n",
                 shape_modes, shape_modes == 1 ? "" : "s", options.shape_mode_px);
-  if (options.max_texture_modes > 0) {
-    std::string capped;
-    for (size_t l = 0; l < summary.levels.size(); ++l) {
-      double kept = 0;
-      for (double v : summary.levels[l].texture_variance) kept += v;
-      if (kept < options.texture_variance - 1e-9)
-        capped += (capped.empty() ? "" : ", ") + std::to_string(l) + " (" + Percent1(kept) + ")";
-    }
-    if (!capped.empty())
-      std::printf("chosen: at most %d texture mode%s (--texture-modes), so the variance kept is below %g %% "
-                  "at level%s %s\n",
-                  options.max_texture_modes, options.max_texture_modes == 1 ? "" : "s",
-                  100 * options.texture_variance,
-                  capped.find(',') == std::string::npos ? "" : "s", capped.c_str());
-  }
+  PrintCapBinding(summary, "texture", "--texture-modes", options.max_texture_modes, options.texture_variance,
+                  &aam::ModelSummary::Level::texture_variance);
   const int threads = aam::EffectiveThreads(options.threads);
   std::printf("build time: %.1f s (%zu images, %d thread%s); wrote %s\n", build_seconds,
               training.samples.size(), threads, threads == 1 ? "" : "s", out_path.c_str());

@@ -38,15 +38,14 @@ void BuildOptions::Validate() const {
     throw Error("BuildOptions.shape_mode_px must be in (0, 100], got " + std::to_string(shape_mode_px));
   fraction("texture_variance", texture_variance);
   fraction("combined_variance", combined_variance);
-  if (max_shape_modes < 0 || max_shape_modes > 10000)
-    throw Error("BuildOptions.max_shape_modes must be 0 (no cap) or in [1, 10000], got " +
-                std::to_string(max_shape_modes));
-  if (max_texture_modes < 0 || max_texture_modes > 10000)
-    throw Error("BuildOptions.max_texture_modes must be 0 (no cap) or in [1, 10000], got " +
-                std::to_string(max_texture_modes));
-  if (max_combined_modes < 0 || max_combined_modes > 10000)
-    throw Error("BuildOptions.max_combined_modes must be 0 (no cap) or in [1, 10000], got " +
-                std::to_string(max_combined_modes));
+  auto cap = [](const char* name, int v) {
+    if (v < 0 || v > 10000)
+      throw Error(std::string("BuildOptions.") + name + " must be 0 (no cap) or in [1, 10000], got " +
+                  std::to_string(v));
+  };
+  cap("max_shape_modes", max_shape_modes);
+  cap("max_texture_modes", max_texture_modes);
+  cap("max_combined_modes", max_combined_modes);
   if (!(reference_scale == 0 || (reference_scale >= 0.05 && reference_scale <= 8)))
     throw Error("BuildOptions.reference_scale must be 0 (automatic) or in [0.05, 8], got " +
                 std::to_string(reference_scale));

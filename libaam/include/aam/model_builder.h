@@ -54,7 +54,7 @@ struct BuildOptions {
   double combined_variance = 0.95;
   // At most this many modes (0 = no cap), after the fractions above. Every
   // combined mode is one more parameter each fit estimates from the
-  // residual: the IMM faces' training persons keep 42 at 0.95, and
+  // residual: the IMM cross-validation folds (108 images) keep 42 at 0.95, and
   // Algorithm 1 then finds 91 % of the faces within 0.10 where 6 modes find
   // 94 % (4-fold cross-validation on persons 01-24, README "Fitting and
   // tracking"). The default model of 10 talking-face frames keeps 5, so the
