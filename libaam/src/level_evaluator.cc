@@ -77,6 +77,12 @@ void LevelEvaluator::PrepareCells() {
     cell_[static_cast<size_t>(p)] = static_cast<int32_t>(c);
     ++cell_count_[c];
   }
+  runs_.clear();
+  for (int p = 0; p < w.num_pixels(); ++p) {
+    const int32_t c = cell_[static_cast<size_t>(p)], e = (p + 1) * model.channels;
+    if (runs_.empty() || runs_.back().cell != c) runs_.push_back(CellRun{p * model.channels, e, c});
+    else runs_.back().end = e;
+  }
   cell_sum_.assign(cell_count_.size(), 0.0);
   cell_out_.assign(cell_count_.size(), 0);
   // Each cell's expected mean square residual on a good fit: noise, plus
@@ -303,21 +309,29 @@ double LevelEvaluator::InlierError(double cutoff, double min_fraction) const {
 }
 
 void LevelEvaluator::CellMoments() {
-  const int ch = model_->channels;
-  const Eigen::Index m = dg_.size();
-  const int32_t* cell = cell_.data();
   const float* g = g_image_.data();
   const float* mo = g_model_.data();
   for (Moments& k : moments_) k = Moments{};
-  for (Eigen::Index i = 0; i < m; ++i) {
-    Moments& k = moments_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
-    const double x = g[i], y = mo[i];
-    k.g += x;
-    k.gg += x * x;
-    k.m += y;
-    k.mm += y * y;
-    k.gm += x * y;
+  for (const CellRun& r : runs_) {
+    // In registers over the run: five independent sums, not five
+    // read-modify-writes of the cell per entry.
+    double sg = 0, sgg = 0, sm = 0, smm = 0, sgm = 0;
+    for (int32_t i = r.begin; i < r.end; ++i) {
+      const double x = g[i], y = mo[i];
+      sg += x;
+      sgg += x * x;
+      sm += y;
+      smm += y * y;
+      sgm += x * y;
+    }
+    Moments& k = moments_[static_cast<size_t>(r.cell)];
+    k.g += sg;
+    k.gg += sgg;
+    k.m += sm;
+    k.mm += smm;
+    k.gm += sgm;
   }
+  const int ch = model_->channels;
   for (size_t c = 0; c < moments_.size(); ++c) moments_[c].n = static_cast<double>(cell_count_[c]) * ch;
 }
 
@@ -364,9 +378,6 @@ void LevelEvaluator::TrimmedLight(uint8_t state, int passes, Light* l) {
 }
 
 void LevelEvaluator::ApplyLights() {
-  const int ch = model_->channels;
-  const Eigen::Index m = dg_.size();
-  const int32_t* cell = cell_.data();
   for (size_t c = 0; c < moments_.size(); ++c) cell_sum_[c] = CellMse(c, lights_[cell_state_[c] == 2 ? 1 : 0]);
   const float a1 = static_cast<float>(lights_[0].a), b1 = static_cast<float>(lights_[0].b);
   const float a2 = static_cast<float>(lights_[1].a), b2 = static_cast<float>(lights_[1].b);
@@ -374,9 +385,10 @@ void LevelEvaluator::ApplyLights() {
     dg_ = (a1 * g_image_.array() + b1).matrix() - g_model_;  // one light: vectorised
     return;
   }
-  for (Eigen::Index i = 0; i < m; ++i) {
-    const bool second = cell_state_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])] == 2;
-    dg_(i) = (second ? a2 : a1) * g_image_(i) + (second ? b2 : b1) - g_model_(i);
+  for (const CellRun& r : runs_) {
+    const bool second = cell_state_[static_cast<size_t>(r.cell)] == 2;
+    const float a = second ? a2 : a1, b = second ? b2 : b1;
+    for (int32_t i = r.begin; i < r.end; ++i) dg_(i) = a * g_image_(i) + b - g_model_(i);
   }
 }
 
@@ -462,13 +474,12 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
     if (!(cell_out_[c] & 2)) visible += static_cast<Eigen::Index>(n);
   }
   if (samples) {
-    const int32_t* cell = cell_.data();
     float* w = weights_.data();
     float* v = visible_.data();
-    for (Eigen::Index i = 0; i < m; ++i) {
-      const uint8_t f = cell_out_[static_cast<size_t>(cell[ch == 1 ? i : i / ch])];
-      w[i] = (f & 1) ? 0.f : 1.f;
-      v[i] = (f & 2) ? 0.f : 1.f;
+    for (const CellRun& r : runs_) {
+      const uint8_t f = cell_out_[static_cast<size_t>(r.cell)];
+      std::fill(w + r.begin, w + r.end, (f & 1) ? 0.f : 1.f);
+      std::fill(v + r.begin, v + r.end, (f & 2) ? 0.f : 1.f);
     }
   }
   if (cost) *cost = sum / static_cast<double>(m);

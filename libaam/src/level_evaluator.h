@@ -160,6 +160,14 @@ class LevelEvaluator {
   Eigen::VectorXf weights_, visible_, abs_;
   double visible_fraction_ = 1;
   std::vector<int32_t> cell_, cell_count_;  // per sample pixel its cell; per cell its pixels
+  // The texture vector cut into runs of consecutive entries of one cell
+  // (the warp table walks triangles row by row, so a run is up to a cell's
+  // side): the per-sample passes over cells accumulate and write a run at
+  // a time rather than indexing a cell per entry.
+  struct CellRun {
+    int32_t begin, end, cell;  // texture entries [begin, end)
+  };
+  std::vector<CellRun> runs_;
   // Per cell: its mse (scratch before ApplyLights()), expected mse on a
   // good fit, contrast (the mean texture's variance over it), moments;
   // flags (1 out, 2 hidden), priors (hidden; under the second light),
