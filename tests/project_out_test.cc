@@ -251,5 +251,59 @@ TEST(ProjectOutRefiner, ClampsTheShapeToItsLimitAndStopsOutsideTheImage) {
   EXPECT_EQ(pose.tx, outside.tx);
 }
 
+// ProjectOutOptions::start_sampled: the start's texture is taken from an
+// evaluator that sampled it (the fitter's), the same fit as sampling it
+// again; a start that clamping moves is sampled again.
+TEST(ProjectOutRefiner, ReusesTheStartsSamplingOnlyWhereTheStartIsThatShape) {
+  const ModelData model = test::ToyModel(2);
+  const cv::Mat img = test::ToyImage(kWidth, kHeight, kTruePose, kTrueShape, test::ToyPattern);
+  const cv::Mat blank = cv::Mat::zeros(img.size(), img.type());
+  auto shape_of = [&](const Eigen::VectorXd& b) {
+    Eigen::VectorXd s = model.shape.mean;
+    s.noalias() += model.shape.modes * b;
+    return s;
+  };
+  ProjectOutOptions o;
+  o.max_iterations = 5;
+  auto refine = [&](Similarity& pose, Eigen::VectorXd& b, const LevelEvaluator* sampled) {
+    ProjectOutRefiner refiner;
+    refiner.Reset(model, 0);
+    ProjectOutOptions with = o;
+    with.start_sampled = sampled;
+    double e = -1;
+    refiner.Refine(img, with, pose, b, &e);
+    return e;
+  };
+  Similarity start_pose;
+  Eigen::VectorXd start_b;
+  Offset(model, start_pose, start_b);
+  Similarity p0 = start_pose, p1 = start_pose, p2 = start_pose;
+  Eigen::VectorXd b0 = start_b, b1 = start_b, b2 = start_b;
+  const double e0 = refine(p0, b0, nullptr);
+  LevelEvaluator ev(model, 0);
+  ev.SampleShape(img, start_pose, shape_of(start_b));
+  const double e1 = refine(p1, b1, &ev);
+  EXPECT_NEAR(e1, e0, 1e-12 * std::max(1.0, e0));
+  EXPECT_NEAR(p1.tx, p0.tx, 1e-9);
+  EXPECT_NEAR((b1 - b0).norm(), 0.0, 1e-9);
+  // The wiring: a texture of the same shape on another image is used as
+  // the start, and changes the fit.
+  LevelEvaluator other(model, 0);
+  other.SampleShape(blank, start_pose, shape_of(start_b));
+  const double e2 = refine(p2, b2, &other);
+  EXPECT_GT(std::abs(e2 - e0) + std::abs(p2.tx - p0.tx) + (b2 - b0).norm(), 1e-6);
+  // A start beyond the shape limit is clamped, so moved: sampled again.
+  Eigen::VectorXd far = start_b;
+  far(0) = 10 * std::sqrt(model.shape.eigenvalues(0));
+  Similarity q0 = start_pose, q1 = start_pose;
+  Eigen::VectorXd c0 = far, c1 = far;
+  const double f0 = refine(q0, c0, nullptr);
+  LevelEvaluator unclamped(model, 0);
+  unclamped.SampleShape(img, start_pose, shape_of(far));
+  const double f1 = refine(q1, c1, &unclamped);
+  EXPECT_NEAR(f1, f0, 1e-12 * std::max(1.0, f0));
+  EXPECT_NEAR((c1 - c0).norm(), 0.0, 1e-9);
+}
+
 }  // namespace
 }  // namespace aam::internal

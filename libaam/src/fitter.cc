@@ -407,6 +407,8 @@ void RefineProjectOut(const ModelData& d, const cv::Mat& level0, const FitOption
                   : internal::ProjectOutOptions::Method::kInverseCompositional;
   // Under the robust norm the stage leaves out the level-0 fit's outliers.
   if (robust) po.weights = &ws.evaluators[0].weights();
+  // The level-0 evaluator holds the accepted state's sampling: the stage's start.
+  po.start_sampled = &ws.evaluators[0];
   ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];
   ProjectOutResult& r = result->project_out;
   r.ran = true;

@@ -238,6 +238,13 @@ double LevelEvaluator::SampleShape(const cv::Mat& level_image, const Similarity&
   return inside_;
 }
 
+double LevelEvaluator::AdoptSample(const LevelEvaluator& from) {
+  shape_level_ = from.shape_level_;
+  g_image_ = from.g_image_;
+  inside_ = from.inside_;
+  return inside_;
+}
+
 void LevelEvaluator::Sample(const cv::Mat& level_image) {
   inside_ = SampleTexture(lm_->warp, model_->triangles, shape_level_.data(), level_image,
                           g_image_.data());

@@ -37,6 +37,10 @@ class LevelEvaluator {
   // are left as they were); returns the fraction of samples inside the image.
   double SampleShape(const cv::Mat& level_image, const Similarity& image_from_model,
                      const Eigen::VectorXd& shape_in_model);
+  // SampleShape's result taken from another evaluator of the same level
+  // that sampled the same shape (its shape_in_level(), image_texture() and
+  // inside fraction); returns that fraction. No sampling.
+  double AdoptSample(const LevelEvaluator& from);
 
   // E / m of the last residual under a norm; for robust norms the residual
   // scale is `scale` (in normalised texture units) and small residuals cost

@@ -447,8 +447,10 @@ bool ProjectOutRefiner::Start(const cv::Mat& img, const ProjectOutOptions& o, Si
   modes_ = o.texture_modes < 0 ? tg : std::min(o.texture_modes, tg);
   PrepareWeights();
   limit_sigma_ = o.shape_limit_sigma;
+  b_trial_ = b;
   ClampShape(b);
-  e_ = Residual(img, pose, b, r_);
+  if (o.start_sampled && b == b_trial_) e_ = ProjectResidual(ev_.AdoptSample(*o.start_sampled), r_);
+  else e_ = Residual(img, pose, b, r_);
   if (!std::isfinite(e_)) {
     if (error) *error = e_;
     return false;
@@ -502,7 +504,10 @@ double ProjectOutRefiner::Residual(const cv::Mat& img, const Similarity& pose, c
                                    Eigen::VectorXf& out) {
   shape_model_ = model_->shape.mean;
   if (b.size() > 0) shape_model_.noalias() += model_->shape.modes * b;
-  const double inside = ev_.SampleShape(img, pose, shape_model_);
+  return ProjectResidual(ev_.SampleShape(img, pose, shape_model_), out);
+}
+
+double ProjectOutRefiner::ProjectResidual(double inside, Eigen::VectorXf& out) {
   if (inside < 0.5) return std::numeric_limits<double>::infinity();
   // (I - Pg Pg^T)(g - gbar): the modes are orthonormal, so this is the part
   // of the texture the model cannot explain.

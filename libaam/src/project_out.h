@@ -57,6 +57,11 @@ struct ProjectOutOptions {
   // (inverse compositional) the Hessian. Null = every sample counts. Must
   // outlive Refine() and match the level's texture length.
   const Eigen::VectorXf* weights = nullptr;
+  // Optional: an evaluator of the same level whose last sampling was at
+  // the start (pose, b) itself (the fitter's, on its accepted state). The
+  // start then reuses that texture instead of sampling it again, unless
+  // clamping b moved the start. Must outlive Refine().
+  const LevelEvaluator* start_sampled = nullptr;
 };
 
 // Gauss-Newton on E over the 4 pose increments and the t_s shape
@@ -104,6 +109,9 @@ class ProjectOutRefiner {
   // E / m (without the prior) at (pose, b); leaves the residual in `out`.
   double Residual(const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& b,
                   Eigen::VectorXf& out);
+  // Residual's second half, on the texture ev_ holds, `inside` the
+  // fraction of its samples in the image.
+  double ProjectResidual(double inside, Eigen::VectorXf& out);
   int RefineFiniteDifference(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
                              Eigen::VectorXd& b, double* error);
   int RefineInverseCompositional(const cv::Mat& img, const ProjectOutOptions& o, Similarity& pose,
