@@ -20,6 +20,7 @@
 #include <gtest/gtest.h>
 
 #include "aam/error.h"
+#include "aam/initialiser.h"
 #include "level_evaluator.h"
 #include "model_data.h"
 #include "synthetic.h"
@@ -184,6 +185,46 @@ TEST(Fitter, ResultFieldsAreConsistent) {
 }
 
 // A shape of coincident points has no size, so no pose can start from it.
+// A window's pyramid (ImagePyramid::BuildWindow): the fit runs in the
+// window's pixels and reports in the image's, as on the whole pyramid (to
+// float rounding of the smaller coordinates, under L2 and kRobust);
+// Initialiser refuses a window.
+TEST(Fitter, FitsOnAWindowsPyramidAsOnTheWholeImage) {
+  const Model& model = test::CassetteModel();
+  const synth::SyntheticImage img = synth::RenderCassetteFrame({}, 40);
+  ImagePyramid whole, window;
+  whole.Build(img.image, model.num_levels(), model.channels());
+  const Box b = BoundingBox(img.points);
+  window.BuildWindow(img.image, model.num_levels(), model.channels(),
+                     cv::Rect(static_cast<int>(b.x) - 20, static_cast<int>(b.y) - 20, static_cast<int>(b.width) + 40,
+                              static_cast<int>(b.height) + 40));
+  ASSERT_FALSE(window.whole());
+  ASSERT_GT(window.origin().x + window.origin().y, 0) << "the window must be cut from the image";
+  const FitState truth = StartFromShape(model, img.points);
+  const Similarity off = AboutCentre(img.points.rowwise().mean(), 1.05, 0.05, 2, -1.5);
+  for (ErrorNorm norm : {ErrorNorm::kL2, ErrorNorm::kRobust}) {
+    SCOPED_TRACE(norm == ErrorNorm::kL2 ? "L2" : "robust");
+    FitOptions o;
+    o.norm = norm;
+    o.refine_iterations = 3;
+    const Fitter fitter(model, o);
+    FitWorkspace ws;
+    FitResult a, w;
+    fitter.Fit(whole, {off * truth.image_from_model, {}}, ws, &a);
+    fitter.Fit(window, {off * truth.image_from_model, {}}, ws, &w);
+    EXPECT_LT(MeanError(a.shape_in_image, img.points), 0.5);
+    EXPECT_LT((w.shape_in_image - a.shape_in_image).cwiseAbs().maxCoeff(), 1e-3);
+    EXPECT_NEAR(w.state.image_from_model.tx, a.state.image_from_model.tx, 1e-3);
+    EXPECT_NEAR(w.state.image_from_model.ty, a.state.image_from_model.ty, 1e-3);
+    EXPECT_NEAR(w.error, a.error, 1e-4 * a.error);
+    EXPECT_EQ(w.passed_quality, a.passed_quality);
+    const Shape instance = w.state.image_from_model * model.ShapeInstance(0, w.state.params);
+    EXPECT_LT((instance - w.shape_in_image).cwiseAbs().maxCoeff(), 1e-6);
+  }
+  const Initialiser init(model);
+  EXPECT_NE(test::ErrorOf([&] { init.Detect(window, SearchArea{}); }).find("whole image"), std::string::npos);
+}
+
 TEST(Fitter, StartFromShapeRefusesADegenerateShape) {
   const Model& model = test::CassetteModel();
   const Shape coincident = Shape::Constant(2, model.num_points(), 50.0);

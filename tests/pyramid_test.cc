@@ -254,6 +254,72 @@ TEST(ImagePyramid, ReusesItsBuffersWhenTheFrameSizeIsSteady) {
   }
 }
 
+// BuildWindow: corners on multiples of 2^(levels - 1) inside the image;
+// each level is the whole pyramid's cut at origin / 2^level, exactly,
+// except within the filter's reach of a cut edge (3 pixels of the level);
+// windows of changing size allocate nothing once the whole-image buffers
+// exist.
+TEST(ImagePyramid, AWindowIsTheWholePyramidCutAtItsOrigin) {
+  for (int input_channels : {1, 3}) {
+    SCOPED_TRACE(std::to_string(input_channels) + "-channel input");
+    const cv::Mat image = RandomImage(177, 143, CV_MAKETYPE(CV_8U, input_channels), 3);
+    const int levels = 3;
+    ImagePyramid whole, win;
+    whole.Build(image, levels, 1);
+    EXPECT_TRUE(whole.whole());
+    const cv::Rect windows[] = {{37, 21, 61, 50}, {0, 0, 40, 143}, {150, 100, 100, 100}, {-20, -9, 60, 30}};
+    for (const cv::Rect& w : windows) {
+      SCOPED_TRACE("window " + std::to_string(w.x) + "," + std::to_string(w.y) + " " + std::to_string(w.width) +
+                   "x" + std::to_string(w.height));
+      win.BuildWindow(image, levels, 1, w);
+      const cv::Point o = win.origin();
+      EXPECT_EQ(o.x % 4, 0);
+      EXPECT_EQ(o.y % 4, 0);
+      EXPECT_LE(o.x, std::max(0, w.x));
+      EXPECT_LE(o.y, std::max(0, w.y));
+      EXPECT_GE(o.x + win.width(), std::min(image.cols, w.x + w.width));
+      EXPECT_GE(o.y + win.height(), std::min(image.rows, w.y + w.height));
+      EXPECT_LE(o.x + win.width(), image.cols);
+      EXPECT_LE(o.y + win.height(), image.rows);
+      EXPECT_EQ(win.image_size(), image.size());
+      EXPECT_FALSE(win.whole());
+      for (int l = 0; l < levels; ++l) {
+        const cv::Mat& a = win.level(l);
+        const cv::Mat& b = whole.level(l);
+        const int ox = o.x >> l, oy = o.y >> l;
+        // Away from the window's cut edges (not the image's own border).
+        const int reach = l == 0 ? 0 : 3;
+        const int x0 = o.x == 0 ? 0 : reach, y0 = o.y == 0 ? 0 : reach;
+        const int x1 = o.x + win.width() >= image.cols ? a.cols : a.cols - reach;
+        const int y1 = o.y + win.height() >= image.rows ? a.rows : a.rows - reach;
+        ASSERT_GT(x1, x0);
+        ASSERT_GT(y1, y0);
+        double diff = 0;
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x)
+            diff = std::max(diff, static_cast<double>(std::abs(a.at<float>(y, x) - b.at<float>(y + oy, x + ox))));
+        EXPECT_EQ(diff, 0) << "level " << l;
+      }
+    }
+    // Windows of other sizes on the same frame size: no allocation.
+    const bool counting = aam::test::AllocationCountingWorks();
+    g_allocations = 0;
+    g_counting = counting;
+    for (const cv::Rect& w : windows) win.BuildWindow(image, levels, 1, w);
+    win.Build(image, levels, 1);
+    g_counting = false;
+    if (counting) {
+      EXPECT_EQ(g_allocations.load(), 0);
+    }
+    EXPECT_TRUE(win.whole());
+    for (int l = 0; l < levels; ++l) EXPECT_EQ(MaxAbsDiff(win.level(l), whole.level(l)), 0) << "level " << l;
+    EXPECT_NE(test::ErrorOf([&] { win.BuildWindow(image, levels, 1, cv::Rect(500, 0, 10, 10)); }).find("window"),
+              std::string::npos);
+    EXPECT_NE(test::ErrorOf([&] { win.BuildWindow(image, levels, 1, cv::Rect(10, 10, 0, 10)); }).find("window"),
+              std::string::npos);
+  }
+}
+
 TEST(ImagePyramid, RejectsEmptyAndUnsupportedImages) {
   ImagePyramid p;
   EXPECT_NE(test::ErrorOf([&] { p.Build(cv::Mat(), 3, 1); }).find("empty"), std::string::npos);

@@ -454,7 +454,11 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
     }
   StartAtCoarsest(d, start, levels.coarsest, o, ws);
 
+  // A window's pyramid (BuildWindow): fitted in its pixels, reported in the image's.
+  const double ox = pyramid.origin().x, oy = pyramid.origin().y;
   Similarity pose = start.image_from_model;
+  pose.tx -= ox;
+  pose.ty -= oy;
   result->iterations_per_level.assign(d.levels.size(), 0);
   result->termination = Termination::kMaxIterations;
   result->project_out = ProjectOutResult{};
@@ -484,6 +488,10 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
 
   if (robust && levels.finest == 0) fe.SampleVisibility(result->state.visible);
   else result->state.visible.clear();
+  pose.tx += ox;
+  pose.ty += oy;
+  result->shape_in_image.row(0).array() += ox;
+  result->shape_in_image.row(1).array() += oy;
   result->state.image_from_model = pose;
   if (levels.finest == 0) result->state.params = ws.cur[0];
   else result->state.params.noalias() = ws.to_level0[fi] * ws.cur[fi];

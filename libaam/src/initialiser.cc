@@ -267,6 +267,7 @@ std::vector<FitResult> Initialiser::Detect(const ImagePyramid& pyramid, const In
   area.Validate();
   const int max_objects = area.max_objects > 0 ? area.max_objects : o.max_objects;
   const Model& model = fitter_.model();
+  if (!pyramid.whole()) throw Error("Initialiser: the pyramid must be of the whole image (ImagePyramid::Build)");
   if (pyramid.levels() < model.num_levels())
     throw Error("Initialiser: the pyramid has fewer levels than the model");
   const int level = model.num_levels() - 1;

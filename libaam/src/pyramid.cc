@@ -71,22 +71,50 @@ void PyrDown(const cv::Mat& src, cv::Mat& dst, cv::Mat& row_buffer) {
 }  // namespace
 
 void ImagePyramid::Build(const cv::Mat& image, int levels, int channels) {
+  BuildWindow(image, levels, channels, cv::Rect(0, 0, image.cols, image.rows));
+}
+
+void ImagePyramid::BuildWindow(const cv::Mat& image, int levels, int channels, const cv::Rect& window) {
   if (image.empty() || image.cols < 1 || image.rows < 1) throw Error("ImagePyramid: empty image");
   if (image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3 && image.channels() != 4))
     throw Error("ImagePyramid: image must be 8-bit with 1, 3 or 4 channels");
   if (channels != 1 && channels != 3) throw Error("ImagePyramid: channels must be 1 or 3");
   if (levels < 1) throw Error("ImagePyramid: need at least one level");
+  if (levels > 24) throw Error("ImagePyramid: at most 24 levels");
+  // The window's corners on multiples of 2^(levels - 1), inside the image.
+  const long align = 1L << (levels - 1);
+  auto down = [&](long v) { return v >= 0 ? v / align * align : -((-v + align - 1) / align) * align; };
+  const long x0 = std::max(0L, down(window.x)), y0 = std::max(0L, down(window.y));
+  const long x1 = std::min<long>(image.cols, down(static_cast<long>(window.x) + window.width + align - 1));
+  const long y1 = std::min<long>(image.rows, down(static_cast<long>(window.y) + window.height + align - 1));
+  if (window.width <= 0 || window.height <= 0 || x1 <= x0 || y1 <= y0)
+    throw Error("ImagePyramid: the window misses the image");
+  origin_ = cv::Point(static_cast<int>(x0), static_cast<int>(y0));
+  image_size_ = image.size();
+  const cv::Mat part = image(cv::Rect(origin_.x, origin_.y, static_cast<int>(x1 - x0), static_cast<int>(y1 - y0)));
+  // Each level is a view of a buffer the size of the whole image's level,
+  // so a window that changes size from frame to frame allocates nothing.
   levels_.resize(levels);
-  const cv::Mat* src = &image;
+  stores_.resize(levels);
+  int ww = image.cols, wh = image.rows, pw = part.cols, ph = part.rows;
+  for (int l = 0; l < levels; ++l) {
+    stores_[l].create(wh, ww, CV_MAKETYPE(CV_32F, channels));
+    levels_[l] = stores_[l](cv::Rect(0, 0, pw, ph));
+    ww = (ww + 1) / 2, wh = (wh + 1) / 2, pw = (pw + 1) / 2, ph = (ph + 1) / 2;
+  }
+  const cv::Mat* src = &part;
   if (image.channels() != channels) {
     int code = channels == 1 ? (image.channels() == 3 ? cv::COLOR_BGR2GRAY : cv::COLOR_BGRA2GRAY)
                              : (image.channels() == 1 ? cv::COLOR_GRAY2BGR : cv::COLOR_BGRA2BGR);
-    cv::cvtColor(image, converted_, code);
+    converted_store_.create(image.rows, image.cols, CV_MAKETYPE(CV_8U, channels));
+    converted_ = converted_store_(cv::Rect(0, 0, part.cols, part.rows));
+    cv::cvtColor(part, converted_, code);
     src = &converted_;
   }
   src->convertTo(levels_[0], CV_MAKETYPE(CV_32F, channels));
-  // The horizontal pass of level 1 is the largest; every later one fits in it.
-  if (levels > 1) rows_.create(levels_[0].rows, (levels_[0].cols + 1) / 2 * channels, CV_32F);
+  // The horizontal pass of level 1 is the largest; every later one fits in
+  // it (sized for the whole image's).
+  if (levels > 1) rows_.create(image.rows, (image.cols + 1) / 2 * channels, CV_32F);
   for (int l = 1; l < levels; ++l) PyrDown(levels_[l - 1], levels_[l], rows_);
 }
 

@@ -75,6 +75,15 @@ void TrackerOptions::Validate() const {
 
 namespace {
 
+// The tracks' window (BuildFramePyramid): beyond a third of the object's
+// size, this many pixels of the coarsest level on each side; a fit whose
+// landmarks come within kWindowGuardPx pixels of the coarsest level of a
+// cut edge is done again on the whole pyramid. The 5-tap filter reads 2
+// pixels across a cut at each level, so level L's pixels within about 3
+// of it differ from the whole pyramid's; bilinear sampling reads 1 more.
+constexpr double kWindowReachPx = 8;
+constexpr double kWindowGuardPx = 4;
+
 Box Grow(const Box& b, double f) {
   return {b.x - 0.5 * (f - 1) * b.width, b.y - 0.5 * (f - 1) * b.height, b.width * f, b.height * f};
 }
@@ -226,12 +235,73 @@ struct Tracker::Impl {
     t.kalman.Reset(z, q, r);
   }
 
+  // The frame's pyramid: BuildFramePyramid() makes it of a window around
+  // the tracks when every object wanted is tracked (no search can want the
+  // rest of the frame unless a fit fails); WholePyramid() makes it whole
+  // first if it is not (a search, a fit near the window's edge).
+  void BuildFramePyramid(const cv::Mat& image, const std::vector<Box>& priors);
+  ImagePyramid& WholePyramid() {
+    if (!pyramid.whole()) pyramid.Build(*frame_in, model.num_levels(), model.channels());
+    return pyramid;
+  }
+  // Whether a fit on a window's pyramid kept clear of the window's cut
+  // edges (where the filter read across the cut, or a trial left it).
+  bool ClearOfWindowEdge(const FitResult& fit) const;
   int PropagateTracks();
   void SearchNewObjects(int active, const std::vector<Box>& priors);
   void AdoptFound(int active);
   void SubmitSearch(int active, const std::vector<Box>* regions);
   const std::vector<TrackedObject>& Emit(int active);
 };
+
+void Tracker::Impl::BuildFramePyramid(const cv::Mat& image, const std::vector<Box>& priors) {
+  // A window only when no search is wanted this frame: all objects
+  // tracked, no prior boxes, no re-detection due (kAsync: nothing to adopt).
+  const long long next = frame + 1;  // this Process()'s frame number
+  const bool due = options.redetect_interval > 0 &&
+                   (options.search == SearchMode::kAsync ? next - last_submit >= options.redetect_interval
+                                                         : next % options.redetect_interval == 0);
+  const bool windowed = !tracks.empty() && static_cast<int>(tracks.size()) >= options.max_objects &&
+                        priors.empty() && !due && options.search == SearchMode::kSync;
+  if (!windowed) {
+    pyramid.Build(image, model.num_levels(), model.channels());
+    return;
+  }
+  // Around each track's last shape: a third of its size, and the filter's
+  // reach across the cut at the coarsest level, on each side.
+  double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (const Track& t : tracks) {
+    const Box b = BoundingBox(t.fit.shape_in_image);
+    const double margin = std::max(b.width, b.height) / 3 + kWindowReachPx * std::ldexp(1.0, model.num_levels() - 1);
+    x0 = std::min(x0, b.x - margin);
+    y0 = std::min(y0, b.y - margin);
+    x1 = std::max(x1, b.x + b.width + margin);
+    y1 = std::max(y1, b.y + b.height + margin);
+  }
+  const double cx0 = std::clamp(x0, 0.0, static_cast<double>(image.cols)), cy0 = std::clamp(y0, 0.0, static_cast<double>(image.rows));
+  const double cx1 = std::clamp(x1, 0.0, static_cast<double>(image.cols)), cy1 = std::clamp(y1, 0.0, static_cast<double>(image.rows));
+  if (!(cx1 - cx0 >= 1 && cy1 - cy0 >= 1)) {
+    pyramid.Build(image, model.num_levels(), model.channels());
+    return;
+  }
+  const cv::Rect window(static_cast<int>(std::floor(cx0)), static_cast<int>(std::floor(cy0)),
+                        static_cast<int>(std::ceil(cx1) - std::floor(cx0)), static_cast<int>(std::ceil(cy1) - std::floor(cy0)));
+  pyramid.BuildWindow(image, model.num_levels(), model.channels(), window);
+}
+
+bool Tracker::Impl::ClearOfWindowEdge(const FitResult& fit) const {
+  const Box b = BoundingBox(fit.shape_in_image);
+  if (!(std::isfinite(b.x) && std::isfinite(b.y) && std::isfinite(b.width) && std::isfinite(b.height))) return false;
+  const double guard = kWindowGuardPx * std::ldexp(1.0, model.num_levels() - 1);
+  const cv::Point o = pyramid.origin();
+  const double wx1 = o.x + pyramid.width(), wy1 = o.y + pyramid.height();
+  const cv::Size image = pyramid.image_size();
+  // A side on the image's own border is no cut: the whole pyramid ends there too.
+  const bool left = o.x == 0 || b.x - o.x >= guard, top = o.y == 0 || b.y - o.y >= guard;
+  const bool right = wx1 >= image.width || wx1 - (b.x + b.width) >= guard;
+  const bool bottom = wy1 >= image.height || wy1 - (b.y + b.height) >= guard;
+  return left && top && right && bottom;
+}
 
 // Phase 1: each track from its last fit (or the Kalman prediction), with the
 // paper's few iterations; a failed fit is re-initialised around its last
@@ -255,10 +325,12 @@ int Tracker::Impl::PropagateTracks() {
         t.fit.passed_quality = false;
     };
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
+    if (!pyramid.whole() && (!t.fit.passed_quality || !ClearOfWindowEdge(t.fit)))
+      fitter.Fit(WholePyramid(), start, keep_options, workspace, &t.fit);  // as if there were no window
     reject_drift();
     if (!t.fit.passed_quality && options.search == SearchMode::kAsync) {
       // No search on this thread: one longer fit from the same start.
-      fitter.Fit(pyramid, start, adopt_options, workspace, &t.fit);
+      fitter.Fit(WholePyramid(), start, adopt_options, workspace, &t.fit);
       reject_drift();
       if (t.fit.passed_quality && options.temporal_filter) StartKalman(t);
     } else if (!t.fit.passed_quality) {
@@ -267,7 +339,7 @@ int Tracker::Impl::PropagateTracks() {
         SearchArea around;  // whole, as a prior box
         around.max_objects = 1;
         around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
-        std::vector<FitResult> found = recovery.Detect(pyramid, recovery.options(), around);
+        std::vector<FitResult> found = recovery.Detect(WholePyramid(), recovery.options(), around);
         if (!found.empty()) {
           t.fit = found[0];
           t.fresh = true;
@@ -326,8 +398,8 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
       break;
     case NewObjects::kAtCentre:
       centre.push_back(centre_box);
-      centre[0].x += pyramid.width() / 2.0;
-      centre[0].y += pyramid.height() / 2.0;
+      centre[0].x += WholePyramid().width() / 2.0;
+      centre[0].y += WholePyramid().height() / 2.0;
       regions = &centre;
       break;
   }
@@ -385,7 +457,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
       SearchArea area;
       area.region = region;
       area.max_objects = 1;
-      for (FitResult& f : initialiser.Detect(pyramid, initialiser.options(), area)) {
+      for (FitResult& f : initialiser.Detect(WholePyramid(), initialiser.options(), area)) {
         found.push_back(std::move(f));
         found_prior.push_back(regions == &priors ? static_cast<int>(k) : -1);
       }
@@ -404,7 +476,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
       whole.deadline = deadline;
       whole.first = search_cursor;
       SearchReport searched;
-      found = initialiser.Detect(pyramid, initialiser.options(), whole, &searched);
+      found = initialiser.Detect(WholePyramid(), initialiser.options(), whole, &searched);
       if (searched.configurations > 0)
         search_cursor = static_cast<int>((static_cast<long long>(search_cursor) + searched.examined) %
                                          searched.configurations);
@@ -412,7 +484,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
         report.search = searched.examined == 0 ? SearchActivity::kSkipped : SearchActivity::kTruncated;
     } else {
       whole.part = search_part;
-      found = initialiser.Detect(pyramid, whole);
+      found = initialiser.Detect(WholePyramid(), whole);
       // The next search covers the next part (large frames, see
       // max_configurations), also when this one only found objects already
       // tracked; a new track starts the next search from part 0 (Emit).
@@ -444,7 +516,7 @@ void Tracker::Impl::AdoptFound(int active) {
   for (size_t k = 0; k < adopted.found.size(); ++k) {
     if (active + static_cast<int>(added.size()) >= options.max_objects) break;
     Track t;
-    fitter.Fit(pyramid, adopted.found[k].state, adopt_options, workspace, &t.fit);
+    fitter.Fit(WholePyramid(), adopted.found[k].state, adopt_options, workspace, &t.fit);
     if (!t.fit.passed_quality) continue;
     const Box b = BoundingBox(t.fit.shape_in_image);
     bool overlaps = false;
@@ -561,7 +633,7 @@ const std::vector<TrackedObject>& Tracker::Process(const cv::Mat& frame, const s
     s.deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                     std::chrono::duration<double, std::milli>(s.options.search_budget_ms));
   s.frame_in = &frame;
-  s.pyramid.Build(frame, s.model.num_levels(), s.model.channels());
+  s.BuildFramePyramid(frame, priors);
   ++s.frame;
   s.report.frame = s.frame;
   const int active = s.PropagateTracks();

@@ -21,14 +21,31 @@ class ImagePyramid {
   // the model's channel count. Throws aam::Error for an empty image or an
   // unsupported type.
   void Build(const cv::Mat& image, int levels, int channels);
+  // The same over a window of the image only: `window` (level-0 pixels) is
+  // grown to corners on multiples of 2^(levels - 1) and clipped to the
+  // image, so each level is the whole-image pyramid's level cut at
+  // origin() / 2^level (the same values, but for the few pixels next to
+  // the cut that the filter reads across it). A fit (Fitter) takes the
+  // origin into account; Initialiser needs a whole-image pyramid. Cheaper
+  // by the area left out: the tracker builds the window around its tracks.
+  // Throws as Build(), and for a window that misses the image.
+  void BuildWindow(const cv::Mat& image, int levels, int channels, const cv::Rect& window);
   int levels() const { return static_cast<int>(levels_.size()); }
   const cv::Mat& level(int i) const { return levels_[i]; }  // CV_32FC(ch)
+  // Level 0's size: the window's under BuildWindow().
   int width() const { return levels_.empty() ? 0 : levels_[0].cols; }
   int height() const { return levels_.empty() ? 0 : levels_[0].rows; }
+  // Where level 0 starts in the image (0, 0 after Build()), and the
+  // image's size.
+  cv::Point origin() const { return origin_; }
+  cv::Size image_size() const { return image_size_; }
+  bool whole() const { return origin_ == cv::Point(0, 0) && image_size_ == cv::Size(width(), height()); }
 
  private:
-  cv::Mat converted_, rows_;
-  std::vector<cv::Mat> levels_;
+  cv::Mat converted_, converted_store_, rows_;
+  std::vector<cv::Mat> levels_, stores_;  // levels_[l]: a view of stores_[l]
+  cv::Point origin_;
+  cv::Size image_size_;
 };
 
 // Where a search starts and what it returns: pose and combined parameters.
