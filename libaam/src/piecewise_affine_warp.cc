@@ -75,6 +75,63 @@ namespace {
 constexpr int kFastPathMaxSide = 1 << 18;
 static_assert(3 * kBarycentricTolerance * kFastPathMaxSide + kFastPathMaxSide * 0x1p-22 < 0.9);
 
+// The fast path's loop over one triangle's samples, out of line: inlined
+// into SampleImpl, with its many live values, the compiler kept the output
+// pointer on the stack, a store and a reload on every sample's critical
+// path. Grey images in blocks: positions, fractions and the 2x2 reads
+// first, then the blend, which the compiler vectorises (the same
+// operations in the same order, so the same floats). On the 2-core VM:
+// 3.3 ns a sample inlined, 3.0 out of line, 2.8 in blocks.
+template <int kChannels>
+__attribute__((noinline)) void SampleInteriorTriangle(const float* bary, int n, float ax, float ay, float ux,
+                                                      float vx, float uy, float vy, const float* data, size_t step,
+                                                      float* out) {
+  for (int i = 0; i < n; ++i) {
+    const float* bc = bary + 3 * i;
+    const float x = ax + bc[1] * ux + bc[2] * vx;
+    const float y = ay + bc[1] * uy + bc[2] * vy;
+    const int ix = static_cast<int>(x), iy = static_cast<int>(y);
+    const float fx = x - static_cast<float>(ix), fy = y - static_cast<float>(iy);
+    const float* p = data + static_cast<size_t>(iy) * step + static_cast<size_t>(ix) * kChannels;
+    float* o = out + static_cast<size_t>(i) * kChannels;
+    for (int k = 0; k < kChannels; ++k) {
+      const float top = p[k] + fx * (p[k + kChannels] - p[k]);
+      const float bottom = p[k + step] + fx * (p[k + step + kChannels] - p[k + step]);
+      o[k] = top + fy * (bottom - top);
+    }
+  }
+}
+
+template <>
+__attribute__((noinline)) void SampleInteriorTriangle<1>(const float* bary, int n, float ax, float ay, float ux,
+                                                         float vx, float uy, float vy, const float* data,
+                                                         size_t step, float* out) {
+  constexpr int kBlock = 64;
+  alignas(32) float fx[kBlock], fy[kBlock], p00[kBlock], p01[kBlock], p10[kBlock], p11[kBlock];
+  for (int start = 0; start < n; start += kBlock) {
+    const int count = std::min(kBlock, n - start);
+    const float* bc = bary + 3 * start;
+    for (int j = 0; j < count; ++j) {
+      const float x = ax + bc[3 * j + 1] * ux + bc[3 * j + 2] * vx;
+      const float y = ay + bc[3 * j + 1] * uy + bc[3 * j + 2] * vy;
+      const int ix = static_cast<int>(x), iy = static_cast<int>(y);
+      fx[j] = x - static_cast<float>(ix);
+      fy[j] = y - static_cast<float>(iy);
+      const float* p = data + static_cast<size_t>(iy) * step + static_cast<size_t>(ix);
+      p00[j] = p[0];
+      p01[j] = p[1];
+      p10[j] = p[step];
+      p11[j] = p[step + 1];
+    }
+    float* o = out + start;
+    for (int j = 0; j < count; ++j) {
+      const float top = p00[j] + fx[j] * (p01[j] - p00[j]);
+      const float bottom = p10[j] + fx[j] * (p11[j] - p10[j]);
+      o[j] = top + fy[j] * (bottom - top);
+    }
+  }
+}
+
 template <int kChannels>
 double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& triangles,
                   const double* shape_xy, const cv::Mat& image, float* out) {
@@ -105,20 +162,8 @@ double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& 
     auto interior = [&](float x, float y) { return x >= 0.f && y >= 0.f && x < lim_x && y < lim_y; };
     if (fast_path_allowed && interior(ax, ay) && interior(bx, by) && interior(cx, cy)) {
       const float ux = bx - ax, vx = cx - ax, uy = by - ay, vy = cy - ay;
-      for (int i = begin; i < end; ++i) {
-        const float* bc = bary + 3 * i;
-        const float x = ax + bc[1] * ux + bc[2] * vx;
-        const float y = ay + bc[1] * uy + bc[2] * vy;
-        const int ix = static_cast<int>(x), iy = static_cast<int>(y);
-        const float fx = x - static_cast<float>(ix), fy = y - static_cast<float>(iy);
-        const float* p = data + static_cast<size_t>(iy) * step + static_cast<size_t>(ix) * kChannels;
-        float* o = out + static_cast<size_t>(i) * kChannels;
-        for (int k = 0; k < kChannels; ++k) {
-          const float top = p[k] + fx * (p[k + kChannels] - p[k]);
-          const float bottom = p[k + step] + fx * (p[k + step + kChannels] - p[k + step]);
-          o[k] = top + fy * (bottom - top);
-        }
-      }
+      SampleInteriorTriangle<kChannels>(bary + 3 * begin, end - begin, ax, ay, ux, vx, uy, vy, data, step,
+                                        out + static_cast<size_t>(begin) * kChannels);
       inside += end - begin;
       continue;
     }
