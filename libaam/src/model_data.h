@@ -34,6 +34,10 @@ struct WarpTable {
   Eigen::Matrix2Xd vertices;         // the mean shape in reference pixels
   std::vector<int32_t> pixel_x, pixel_y;    // per sample
   std::vector<float> barycentric;           // 3 per sample: weights of v0, v1, v2
+  // The weights of v1 and v2 again, one array each (SampleTexture's
+  // vectorised loop reads them so); made from `barycentric` by
+  // FinishWarpTable(), not stored in model files.
+  std::vector<float> beta, gamma;
   std::vector<int32_t> triangle_begin;      // per triangle + 1: sample range
   int num_pixels() const { return static_cast<int>(pixel_x.size()); }
 };

@@ -37,6 +37,7 @@
 #include "aam/error.h"
 #include "aam/model.h"
 #include "model_data.h"
+#include "piecewise_affine_warp.h"
 
 namespace aam {
 namespace {
@@ -302,6 +303,7 @@ LevelModel ReadLevel(Reader& r, const std::string& name) {
   l.warp.pixel_y = r.GetStdVector<int32_t>(name + " warp pixel_y");
   l.warp.barycentric = r.GetStdVector<float>(name + " warp barycentric");
   l.warp.triangle_begin = r.GetStdVector<int32_t>(name + " warp triangle_begin");
+  internal::FinishWarpTable(l.warp);
   l.texture_mean = r.GetVector<float>(name + " texture_mean");
   l.texture_modes = r.GetMatrix<float>(name + " texture_modes");
   l.texture_eigenvalues = r.GetVector<double>(name + " texture_eigenvalues");

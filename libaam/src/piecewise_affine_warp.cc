@@ -64,7 +64,18 @@ WarpTable BuildWarpTable(const Eigen::Matrix2Xd& vertices,
   }
   w.triangle_begin.back() = static_cast<int32_t>(w.pixel_x.size());
   if (w.pixel_x.empty()) throw Error("warp: the reference frame covers no pixel");
+  FinishWarpTable(w);
   return w;
+}
+
+void FinishWarpTable(WarpTable& w) {
+  const size_t n = w.barycentric.size() / 3;
+  w.beta.resize(n);
+  w.gamma.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    w.beta[i] = w.barycentric[3 * i + 1];
+    w.gamma[i] = w.barycentric[3 * i + 2];
+  }
 }
 
 namespace {
@@ -102,22 +113,29 @@ __attribute__((noinline)) void SampleInteriorTriangle(const float* bary, int n, 
   }
 }
 
-template <>
-__attribute__((noinline)) void SampleInteriorTriangle<1>(const float* bary, int n, float ax, float ay, float ux,
-                                                         float vx, float uy, float vy, const float* data,
-                                                         size_t step, float* out) {
+// Grey, in blocks: (a) positions, integer corners and fractions, from the
+// weights' own arrays (vectorised), (b) the 2x2 reads, (c) the blend
+// (vectorised). The same operations in the same order as the generic loop.
+__attribute__((noinline)) void SampleInteriorGreyTriangle(const float* beta, const float* gamma, int n, float ax,
+                                                          float ay, float ux, float vx, float uy, float vy,
+                                                          const float* data, size_t step, float* out) {
   constexpr int kBlock = 64;
   alignas(32) float fx[kBlock], fy[kBlock], p00[kBlock], p01[kBlock], p10[kBlock], p11[kBlock];
+  alignas(32) int32_t ix[kBlock], iy[kBlock];
   for (int start = 0; start < n; start += kBlock) {
     const int count = std::min(kBlock, n - start);
-    const float* bc = bary + 3 * start;
+    const float* b = beta + start;
+    const float* c = gamma + start;
     for (int j = 0; j < count; ++j) {
-      const float x = ax + bc[3 * j + 1] * ux + bc[3 * j + 2] * vx;
-      const float y = ay + bc[3 * j + 1] * uy + bc[3 * j + 2] * vy;
-      const int ix = static_cast<int>(x), iy = static_cast<int>(y);
-      fx[j] = x - static_cast<float>(ix);
-      fy[j] = y - static_cast<float>(iy);
-      const float* p = data + static_cast<size_t>(iy) * step + static_cast<size_t>(ix);
+      const float x = ax + b[j] * ux + c[j] * vx;
+      const float y = ay + b[j] * uy + c[j] * vy;
+      ix[j] = static_cast<int32_t>(x);
+      iy[j] = static_cast<int32_t>(y);
+      fx[j] = x - static_cast<float>(ix[j]);
+      fy[j] = y - static_cast<float>(iy[j]);
+    }
+    for (int j = 0; j < count; ++j) {
+      const float* p = data + static_cast<size_t>(iy[j]) * step + static_cast<size_t>(ix[j]);
       p00[j] = p[0];
       p01[j] = p[1];
       p10[j] = p[step];
@@ -162,8 +180,12 @@ double SampleImpl(const WarpTable& warp, const std::vector<std::array<int, 3>>& 
     auto interior = [&](float x, float y) { return x >= 0.f && y >= 0.f && x < lim_x && y < lim_y; };
     if (fast_path_allowed && interior(ax, ay) && interior(bx, by) && interior(cx, cy)) {
       const float ux = bx - ax, vx = cx - ax, uy = by - ay, vy = cy - ay;
-      SampleInteriorTriangle<kChannels>(bary + 3 * begin, end - begin, ax, ay, ux, vx, uy, vy, data, step,
-                                        out + static_cast<size_t>(begin) * kChannels);
+      if (kChannels == 1 && warp.beta.size() == static_cast<size_t>(warp.num_pixels()))
+        SampleInteriorGreyTriangle(warp.beta.data() + begin, warp.gamma.data() + begin, end - begin, ax, ay, ux,
+                                   vx, uy, vy, data, step, out + begin);
+      else
+        SampleInteriorTriangle<kChannels>(bary + 3 * begin, end - begin, ax, ay, ux, vx, uy, vy, data, step,
+                                          out + static_cast<size_t>(begin) * kChannels);
       inside += end - begin;
       continue;
     }

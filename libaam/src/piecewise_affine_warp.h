@@ -18,6 +18,11 @@ WarpTable BuildWarpTable(const Eigen::Matrix2Xd& vertices,
                          const std::vector<std::array<int, 3>>& triangles, int width,
                          int height);
 
+// Fills the table's derived arrays (WarpTable::beta, gamma) from its
+// barycentric weights: BuildWarpTable does, and a table read from a file
+// must be finished so.
+void FinishWarpTable(WarpTable& table);
+
 // Samples `image` (CV_32FC1 or CV_32FC3) under the shape `shape_xy`
 // (interleaved x0 y0 x1 y1 ... in that image's pixels): out[i*ch + k] is
 // channel k at the image point that reference sample i maps to, by bilinear
