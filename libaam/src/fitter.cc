@@ -285,6 +285,14 @@ struct LevelOutcome {
 // E of the evaluator's last residual under the options' norm.
 // `robust_cut`: kRobust's cell cut, set by the level's first evaluation
 // (when <= 0) and then held.
+// Evaluates the textures at (pose, c) for LevelError (under kRobust
+// without the plain residual, which RobustError replaces).
+void LevelEvaluate(LevelEvaluator& ev, const cv::Mat& img, const Similarity& pose, const Eigen::VectorXd& c,
+                   const FitOptions& o) {
+  if (o.norm == ErrorNorm::kRobust) ev.EvaluateTextures(img, pose, c);
+  else ev.Evaluate(img, pose, c);
+}
+
 double LevelError(LevelEvaluator& ev, const FitOptions& o, double scale, double* robust_cut) {
   if (o.norm == ErrorNorm::kRobust) return ev.RobustError(robust_cut);
   return ev.Error(o.norm, scale);
@@ -336,7 +344,7 @@ LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& i
   Eigen::VectorXf& dp = ws.dp[li];
   const double scale = o.robust_scale * std::sqrt(std::max(lm.error_threshold, 1e-6));
   double robust_cut = 0;
-  ev.Evaluate(img, pose, cur);
+  LevelEvaluate(ev, img, pose, cur, o);
   LevelOutcome out;
   out.error = LevelError(ev, o, scale, &robust_cut);
   out.inside = ev.inside_fraction();
@@ -353,7 +361,7 @@ LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& i
       ClampParams(lm, o.param_limit_sigma, trial);
       const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
       const Similarity trial_pose = pose * Inverse(PoseIncrement(inc, k));
-      tv.Evaluate(img, trial_pose, trial);
+      LevelEvaluate(tv, img, trial_pose, trial, o);
       const double e = LevelError(tv, o, scale, &robust_cut);
       if (std::isfinite(e) && e < out.error) {
         rel = (out.error - e) / std::max(out.error, 1e-300);

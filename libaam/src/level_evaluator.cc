@@ -115,6 +115,24 @@ void LevelEvaluator::PrepareCells() {
       if (cell_count_[c] > 0) cell_expect_[c] = noise2 + kMisregistration2 * energy[c] / cell_count_[c];
   }
   abs_.resize(static_cast<Eigen::Index>(cell_count_.size()));
+  // PointVisibility's samples "near" each landmark, and their total weight.
+  {
+    const int ch = model.channels;
+    near_entries_.clear();
+    near_count_.assign(static_cast<size_t>(model.num_points), 0.f);
+    near_inliers_.assign(static_cast<size_t>(model.num_points), 0.f);
+    for (size_t t = 0; t + 1 < w.triangle_begin.size(); ++t) {
+      const std::array<int, 3>& tri = model.triangles[t];
+      for (int32_t p = w.triangle_begin[t]; p < w.triangle_begin[t + 1]; ++p)
+        for (int v = 0; v < 3; ++v) {
+          const float b = w.barycentric[3 * static_cast<size_t>(p) + static_cast<size_t>(v)];
+          if (b <= 0.5f) continue;
+          const int32_t k = tri[static_cast<size_t>(v)];
+          near_count_[static_cast<size_t>(k)] += b - 0.5f;
+          near_entries_.push_back(NearEntry{p * ch, k, b - 0.5f});
+        }
+    }
+  }
   // Each sample's nearest level-0 sample (through the model frame), for
   // visibility priors given at level 0.
   const LevelModel& l0 = model.levels[0];
@@ -215,8 +233,8 @@ void LevelEvaluator::ToLevel(const Similarity& t, const Eigen::VectorXd& shape_i
   }
 }
 
-double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
-                                const Eigen::VectorXd& c) {
+void LevelEvaluator::EvaluateTextures(const cv::Mat& level_image, const Similarity& t,
+                                      const Eigen::VectorXd& c) {
   const LevelModel& lm = *lm_;
   PlaceShape(t, c);
   Sample(level_image);
@@ -226,6 +244,11 @@ double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
     cf_ = c.cast<float>();
     g_model_.noalias() += lm.texture_from_params * cf_;
   }
+}
+
+double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
+                                const Eigen::VectorXd& c) {
+  EvaluateTextures(level_image, t, c);
   dg_ = g_image_ - g_model_;
   // Eq. (9), per sample.
   return static_cast<double>(dg_.squaredNorm()) / static_cast<double>(dg_.size());
@@ -596,23 +619,17 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible)
   // inside an occluder's edge was judged by samples on both sides: in
   // occlusion_test, black 20 % flagged 165 of 184 hidden landmarks and hand
   // 20 % 123 of 146, against 184 and 135 so.)
-  std::fill(near_count_.begin(), near_count_.end(), 0.f);
-  std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);
-  std::vector<float>& count = near_count_;
-  std::vector<float>& inl = near_inliers_;
-  const int ch = model_->channels;
-  const WarpTable& w = lm_->warp;
-  for (size_t t = 0; t + 1 < w.triangle_begin.size(); ++t) {
-    const std::array<int, 3>& tri = model_->triangles[t];
-    for (int32_t p = w.triangle_begin[t]; p < w.triangle_begin[t + 1]; ++p)
-      for (int v = 0; v < 3; ++v) {
-        const float b = w.barycentric[3 * static_cast<size_t>(p) + static_cast<size_t>(v)];
-        if (b <= 0.5f) continue;
-        const size_t k = static_cast<size_t>(tri[static_cast<size_t>(v)]);
-        count[k] += b - 0.5f;
-        if (visible_(static_cast<Eigen::Index>(p) * ch) != 0.f) inl[k] += b - 0.5f;
-      }
+  if (!cells_ready_) {  // no RobustError() yet: every landmark is seen
+    std::fill(visible.begin(), visible.end(), uint8_t{1});
+    return;
   }
+  // The entries (PrepareCells) in the order of the warp table, so each
+  // landmark's sum is the same float as when made per call.
+  std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);
+  const std::vector<float>& count = near_count_;
+  std::vector<float>& inl = near_inliers_;
+  for (const NearEntry& e : near_entries_)
+    if (visible_(e.entry) != 0.f) inl[static_cast<size_t>(e.landmark)] += e.weight;
   for (size_t k = 0; k < n; ++k) visible[k] = count[k] == 0 ? uint8_t{1} : uint8_t(2 * inl[k] >= count[k]);
 }
 

@@ -27,6 +27,10 @@ class LevelEvaluator {
   // (= g_image - g_model) and returns E / m under the L2 norm.
   double Evaluate(const cv::Mat& level_image, const Similarity& image_from_model,
                   const Eigen::VectorXd& c);
+  // Evaluate() without residual() (left stale) and without E: for
+  // RobustError(), which makes its own residual from the two textures.
+  void EvaluateTextures(const cv::Mat& level_image, const Similarity& image_from_model,
+                        const Eigen::VectorXd& c);
   // Only the shape part of Evaluate(): fills shape_in_level(), leaves the
   // textures and residuals as they were.
   void PlaceShape(const Similarity& image_from_model, const Eigen::VectorXd& c);
@@ -183,7 +187,16 @@ class LevelEvaluator {
   int cell_cols_ = 1;           // cells per row of the grid
   std::vector<int32_t> to_level0_;  // per sample: the nearest level-0 sample, or -1
   double inlier_fraction_ = 1;
-  mutable std::vector<float> near_count_, near_inliers_;  // per landmark: PointVisibility's scratch
+  // PointVisibility: per sample near a landmark (weight b > 0.5 for it),
+  // its texture entry, the landmark and b - 0.5 (PrepareCells); per
+  // landmark their total and (scratch) the visible part.
+  struct NearEntry {
+    int32_t entry, landmark;
+    float weight;
+  };
+  std::vector<NearEntry> near_entries_;
+  std::vector<float> near_count_;
+  mutable std::vector<float> near_inliers_;
 };
 
 // Pose increment dp[0..3] = (a - 1, b, tx, ty) as a similarity, scaled by k.
