@@ -62,7 +62,7 @@ struct TrackerOptions {
   TrackerOptions();
   // fit.max_iterations defaults to 3, as the paper, and fit.refine_iterations
   // to 3: the inverse-compositional project-out stage after each frame's fit
-  // (talking face: 2.99 -> 2.55 px at 0.46 -> 0.73 ms per frame, README
+  // (talking face: 2.99 -> 2.55 px at 0.34 -> 0.52 ms per frame, README
   // "Speed"); fit.norm to ErrorNorm::kRobust, which keeps tracks under
   // partial occlusion and reports landmark visibility at under 2x the cost
   // of L2 (README "Occlusion and lighting"); fit.refine_polish_iterations
