@@ -204,6 +204,7 @@ void LevelEvaluator::CopyVisibilityPrior(const LevelEvaluator& from) {
 }
 
 void LevelEvaluator::SampleVisibility(std::vector<uint8_t>& visible) const {
+  FinishSampleFlags();
   const int ch = model_->channels;
   const Eigen::Index n = visible_.size() / ch;
   visible.resize(static_cast<size_t>(n));
@@ -248,6 +249,7 @@ void LevelEvaluator::EvaluateTextures(const cv::Mat& level_image, const Similari
 
 double LevelEvaluator::Evaluate(const cv::Mat& level_image, const Similarity& t,
                                 const Eigen::VectorXd& c) {
+  FinishSampleFlags();  // from the residual they were made for
   EvaluateTextures(level_image, t, c);
   dg_ = g_image_ - g_model_;
   // Eq. (9), per sample.
@@ -275,6 +277,7 @@ void LevelEvaluator::Sample(const cv::Mat& level_image) {
 }
 
 double LevelEvaluator::Error(ErrorNorm norm, double scale) {
+  FinishSampleFlags();  // a robust fit's flags stay those of its residual
   const Eigen::Index m = dg_.size();
   if (norm == ErrorNorm::kL2 || !(scale > 0)) {
     weighted_ = dg_;
@@ -487,7 +490,7 @@ float LevelEvaluator::MedianOfScratch(Eigen::Index n) {
   return *mid;
 }
 
-Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, double* cost, bool samples) {
+Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, double* cost) {
   const Eigen::Index m = dg_.size();
   const int ch = model_->channels;
   double sum = 0;
@@ -503,15 +506,6 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
     if (!(cell_out_[c] & 1)) inliers += static_cast<Eigen::Index>(n);
     if (!(cell_out_[c] & 2)) visible += static_cast<Eigen::Index>(n);
   }
-  if (samples) {
-    float* w = weights_.data();
-    float* v = visible_.data();
-    for (const CellRun& r : runs_) {
-      const uint8_t f = cell_out_[static_cast<size_t>(r.cell)];
-      std::fill(w + r.begin, w + r.end, (f & 1) ? 0.f : 1.f);
-      std::fill(v + r.begin, v + r.end, (f & 2) ? 0.f : 1.f);
-    }
-  }
   if (cost) *cost = sum / static_cast<double>(m);
   visible_fraction_ = static_cast<double>(visible) / static_cast<double>(m);
   return inliers;
@@ -520,6 +514,7 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
 double LevelEvaluator::RobustError(double* cut) {
   const Eigen::Index m = dg_.size();
   if (m == 0) return 0;
+  flags_pending_ = false;  // the last call's, superseded
   if (!cells_ready_) PrepareCells();
   const size_t nc = moments_.size();
   CellMoments();  // every fit below works on the cells' moments
@@ -552,7 +547,7 @@ double LevelEvaluator::RobustError(double* cut) {
   //    moved by its better part).
   if (!(*cut > 0)) *cut = std::max(kVisibleScore, kCutOfMedian * MedianScore());
   // 3. The alignment redone on the inlying cells.
-  ClassifyCells(*cut, kVisibleScore, nullptr, false);
+  ClassifyCells(*cut, kVisibleScore, nullptr);
   for (size_t c = 0; c < nc; ++c) cell_state_[c] = (cell_out_[c] & 1) ? 0 : 1;
   if (FitLight(1, &first))
     for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
@@ -565,7 +560,7 @@ double LevelEvaluator::RobustError(double* cut) {
   //    the first light: under a light of its own anything flat fits it.
   bool two = false;
   second = first;
-  ClassifyCells(*cut, kVisibleScore, nullptr, false);
+  ClassifyCells(*cut, kVisibleScore, nullptr);
   Eigen::Index candidates = 0;
   for (size_t c = 0; c < nc; ++c) {
     cell_candidate_[c] = cell_count_[c] > 0 && (cell_out_[c] & 2) && cell_contrast_[c] >= kMinRelightContrast;
@@ -591,11 +586,25 @@ double LevelEvaluator::RobustError(double* cut) {
   double cost = 0;
   const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
-  weighted_ = dg_.cwiseProduct(weights_);
+  flags_pending_ = true;  // weights, visibility, weighted residual: FinishSampleFlags
   return cost;
 }
 
+void LevelEvaluator::FinishSampleFlags() const {
+  if (!flags_pending_) return;
+  float* w = weights_.data();
+  float* v = visible_.data();
+  for (const CellRun& r : runs_) {
+    const uint8_t f = cell_out_[static_cast<size_t>(r.cell)];
+    std::fill(w + r.begin, w + r.end, (f & 1) ? 0.f : 1.f);
+    std::fill(v + r.begin, v + r.end, (f & 2) ? 0.f : 1.f);
+  }
+  weighted_ = dg_.cwiseProduct(weights_);
+  flags_pending_ = false;
+}
+
 double LevelEvaluator::RobustInlierError(double min_fraction) const {
+  FinishSampleFlags();
   if (!(visible_fraction_ >= min_fraction) || visible_fraction_ <= 0) return std::numeric_limits<double>::infinity();
   double sum = 0, n = 0;
   for (Eigen::Index i = 0; i < dg_.size(); ++i)
@@ -623,6 +632,7 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible)
     std::fill(visible.begin(), visible.end(), uint8_t{1});
     return;
   }
+  FinishSampleFlags();
   // The entries (PrepareCells) in the order of the warp table, so each
   // landmark's sum is the same float as when made per call.
   std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);

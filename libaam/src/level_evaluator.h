@@ -69,7 +69,10 @@ class LevelEvaluator {
   // tenth of the excess beyond it), over m. `*cut` (a score): when <= 0 it
   // is set from this residual and written back, else used as is.
   double RobustError(double* cut);
-  const Eigen::VectorXf& weights() const { return weights_; }
+  const Eigen::VectorXf& weights() const {
+    FinishSampleFlags();
+    return weights_;
+  }
   // kRobust's prior from an earlier fit (a track's last frame): per sample
   // of the level-0 reference frame, 0 hidden, 1 seen, 2 seen under the
   // second light (SampleVisibility; another size or null: no prior). The
@@ -102,7 +105,10 @@ class LevelEvaluator {
   const Eigen::VectorXf& image_texture() const { return g_image_; }
   const Eigen::VectorXf& model_texture() const { return g_model_; }
   const Eigen::VectorXf& residual() const { return dg_; }
-  const Eigen::VectorXf& weighted_residual() const { return weighted_; }
+  const Eigen::VectorXf& weighted_residual() const {
+    FinishSampleFlags();
+    return weighted_;
+  }
   double inside_fraction() const { return inside_; }
   int level() const { return level_; }
 
@@ -144,12 +150,11 @@ class LevelEvaluator {
   double MedianScore();
   // The median of abs_'s first n entries (reordered).
   float MedianOfScratch(Eigen::Index n);
-  // Outlying cells (score above `cut`), hidden ones (above `visible_cut`), weights(),
-  // visibility and the truncated cost from cell_sum_; returns the inlier
-  // count.
-  // `samples`: also weights() and the visibility per sample (else the cells
-  // alone).
-  Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost, bool samples = true);
+  // Outlying cells (score above `cut`), hidden ones (above `visible_cut`)
+  // and the truncated cost from cell_sum_ (cell_out_; the per-sample
+  // weights and visibility follow from it in FinishSampleFlags); returns
+  // the inlier count.
+  Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
   // The cells, their expected residuals and contrasts, and the map to
   // level-0 samples: made by the first robust evaluation after Reset() (so
   // fits under the other norms never pay for them).
@@ -162,10 +167,16 @@ class LevelEvaluator {
   int level_ = 0;
   double level_scale_ = 1;
   Eigen::VectorXd shape_model_, shape_level_;
-  Eigen::VectorXf g_image_, g_model_, dg_, weighted_;
+  Eigen::VectorXf g_image_, g_model_, dg_;
+  // Per sample, from RobustError's cells: made when first read after it
+  // (FinishSampleFlags), so a rejected trial's evaluation never makes them.
+  mutable Eigen::VectorXf weighted_;
+  mutable bool flags_pending_ = false;
+  void FinishSampleFlags() const;
   Eigen::VectorXf cf_;
   double inside_ = 0;
-  Eigen::VectorXf weights_, visible_, abs_;
+  mutable Eigen::VectorXf weights_, visible_;
+  Eigen::VectorXf abs_;
   double visible_fraction_ = 1;
   std::vector<int32_t> cell_, cell_count_;  // per sample pixel its cell; per cell its pixels
   // The texture vector cut into runs of consecutive entries of one cell
