@@ -244,8 +244,10 @@ struct Tracker::Impl {
     if (!pyramid.whole()) pyramid.Build(*frame_in, model.num_levels(), model.channels());
     return pyramid;
   }
-  // Whether a fit on a window's pyramid kept clear of the window's cut
-  // edges (where the filter read across the cut, or a trial left it).
+  // Whether a fit on a window's pyramid ended clear of the window's cut
+  // edges (where the filter read across the cut). Only the final shape is
+  // tested: a coarse level's or a trial's state that came nearer is not
+  // (the margin is meant to keep them inside).
   bool ClearOfWindowEdge(const FitResult& fit) const;
   int PropagateTracks();
   void SearchNewObjects(int active, const std::vector<Box>& priors);
@@ -255,14 +257,13 @@ struct Tracker::Impl {
 };
 
 void Tracker::Impl::BuildFramePyramid(const cv::Mat& image, const std::vector<Box>& priors) {
-  // A window only when no search is wanted this frame: all objects
-  // tracked, no prior boxes, no re-detection due (kAsync: nothing to adopt).
+  // A window only when no search is wanted this frame: kSync (kAsync may
+  // adopt what its thread found anywhere), all objects tracked, no prior
+  // boxes, no re-detection due (as SearchNewObjects decides it).
   const long long next = frame + 1;  // this Process()'s frame number
-  const bool due = options.redetect_interval > 0 &&
-                   (options.search == SearchMode::kAsync ? next - last_submit >= options.redetect_interval
-                                                         : next % options.redetect_interval == 0);
-  const bool windowed = !tracks.empty() && static_cast<int>(tracks.size()) >= options.max_objects &&
-                        priors.empty() && !due && options.search == SearchMode::kSync;
+  const bool due = options.redetect_interval > 0 && next % options.redetect_interval == 0;
+  const bool windowed = options.search == SearchMode::kSync && !tracks.empty() &&
+                        static_cast<int>(tracks.size()) >= options.max_objects && priors.empty() && !due;
   if (!windowed) {
     pyramid.Build(image, model.num_levels(), model.channels());
     return;
