@@ -10,7 +10,8 @@ fuzz_sanitizers = ['-fsanitize=address,undefined', '-fno-sanitize-recover=undefi
                    '-fno-omit-frame-pointer', '-g']
 fuzz_aam = static_library('aam_fuzz',
   files('../../libaam/src/annotation_io.cc', '../../libaam/src/model_io.cc',
-        '../../libaam/src/model.cc', '../../libaam/src/shape.cc'),
+        '../../libaam/src/model.cc', '../../libaam/src/shape.cc',
+        '../../libaam/src/piecewise_affine_warp.cc'),
   include_directories : [libaam_inc, libaam_private_inc],
   dependencies : [eigen_dep, opencv_dep],
   cpp_args : fuzz_sanitizers + ['-fsanitize=fuzzer-no-link', '-DEIGEN_MPL2_ONLY'])
