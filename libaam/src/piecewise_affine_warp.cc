@@ -91,8 +91,8 @@ static_assert(3 * kBarycentricTolerance * kFastPathMaxSide + kFastPathMaxSide * 
 // pointer on the stack, a store and a reload on every sample's critical
 // path. Grey images in blocks: positions, fractions and the 2x2 reads
 // first, then the blend, which the compiler vectorises (the same
-// operations in the same order, so the same floats). On the 2-core VM:
-// 3.3 ns a sample inlined, 3.0 out of line, 2.8 in blocks.
+// operations in the same order, so the same floats). Their effect on a
+// frame is in README "Speed" (bench/compare_builds.sh).
 template <int kChannels>
 __attribute__((noinline)) void SampleInteriorTriangle(const float* bary, int n, float ax, float ay, float ux,
                                                       float vx, float uy, float vy, const float* data, size_t step,
