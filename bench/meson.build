@@ -8,6 +8,8 @@ if dlib_dep.found()
 else
   message('bench_dlib: dlib (libdlib-dev) not found; the dlib peer benchmark is not built')
 endif
+# Occlusion and lighting over many seeds (a plain program, synthetic data).
+executable('bench_occlusion_seeds', 'occlusion_seeds.cc', dependencies : [libaam_dep, libaam_synth_dep, thread_dep])
 benchmark_dep = dependency('benchmark', required : get_option('benchmarks'))
 if not benchmark_dep.found()
   subdir_done()

@@ -1,0 +1,189 @@
+// Occlusion and lighting over many seeds: the tracker's defaults on
+// aam-synth's disturbed cassette sequences (the kinds occlusion_test runs),
+// each kind over a range of seeds, so that a change to the robust path is
+// judged on many sequences of motion, clutter and noise rather than on the
+// test's few. The default seeds, 9-24, are none of those the tests assert
+// on (1-5), so they serve as a held-out set.
+//
+//   bench_occlusion_seeds [--seeds A-B] [--kinds shadow,highlight,black40,clutter40,hand40]
+//                         [--min-visible F]
+//
+// Per sequence: frames lost (no tracked object), wrong frames (tracked more
+// than 2 px off the truth) and the mean error over the tracked frames of
+// the disturbance window; per kind: the sequences with a lost or a wrong
+// frame and the totals. Issue 14's bounds: the lighting sequences lose no
+// frame (and stay within 0.5 px); at 40 % hidden no frame is wrong.
+// --min-visible sets FitOptions::min_visible_fraction (default 0.5), the
+// presence test's share of visible samples, to weigh it on these seeds.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "aam/error.h"
+#include "aam/model_builder.h"
+#include "aam/tracker.h"
+#include "synthetic.h"
+
+namespace {
+
+struct Kind {
+  std::string name;
+  aam::synth::Occluder occluder;
+  double fraction;
+  aam::synth::Lighting lighting;
+};
+
+const std::vector<Kind>& AllKinds() {
+  using aam::synth::Lighting;
+  using aam::synth::Occluder;
+  static const std::vector<Kind> kinds = {
+      {"shadow", Occluder::kNone, 0.3, Lighting::kShadowEdge},
+      {"highlight", Occluder::kNone, 0.3, Lighting::kHighlight},
+      {"black40", Occluder::kBlack, 0.4, Lighting::kNone},
+      {"clutter40", Occluder::kClutter, 0.4, Lighting::kNone},
+      {"hand40", Occluder::kHand, 0.4, Lighting::kNone},
+  };
+  return kinds;
+}
+
+struct Run {
+  int lost = 0, wrong = 0, tracked_window = 0;
+  double window_sum = 0;
+};
+
+Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, const aam::TrackerOptions& to) {
+  aam::synth::CassetteOptions so;
+  so.frames = 200;
+  so.occluder = kind.occluder;
+  so.occluded_fraction = kind.fraction;
+  so.lighting = kind.lighting;
+  so.seed = seed;
+  aam::Tracker tracker(model, to);
+  const aam::synth::FrameRange window = aam::synth::DisturbanceWindow(so);
+  Run r;
+  for (int i = 0; i < so.frames; ++i) {
+    const aam::synth::SyntheticImage f = aam::synth::RenderCassetteFrame(so, i);
+    const aam::TrackedObject* obj = nullptr;
+    for (const aam::TrackedObject& o : tracker.Process(f.image))
+      if (o.state != aam::TrackState::kLost) obj = &o;
+    if (!obj) {
+      ++r.lost;
+      continue;
+    }
+    const double e = (obj->fit.shape_in_image - f.points).colwise().norm().mean();
+    r.wrong += e > 2.0;
+    if (window.contains(i)) {
+      ++r.tracked_window;
+      r.window_sum += e;
+    }
+  }
+  return r;
+}
+
+[[noreturn]] void Usage(const std::string& why) {
+  std::fprintf(stderr,
+               "bench_occlusion_seeds: %s\n"
+               "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F]\n"
+               "  kinds: shadow, highlight, black40, clutter40, hand40 (default: all)\n",
+               why.c_str());
+  std::exit(2);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int first = 9, last = 24;
+  std::vector<const Kind*> kinds;
+  aam::TrackerOptions to;  // the tracker's defaults (robust norm)
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") Usage("the tracker's defaults on disturbed cassette sequences, many seeds");
+    if (i + 1 >= argc) Usage("option " + a + " needs a value");
+    const std::string v = argv[++i];
+    if (a == "--seeds") {
+      char dash = 0;
+      std::istringstream in(v);
+      if (!(in >> first >> dash >> last) || dash != '-' || !in.eof() || first < 1 || last < first || last > 100000)
+        Usage("--seeds wants A-B with 1 <= A <= B (got '" + v + "')");
+    } else if (a == "--kinds") {
+      std::istringstream in(v);
+      std::string k;
+      while (std::getline(in, k, ',')) {
+        auto it = std::find_if(AllKinds().begin(), AllKinds().end(), [&](const Kind& x) { return x.name == k; });
+        if (it == AllKinds().end()) Usage("unknown kind '" + k + "'");
+        kinds.push_back(&*it);
+      }
+      if (kinds.empty()) Usage("--kinds is empty");
+    } else if (a == "--min-visible") {
+      char* end = nullptr;
+      const double f = std::strtod(v.c_str(), &end);
+      if (v.empty() || *end != 0 || !(f > 0 && f <= 1)) Usage("--min-visible wants a number in (0, 1] (got '" + v + "')");
+      to.fit.min_visible_fraction = f;
+    } else {
+      Usage("unknown option " + a);
+    }
+  }
+  if (kinds.empty())
+    for (const Kind& k : AllKinds()) kinds.push_back(&k);
+  try {
+    const auto t0 = std::chrono::steady_clock::now();
+    aam::synth::CassetteOptions so;
+    aam::TrainingSet ts;
+    const std::vector<aam::synth::SyntheticImage> views = aam::synth::RenderCassetteTrainingSet(so);
+    for (size_t i = 0; i < views.size(); ++i)
+      ts.samples.push_back({"cassette_" + std::to_string(i), views[i].image, views[i].points});
+    ts.topology = aam::synth::CassetteTopology();
+    const aam::Model model = aam::BuildModel(ts, aam::BuildOptions{});
+    // Every (kind, seed) on its own; two workers share them.
+    struct Job {
+      const Kind* kind;
+      uint32_t seed;
+      Run run;
+    };
+    std::vector<Job> jobs;
+    for (const Kind* k : kinds)
+      for (int s = first; s <= last; ++s) jobs.push_back({k, static_cast<uint32_t>(s), {}});
+    const unsigned workers = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
+    std::vector<std::thread> pool;
+    for (unsigned w = 0; w < workers; ++w)
+      pool.emplace_back([&, w] {
+        for (size_t j = w; j < jobs.size(); j += workers) jobs[j].run = TrackSequence(model, *jobs[j].kind, jobs[j].seed, to);
+      });
+    for (std::thread& t : pool) t.join();
+    std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f), 200 frames each (disturbance window 70-129)\n",
+                first, last, to.fit.min_visible_fraction);
+    std::printf("%-10s %5s %12s %14s %12s %14s %18s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
+                "frames wrong", "window mean (px)");
+    for (const Kind* k : kinds) {
+      int seqs = 0, with_lost = 0, lost = 0, with_wrong = 0, wrong = 0, tracked = 0;
+      double sum = 0;
+      for (const Job& j : jobs) {
+        if (j.kind != k) continue;
+        ++seqs;
+        with_lost += j.run.lost > 0;
+        lost += j.run.lost;
+        with_wrong += j.run.wrong > 0;
+        wrong += j.run.wrong;
+        tracked += j.run.tracked_window;
+        sum += j.run.window_sum;
+      }
+      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f\n", k->name.c_str(), seqs, with_lost, lost, with_wrong, wrong,
+                  tracked ? sum / tracked : 0.0);
+    }
+    std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
+    for (const Job& j : jobs)
+      std::printf("  %s %u: %d, %d, %.3f\n", j.kind->name.c_str(), j.seed, j.run.lost, j.run.wrong,
+                  j.run.tracked_window ? j.run.window_sum / j.run.tracked_window : 0.0);
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("time: %.1f s (%u threads)\n", secs, workers);
+  } catch (const aam::Error& e) {
+    std::fprintf(stderr, "bench_occlusion_seeds: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
