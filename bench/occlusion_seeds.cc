@@ -53,6 +53,9 @@ const std::vector<Kind>& AllKinds() {
 
 struct Run {
   int lost = 0, wrong = 0, tracked_window = 0;
+  // Tracks ended (a kLost object): by the presence test's visible
+  // fraction, or by its error (or another test) with enough visible.
+  int ended_visible = 0, ended_other = 0;
   double window_sum = 0;
 };
 
@@ -69,8 +72,11 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
   for (int i = 0; i < so.frames; ++i) {
     const aam::synth::SyntheticImage f = aam::synth::RenderCassetteFrame(so, i);
     const aam::TrackedObject* obj = nullptr;
-    for (const aam::TrackedObject& o : tracker.Process(f.image))
+    for (const aam::TrackedObject& o : tracker.Process(f.image)) {
       if (o.state != aam::TrackState::kLost) obj = &o;
+      else if (o.fit.visible_fraction < to.fit.min_visible_fraction) ++r.ended_visible;
+      else ++r.ended_other;
+    }
     if (!obj) {
       ++r.lost;
       continue;
@@ -157,10 +163,10 @@ int main(int argc, char** argv) {
     for (std::thread& t : pool) t.join();
     std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f), 200 frames each (disturbance window 70-129)\n",
                 first, last, to.fit.min_visible_fraction);
-    std::printf("%-10s %5s %12s %14s %12s %14s %18s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
-                "frames wrong", "window mean (px)");
+    std::printf("%-10s %5s %12s %14s %12s %14s %18s %s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
+                "frames wrong", "window mean (px)", "  tracks ended: visible fraction / other");
     for (const Kind* k : kinds) {
-      int seqs = 0, with_lost = 0, lost = 0, with_wrong = 0, wrong = 0, tracked = 0;
+      int seqs = 0, with_lost = 0, lost = 0, with_wrong = 0, wrong = 0, tracked = 0, ended_visible = 0, ended_other = 0;
       double sum = 0;
       for (const Job& j : jobs) {
         if (j.kind != k) continue;
@@ -171,9 +177,11 @@ int main(int argc, char** argv) {
         wrong += j.run.wrong;
         tracked += j.run.tracked_window;
         sum += j.run.window_sum;
+        ended_visible += j.run.ended_visible;
+        ended_other += j.run.ended_other;
       }
-      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f\n", k->name.c_str(), seqs, with_lost, lost, with_wrong, wrong,
-                  tracked ? sum / tracked : 0.0);
+      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f   %d / %d\n", k->name.c_str(), seqs, with_lost, lost, with_wrong,
+                  wrong, tracked ? sum / tracked : 0.0, ended_visible, ended_other);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)
