@@ -56,6 +56,7 @@ struct Run {
   // Tracks ended (a kLost object): by the presence test's visible
   // fraction, or by its error (or another test) with enough visible.
   int ended_visible = 0, ended_other = 0;
+  double ended_visible_error = 0;  // summed: the ending fits' errors (px)
   double window_sum = 0;
 };
 
@@ -74,8 +75,12 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
     const aam::TrackedObject* obj = nullptr;
     for (const aam::TrackedObject& o : tracker.Process(f.image)) {
       if (o.state != aam::TrackState::kLost) obj = &o;
-      else if (o.fit.visible_fraction < to.fit.min_visible_fraction) ++r.ended_visible;
-      else ++r.ended_other;
+      else if (o.fit.visible_fraction < to.fit.min_visible_fraction) {
+        ++r.ended_visible;
+        r.ended_visible_error += (o.fit.shape_in_image - f.points).colwise().norm().mean();
+      } else {
+        ++r.ended_other;
+      }
     }
     if (!obj) {
       ++r.lost;
@@ -164,10 +169,10 @@ int main(int argc, char** argv) {
     std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f), 200 frames each (disturbance window 70-129)\n",
                 first, last, to.fit.min_visible_fraction);
     std::printf("%-10s %5s %12s %14s %12s %14s %18s %s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
-                "frames wrong", "window mean (px)", "  tracks ended: visible fraction / other");
+                "frames wrong", "window mean (px)", "  tracks ended: visible fraction (their fits' mean error) / other");
     for (const Kind* k : kinds) {
       int seqs = 0, with_lost = 0, lost = 0, with_wrong = 0, wrong = 0, tracked = 0, ended_visible = 0, ended_other = 0;
-      double sum = 0;
+      double sum = 0, ended_error = 0;
       for (const Job& j : jobs) {
         if (j.kind != k) continue;
         ++seqs;
@@ -178,10 +183,12 @@ int main(int argc, char** argv) {
         tracked += j.run.tracked_window;
         sum += j.run.window_sum;
         ended_visible += j.run.ended_visible;
+        ended_error += j.run.ended_visible_error;
         ended_other += j.run.ended_other;
       }
-      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f   %d / %d\n", k->name.c_str(), seqs, with_lost, lost, with_wrong,
-                  wrong, tracked ? sum / tracked : 0.0, ended_visible, ended_other);
+      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f   %d (%.2f px) / %d\n", k->name.c_str(), seqs, with_lost, lost,
+                  with_wrong, wrong, tracked ? sum / tracked : 0.0, ended_visible,
+                  ended_visible ? ended_error / ended_visible : 0.0, ended_other);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)
