@@ -6,7 +6,7 @@
 // on (1-5), so they serve as a held-out set.
 //
 //   bench_occlusion_seeds [--seeds A-B] [--kinds shadow,highlight,black40,clutter40,hand40]
-//                         [--min-visible F]
+//                         [--min-visible F] [--step-halvings N]
 //
 // Per sequence: frames lost (no tracked object), wrong frames (tracked more
 // than 2 px off the truth) and the mean error over the tracked frames of
@@ -14,7 +14,8 @@
 // frame and the totals. Issue 14's bounds: the lighting sequences lose no
 // frame (and stay within 0.5 px); at 40 % hidden no frame is wrong.
 // --min-visible sets FitOptions::min_visible_fraction (default 0.5), the
-// presence test's share of visible samples, to weigh it on these seeds.
+// presence test's share of visible samples, and --step-halvings
+// FitOptions::step_halvings, to weigh them on these seeds.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -99,7 +100,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
 [[noreturn]] void Usage(const std::string& why) {
   std::fprintf(stderr,
                "bench_occlusion_seeds: %s\n"
-               "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F]\n"
+               "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F] [--step-halvings N]\n"
                "  kinds: shadow, highlight, black40, clutter40, hand40 (default: all)\n",
                why.c_str());
   std::exit(2);
@@ -130,6 +131,11 @@ int main(int argc, char** argv) {
         kinds.push_back(&*it);
       }
       if (kinds.empty()) Usage("--kinds is empty");
+    } else if (a == "--step-halvings") {
+      char* end = nullptr;
+      const long h = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != 0 || h < 0 || h > 30) Usage("--step-halvings wants an integer in [0, 30] (got '" + v + "')");
+      to.fit.step_halvings = static_cast<int>(h);
     } else if (a == "--min-visible") {
       char* end = nullptr;
       const double f = std::strtod(v.c_str(), &end);
@@ -166,8 +172,9 @@ int main(int argc, char** argv) {
         for (size_t j = w; j < jobs.size(); j += workers) jobs[j].run = TrackSequence(model, *jobs[j].kind, jobs[j].seed, to);
       });
     for (std::thread& t : pool) t.join();
-    std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f), 200 frames each (disturbance window 70-129)\n",
-                first, last, to.fit.min_visible_fraction);
+    std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f, step_halvings %d), 200 frames each "
+                "(disturbance window 70-129)\n",
+                first, last, to.fit.min_visible_fraction, to.fit.step_halvings);
     std::printf("%-10s %5s %12s %14s %12s %14s %18s %s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
                 "frames wrong", "window mean (px)", "  tracks ended: visible fraction (their fits' mean error) / other");
     for (const Kind* k : kinds) {

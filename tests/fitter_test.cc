@@ -557,6 +557,8 @@ TEST(FitOptions, InvalidOptionsAreRejected) {
       {"refine_polish_iterations", [](FitOptions& o) { o.refine_polish_iterations = -1; }},
       {"refine_polish_iterations", [](FitOptions& o) { o.refine_polish_iterations = 1001; }},
       {"refine_shape_prior", [](FitOptions& o) { o.refine_shape_prior = INFINITY; }},
+      {"step_halvings", [](FitOptions& o) { o.step_halvings = -1; }},
+      {"step_halvings", [](FitOptions& o) { o.step_halvings = 31; }},
   };
   for (const Case& c : cases) {
     FitOptions o;

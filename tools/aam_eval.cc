@@ -91,6 +91,8 @@ constexpr char kUsage[] =
     "  --train LIST          training frames (default 0,10,...,90)\n"
     "  --frames LIST         tracked frames, in order (default 100-199)\n"
     "  --track-iterations N  the tracker's iterations per level (default 3)\n"
+    "  --step-halvings N     the tracker's retries of a rejected step, each at half\n"
+    "                        the last (default the tracker's)\n"
     "  --refine N, --refine-prior W, --refine-method M, --refine-polish N\n"
     "                        the tracker's project-out stage, as for imm (default:\n"
     "                        the tracker's, 3 iterations, inverse compositional, no\n"
@@ -601,6 +603,8 @@ int RunTalking(int argc, char** argv) {
       tracker_options.fit.refine_shape_prior = ParseDouble(args.arg(), args.Value(), 0, 1e6);
     else if (args.Is("--refine-polish"))
       tracker_options.fit.refine_polish_iterations = ParseInt(args.arg(), args.Value(), 0, 1000);
+    else if (args.Is("--step-halvings"))
+      tracker_options.fit.step_halvings = ParseInt(args.arg(), args.Value(), 0, 30);
     else if (args.Is("--refine-method")) tracker_options.fit.refine_method = ParseRefineMethod(args.Value());
     else if (args.Is("--norm")) tracker_options.fit.norm = ParseNorm(args.Value());
     else if (args.Is("--track-iterations"))

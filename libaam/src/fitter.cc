@@ -53,6 +53,8 @@ void FitOptions::Validate() const {
   if (finest_level < 0) throw Error("FitOptions.finest_level must be >= 0");
   if (coarsest_level >= 0 && coarsest_level < finest_level)
     throw Error("FitOptions.coarsest_level must be >= finest_level");
+  if (step_halvings < 0 || step_halvings > 30)
+    throw Error("FitOptions.step_halvings must be in [0, 30], got " + std::to_string(step_halvings));
   if (!(min_relative_decrease >= 0 && min_relative_decrease < 1))
     throw Error("FitOptions.min_relative_decrease must be in [0, 1)");
   if (!(robust_scale > 0 && std::isfinite(robust_scale))) throw Error("FitOptions.robust_scale must be > 0");
@@ -350,13 +352,13 @@ LevelOutcome FitLevel(const ModelData& d, const LevelModel& lm, const cv::Mat& i
   out.inside = ev.inside_fraction();
   while (out.iterations < o.max_iterations) {
     if (out.inside < 0.5) { out.termination = Termination::kOutsideImage; break; }
-    // Eq. (10): dp = R dg, then damped steps 1, 1/2, 1/4, 1/8.
+    // Eq. (10): dp = R dg, then damped steps 1, 1/2, ..., 1/2^step_halvings.
     if (o.norm == ErrorNorm::kRobust) RobustUpdate(d, ev, li, ws, dp);
     else dp.noalias() = ws.predictors[li] * ev.weighted_residual();
     bool accepted = false;
     double rel = 0;
     double k = 1.0;
-    for (int s = 0; s < 4 && !accepted; ++s, k *= 0.5) {
+    for (int s = 0; s <= o.step_halvings && !accepted; ++s, k *= 0.5) {
       trial = cur - k * dp.tail(np).cast<double>();
       ClampParams(lm, o.param_limit_sigma, trial);
       const double inc[4] = {dp(0), dp(1), dp(2), dp(3)};
