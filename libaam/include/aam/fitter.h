@@ -112,8 +112,8 @@ struct FitOptions {
   // Eq. (10)'s damping: a rejected step is retried at 1/2, 1/4, ... of
   // itself, at most this many times, before the level stops (kNoImprovement).
   // Each retry costs a texture sampling. 3 (steps 1, 1/2, 1/4, 1/8) for
-  // single fits and for the tracker (fewer cost tracks wrong frames at 40 %
-  // hidden: README "Speed").
+  // single fits and the tracker alike: fewer make tracking cheaper but let
+  // it report wrong fits under 40 % occlusion (README "Speed").
   int step_halvings = 3;
   ErrorNorm norm = ErrorNorm::kL2;
   double robust_scale = 2.5;         // in units of the residual sd
