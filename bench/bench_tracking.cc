@@ -270,7 +270,9 @@ BENCHMARK(BM_AutoSearchImm)
 // (no jump) at 720x576. Arg: 0 = without the project-out stage (the
 // paper's tracker, the baseline), 1 = with it (a 3-iteration stage,
 // inverse compositional), 2 = the same stage by finite differences, all
-// under L2; 3 = the tracker's defaults (1 under the occlusion-robust norm).
+// under L2; 3 = the tracker's defaults (1 under the occlusion-robust norm);
+// 4 = the defaults with no retry of a rejected step (FitOptions::
+// step_halvings 0, README "Speed"; not the default).
 void BM_TrackTalking720x576(benchmark::State& state) {
   const char* env = std::getenv("AAM_DATA_DIR");
   const std::string dir = std::string(env ? env : "../shared/data") + "/talking_face";
@@ -296,7 +298,8 @@ void BM_TrackTalking720x576(benchmark::State& state) {
   aam::TrackerOptions to;
   if (state.range(0) == 0) to.fit.refine_iterations = 0;
   if (state.range(0) == 2) to.fit.refine_method = aam::FitOptions::RefineMethod::kFiniteDifference;
-  to.fit.norm = state.range(0) == 3 ? aam::ErrorNorm::kRobust : aam::ErrorNorm::kL2;
+  to.fit.norm = state.range(0) >= 3 ? aam::ErrorNorm::kRobust : aam::ErrorNorm::kL2;
+  if (state.range(0) == 4) to.fit.step_halvings = 0;
   aam::Tracker tracker(model, to);
   tracker.Process(frames[0]);  // Algorithm 1 over the first frame
   size_t i = 1;
@@ -305,7 +308,7 @@ void BM_TrackTalking720x576(benchmark::State& state) {
     i = i + 1 < frames.size() ? i + 1 : 0;
   }
 }
-BENCHMARK(BM_TrackTalking720x576)->Arg(0)->Arg(1)->Arg(2)->Arg(3);
+BENCHMARK(BM_TrackTalking720x576)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Arg(4);
 
 }  // namespace
 

@@ -20,6 +20,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -97,13 +98,24 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
   return r;
 }
 
+constexpr const char* kUsage =
+    "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F] [--step-halvings N]\n"
+    "  --seeds A-B         the seeds of every kind (default 9-24; at most 1000 seeds)\n"
+    "  --kinds K,K,...     shadow, highlight, black40, clutter40, hand40 (default: all)\n"
+    "  --min-visible F     FitOptions::min_visible_fraction, in (0, 1] (default 0.5)\n"
+    "  --step-halvings N   FitOptions::step_halvings, in [0, 30] (default 3)\n";
+
 [[noreturn]] void Usage(const std::string& why) {
-  std::fprintf(stderr,
-               "bench_occlusion_seeds: %s\n"
-               "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F] [--step-halvings N]\n"
-               "  kinds: shadow, highlight, black40, clutter40, hand40 (default: all)\n",
-               why.c_str());
+  std::fprintf(stderr, "bench_occlusion_seeds: %s\n%s", why.c_str(), kUsage);
   std::exit(2);
+}
+
+// "-" where there is nothing to average.
+std::string Mean(double sum, int n, const char* format) {
+  if (n == 0) return "-";
+  char text[32];
+  std::snprintf(text, sizeof(text), format, sum / n);
+  return text;
 }
 
 }  // namespace
@@ -114,20 +126,26 @@ int main(int argc, char** argv) {
   aam::TrackerOptions to;  // the tracker's defaults (robust norm)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--help" || a == "-h") Usage("the tracker's defaults on disturbed cassette sequences, many seeds");
+    if (a == "--help" || a == "-h") {
+      std::printf("bench_occlusion_seeds: the tracker's defaults on disturbed cassette sequences, many seeds\n%s", kUsage);
+      return 0;
+    }
+    if (a != "--seeds" && a != "--kinds" && a != "--step-halvings" && a != "--min-visible") Usage("unknown option " + a);
     if (i + 1 >= argc) Usage("option " + a + " needs a value");
     const std::string v = argv[++i];
     if (a == "--seeds") {
       char dash = 0;
       std::istringstream in(v);
-      if (!(in >> first >> dash >> last) || dash != '-' || !in.eof() || first < 1 || last < first || last > 100000)
-        Usage("--seeds wants A-B with 1 <= A <= B (got '" + v + "')");
+      if (!(in >> first >> dash >> last) || dash != '-' || !in.eof() || first < 1 || last < first ||
+          last - first >= 1000 || last > 1000000)
+        Usage("--seeds wants A-B with 1 <= A <= B <= 1000000, at most 1000 seeds (got '" + v + "')");
     } else if (a == "--kinds") {
       std::istringstream in(v);
       std::string k;
       while (std::getline(in, k, ',')) {
         auto it = std::find_if(AllKinds().begin(), AllKinds().end(), [&](const Kind& x) { return x.name == k; });
         if (it == AllKinds().end()) Usage("unknown kind '" + k + "'");
+        if (std::find(kinds.begin(), kinds.end(), &*it) != kinds.end()) Usage("kind '" + k + "' given twice");
         kinds.push_back(&*it);
       }
       if (kinds.empty()) Usage("--kinds is empty");
@@ -141,8 +159,6 @@ int main(int argc, char** argv) {
       const double f = std::strtod(v.c_str(), &end);
       if (v.empty() || *end != 0 || !(f > 0 && f <= 1)) Usage("--min-visible wants a number in (0, 1] (got '" + v + "')");
       to.fit.min_visible_fraction = f;
-    } else {
-      Usage("unknown option " + a);
     }
   }
   if (kinds.empty())
@@ -167,11 +183,19 @@ int main(int argc, char** argv) {
       for (int s = first; s <= last; ++s) jobs.push_back({k, static_cast<uint32_t>(s), {}});
     const unsigned workers = std::max(1u, std::min(2u, std::thread::hardware_concurrency()));
     std::vector<std::thread> pool;
+    std::vector<std::exception_ptr> errors(workers);
     for (unsigned w = 0; w < workers; ++w)
       pool.emplace_back([&, w] {
-        for (size_t j = w; j < jobs.size(); j += workers) jobs[j].run = TrackSequence(model, *jobs[j].kind, jobs[j].seed, to);
+        try {
+          for (size_t j = w; j < jobs.size(); j += workers)
+            jobs[j].run = TrackSequence(model, *jobs[j].kind, jobs[j].seed, to);
+        } catch (...) {
+          errors[w] = std::current_exception();
+        }
       });
     for (std::thread& t : pool) t.join();
+    for (const std::exception_ptr& e : errors)
+      if (e) std::rethrow_exception(e);
     std::printf("seeds %d-%d, the tracker's defaults (min_visible_fraction %.2f, step_halvings %d), 200 frames each "
                 "(disturbance window 70-129)\n",
                 first, last, to.fit.min_visible_fraction, to.fit.step_halvings);
@@ -193,17 +217,17 @@ int main(int argc, char** argv) {
         ended_error += j.run.ended_visible_error;
         ended_other += j.run.ended_other;
       }
-      std::printf("%-10s %5d %12d %14d %12d %14d %18.3f   %d (%.2f px) / %d\n", k->name.c_str(), seqs, with_lost, lost,
-                  with_wrong, wrong, tracked ? sum / tracked : 0.0, ended_visible,
-                  ended_visible ? ended_error / ended_visible : 0.0, ended_other);
+      std::printf("%-10s %5d %12d %14d %12d %14d %18s   %d (%s px) / %d\n", k->name.c_str(), seqs, with_lost, lost,
+                  with_wrong, wrong, Mean(sum, tracked, "%.3f").c_str(), ended_visible,
+                  Mean(ended_error, ended_visible, "%.2f").c_str(), ended_other);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)
-      std::printf("  %s %u: %d, %d, %.3f\n", j.kind->name.c_str(), j.seed, j.run.lost, j.run.wrong,
-                  j.run.tracked_window ? j.run.window_sum / j.run.tracked_window : 0.0);
+      std::printf("  %s %u: %d, %d, %s\n", j.kind->name.c_str(), j.seed, j.run.lost, j.run.wrong,
+                  Mean(j.run.window_sum, j.run.tracked_window, "%.3f").c_str());
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("time: %.1f s (%u threads)\n", secs, workers);
-  } catch (const aam::Error& e) {
+  } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_occlusion_seeds: %s\n", e.what());
     return 1;
   }

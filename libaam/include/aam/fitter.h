@@ -109,11 +109,13 @@ struct FitOptions {
   int coarsest_level = -1;           // -1 = the model's coarsest
   int finest_level = 0;
   double min_relative_decrease = 1e-4;
-  // Eq. (10)'s damping: a rejected step is retried at 1/2, 1/4, ... of
-  // itself, at most this many times, before the level stops (kNoImprovement).
-  // Each retry costs a texture sampling. 3 (steps 1, 1/2, 1/4, 1/8) for
-  // single fits and the tracker alike: fewer make tracking cheaper but let
-  // it report wrong fits under 40 % occlusion (README "Speed").
+  // Eq. (10)'s damping in the coarse-to-fine search (not the project-out
+  // stage's line search, which keeps its own three): a rejected step is
+  // retried at 1/2, 1/4, ... of itself, at most this many times, before the
+  // level stops (kNoImprovement). Each retry costs a texture sampling.
+  // 3: steps 1, 1/2, 1/4, 1/8. The tracker keeps 3: fewer make a tracked
+  // frame cheaper but let it report wrong fits under 40 % occlusion
+  // (README "Speed"); single fits were not measured with fewer.
   int step_halvings = 3;
   ErrorNorm norm = ErrorNorm::kL2;
   double robust_scale = 2.5;         // in units of the residual sd
