@@ -123,6 +123,16 @@ FitOptions SearchFitOptions(const FitOptions& fit) {
 // slow slide (README, "Occlusion and lighting").
 constexpr double kMaxHiddenDrift = 0.05;
 
+// A robust track (ErrorNorm::kRobust) whose visible fraction falls by more
+// than this in one frame was fitted under last frame's visibility prior,
+// which did not know the new occluder: its first iterations used the
+// occluder's cells. The frame is fitted again from the same start with
+// the first fit's own visibility as the prior (one step of alternating
+// the fit and the occlusion mask). On aam-synth's cassette at 40 % hidden,
+// seeds 1-24, the wrong frames fell from 9 to 6 (README "Occlusion and
+// lighting"); 0.15 and 0.25 gave the same 40 % counts.
+constexpr double kSuddenOcclusion = 0.2;
+
 // Mean distance of the hidden landmarks of `cur` from where the similarity
 // that best maps the visible ones of `prev` onto `cur` takes them; 0 when
 // no landmark is hidden, or fewer than 3 are visible (nothing to judge by).
@@ -325,9 +335,15 @@ int Tracker::Impl::PropagateTracks() {
                                       kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
         t.fit.passed_quality = false;
     };
+    const double seen_before = t.fit.visible_fraction;
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
     if (!pyramid.whole() && (!t.fit.passed_quality || !ClearOfWindowEdge(t.fit)))
       fitter.Fit(WholePyramid(), start, keep_options, workspace, &t.fit);  // as if there were no window
+    if (t.fit.passed_quality && keep_options.norm == ErrorNorm::kRobust &&
+        seen_before - t.fit.visible_fraction > kSuddenOcclusion && !t.fit.state.visible.empty()) {
+      start.visible = t.fit.state.visible;
+      fitter.Fit(WholePyramid(), start, keep_options, workspace, &t.fit);
+    }
     reject_drift();
     if (!t.fit.passed_quality && options.search == SearchMode::kAsync) {
       // No search on this thread: one longer fit from the same start.
