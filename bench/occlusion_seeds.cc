@@ -53,6 +53,9 @@ const std::vector<Kind>& AllKinds() {
   return kinds;
 }
 
+// Mean point-to-point distance to the truth (px).
+double MeanError(const aam::Shape& fit, const aam::Shape& truth) { return (fit - truth).colwise().norm().mean(); }
+
 struct Run {
   int lost = 0, wrong = 0, tracked_window = 0;
   // Tracks ended (a kLost object): by the presence test's visible
@@ -79,7 +82,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
       if (o.state != aam::TrackState::kLost) obj = &o;
       else if (o.fit.visible_fraction < to.fit.min_visible_fraction) {
         ++r.ended_visible;
-        r.ended_visible_error += (o.fit.shape_in_image - f.points).colwise().norm().mean();
+        r.ended_visible_error += MeanError(o.fit.shape_in_image, f.points);
       } else {
         ++r.ended_other;
       }
@@ -88,7 +91,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
       ++r.lost;
       continue;
     }
-    const double e = (obj->fit.shape_in_image - f.points).colwise().norm().mean();
+    const double e = MeanError(obj->fit.shape_in_image, f.points);
     r.wrong += e > 2.0;
     if (window.contains(i)) {
       ++r.tracked_window;
@@ -165,13 +168,7 @@ int main(int argc, char** argv) {
     for (const Kind& k : AllKinds()) kinds.push_back(&k);
   try {
     const auto t0 = std::chrono::steady_clock::now();
-    aam::synth::CassetteOptions so;
-    aam::TrainingSet ts;
-    const std::vector<aam::synth::SyntheticImage> views = aam::synth::RenderCassetteTrainingSet(so);
-    for (size_t i = 0; i < views.size(); ++i)
-      ts.samples.push_back({"cassette_" + std::to_string(i), views[i].image, views[i].points});
-    ts.topology = aam::synth::CassetteTopology();
-    const aam::Model model = aam::BuildModel(ts, aam::BuildOptions{});
+    const aam::Model model = aam::BuildModel(aam::synth::CassetteTrainingSet({}), aam::BuildOptions{});
     // Every (kind, seed) on its own; two workers share them.
     struct Job {
       const Kind* kind;

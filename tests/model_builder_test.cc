@@ -43,14 +43,7 @@ constexpr double kMaxRemainingAfterOneUpdate = 0.6;
 // on (measured: leaves at most 0.14, of the first mode).
 constexpr double kRegressionRemainingAtTrainedSize = 0.2;
 
-TrainingSet CassetteSet() {
-  TrainingSet ts;
-  const std::vector<synth::SyntheticImage> views = synth::RenderCassetteTrainingSet({});
-  for (size_t i = 0; i < views.size(); ++i)
-    ts.samples.push_back({"cassette_" + std::to_string(i), views[i].image, views[i].points});
-  ts.topology = synth::CassetteTopology();
-  return ts;
-}
+TrainingSet CassetteSet() { return synth::CassetteTrainingSet({}); }
 
 Shape MeanShape(const Model& m) { return m.ShapeInstance(0, Eigen::VectorXd()); }
 

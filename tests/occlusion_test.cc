@@ -204,11 +204,12 @@ TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughou
 constexpr int kHeldOutFortyPercentWrong = 2;
 
 // At 40 % of the object hidden: never a wrong fit reported (measured:
-// clutter and hand tracked throughout at 0.18 and 0.14 px; the black band
-// is lost on 56 frames and reports 3 wrong ones, 2.1-2.3 px off, as the
-// refitted first frame keeps the track a few frames longer (1 wrong frame,
-// 4.4 px off, before the refit)). The black band's bound is 3, not 0: the
-// issue's target is not met on this seed.
+// clutter tracked throughout at 0.18 px, the hand lost on 46 frames and
+// 0.10 px on the rest; the black band lost on 56 frames and 3 wrong ones,
+// window mean 2.06 px and at most 2.29, as the refitted first frame keeps
+// the track a few frames longer (1 wrong frame, 4.39 px, before the
+// refit)). The black band's bound is 3, not 0: the target is not
+// met on this seed.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());

@@ -130,7 +130,7 @@ constexpr double kMaxHiddenDrift = 0.05;
 // the first fit's own visibility as the prior (one step of alternating
 // the fit and the occlusion mask). On aam-synth's cassette at 40 % hidden,
 // seeds 1-24, the wrong frames fell from 9 to 6 (README "Occlusion and
-// lighting"); 0.15 and 0.25 gave the same 40 % counts.
+// lighting"); builds with 0.15 and 0.25 here gave the same 40 % counts.
 constexpr double kSuddenOcclusion = 0.2;
 
 // Mean distance of the hidden landmarks of `cur` from where the similarity

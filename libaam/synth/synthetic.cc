@@ -901,6 +901,15 @@ std::vector<LandmarkInfo> CassetteTopology() {
   return t;
 }
 
+TrainingSet CassetteTrainingSet(const CassetteOptions& options) {
+  TrainingSet ts;
+  const std::vector<SyntheticImage> views = RenderCassetteTrainingSet(options);
+  for (size_t i = 0; i < views.size(); ++i)
+    ts.samples.push_back({"cassette_" + std::to_string(i), views[i].image, views[i].points});
+  ts.topology = CassetteTopology();
+  return ts;
+}
+
 std::vector<SyntheticImage> RenderCassetteTrainingSet(const CassetteOptions& options) {
   Validate(options);
   std::vector<SyntheticImage> views;

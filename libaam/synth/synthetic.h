@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "aam/annotation_io.h"
+#include "aam/model_builder.h"
 #include "aam/shape.h"
 
 namespace aam::synth {
@@ -72,6 +73,9 @@ std::vector<LandmarkInfo> CassetteTopology();
 // The training set: `train_views` views, rendered at CIF, subsampled to
 // QCIF greyscale on a plain background.
 std::vector<SyntheticImage> RenderCassetteTrainingSet(const CassetteOptions& options);
+// The same views as a TrainingSet (samples "cassette_<i>", the cassette's
+// topology): what BuildModel takes.
+TrainingSet CassetteTrainingSet(const CassetteOptions& options);
 
 // Frame `index` (0-based, < frames) of the test sequence: the object moves
 // (translation, in-plane rotation, scale, out-of-plane rotation within the
