@@ -7,9 +7,18 @@ cd "$(dirname "$0")/.."
 bash tools/setup-deps.sh
 seconds=${1:-20}
 dir=build-asan
+# UBSan's checks of pointers (null, alignment, object-size, vptr,
+# pointer-overflow, nonnull attributes) double GCC's compile time on the
+# Eigen-heavy sources (model_builder.cc: 38 s with them, 20 s without, on the
+# 2-core VM). They are left out here: ASan itself stops on a null or
+# out-of-bounds access, and the fuzzers (clang, tools/run-fuzzers.sh) run
+# every UBSan check. The arithmetic checks (signed overflow, shifts, bounds,
+# division by zero, float casts, enum and bool values) stay.
+no_ubsan=-fno-sanitize=null,alignment,object-size,vptr,pointer-overflow,nonnull-attribute,returns-nonnull-attribute
 if [ ! -f "$dir/build.ninja" ]; then
   # -O1 without debug info keeps the instrumented build affordable on 2 cores.
   meson setup "$dir" --buildtype=plain -Doptimization=1 -Db_sanitize=address,undefined -Db_lundef=false \
+    -Dc_args="$no_ubsan -fsanitize=float-cast-overflow" -Dcpp_args="$no_ubsan -fsanitize=float-cast-overflow" \
     -Dgstreamer=disabled -Dbenchmarks=disabled >/dev/null
 fi
 # The core tests run under the sanitizers, with the tools tools_test and
@@ -24,5 +33,10 @@ done
 ninja -C "$dir" "${targets[@]}"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
-meson test -C "$dir" --suite core --no-rebuild --print-errorlogs --num-processes 2 --timeout-multiplier 4
+# occlusion_test's held-out seeds (FortyPercentHiddenOnHeldOutSeeds,
+# HeldOutSeedsKeepTheThirtyPercentTracks, the only tests named *HeldOut*)
+# run the code of its seed-1 tests on more sequences, and took 3 of its 4
+# minutes here: they run in the release suite only.
+GTEST_FILTER='-*HeldOut*' meson test -C "$dir" --suite core --no-rebuild --print-errorlogs --num-processes 2 \
+  --timeout-multiplier 4
 bash tools/run-fuzzers.sh "$seconds"
