@@ -5,7 +5,7 @@
 // test's few. The default seeds, 9-24, are none of those the tests assert
 // on (1-5), so they serve as a held-out set.
 //
-//   bench_occlusion_seeds [--seeds A-B] [--kinds shadow,highlight,black40,clutter40,hand40]
+//   bench_occlusion_seeds [--seeds A-B] [--kinds shadow,highlight,black40,clutter40,hand40,...]
 //                         [--min-visible F] [--step-halvings N]
 //
 // Per sequence: frames lost (no tracked object), wrong frames (tracked more
@@ -13,6 +13,10 @@
 // the disturbance window; per kind: the sequences with a lost or a wrong
 // frame and the totals. Issue 14's bounds: the lighting sequences lose no
 // frame (and stay within 0.5 px); at 40 % hidden no frame is wrong.
+// The landmark visibility flags over every tracked frame, per kind: hidden
+// landmarks flagged and visible ones flagged (issue 14: >= 90 % and
+// <= 5 %), with FitResult::point_visible and with the cells' vote alone
+// (FitResult::point_supported). The 20 % kinds are there for the flags.
 // --min-visible sets FitOptions::min_visible_fraction (default 0.5), the
 // presence test's share of visible samples, and --step-halvings
 // FitOptions::step_halvings, to weigh them on these seeds.
@@ -49,6 +53,9 @@ const std::vector<Kind>& AllKinds() {
       {"black40", Occluder::kBlack, 0.4, Lighting::kNone},
       {"clutter40", Occluder::kClutter, 0.4, Lighting::kNone},
       {"hand40", Occluder::kHand, 0.4, Lighting::kNone},
+      {"black20", Occluder::kBlack, 0.2, Lighting::kNone},
+      {"clutter20", Occluder::kClutter, 0.2, Lighting::kNone},
+      {"hand20", Occluder::kHand, 0.2, Lighting::kNone},
   };
   return kinds;
 }
@@ -63,6 +70,10 @@ struct Run {
   int ended_visible = 0, ended_other = 0;
   double ended_visible_error = 0;  // summed: the ending fits' errors (px)
   double window_sum = 0;
+  // Landmarks on tracked frames: hidden (truth) and flagged by
+  // point_visible / by point_supported; visible and flagged likewise.
+  long hidden = 0, hidden_flagged = 0, hidden_unsupported = 0;
+  long shown = 0, shown_flagged = 0, shown_unsupported = 0;
 };
 
 Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, const aam::TrackerOptions& to) {
@@ -93,6 +104,19 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
     }
     const double e = MeanError(obj->fit.shape_in_image, f.points);
     r.wrong += e > 2.0;
+    for (size_t k = 0; k < f.occluded.size() && k < obj->fit.point_visible.size(); ++k) {
+      const bool flagged = obj->fit.point_visible[k] == 0;
+      const bool unsupported = k < obj->fit.point_supported.size() && obj->fit.point_supported[k] == 0;
+      if (f.occluded[k]) {
+        ++r.hidden;
+        r.hidden_flagged += flagged;
+        r.hidden_unsupported += unsupported;
+      } else {
+        ++r.shown;
+        r.shown_flagged += flagged;
+        r.shown_unsupported += unsupported;
+      }
+    }
     if (window.contains(i)) {
       ++r.tracked_window;
       r.window_sum += e;
@@ -104,7 +128,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
 constexpr const char* kUsage =
     "usage: bench_occlusion_seeds [--seeds A-B] [--kinds K,K,...] [--min-visible F] [--step-halvings N]\n"
     "  --seeds A-B         the seeds of every kind (default 9-24; at most 1000 seeds)\n"
-    "  --kinds K,K,...     shadow, highlight, black40, clutter40, hand40 (default: all)\n"
+    "  --kinds K,K,...     shadow, highlight, black40, clutter40, hand40, black20, clutter20, hand20 (default: all)\n"
     "  --min-visible F     FitOptions::min_visible_fraction, in (0, 1] (default 0.5)\n"
     "  --step-halvings N   FitOptions::step_halvings, in [0, 30] (default 3)\n";
 
@@ -217,6 +241,25 @@ int main(int argc, char** argv) {
       std::printf("%-10s %5d %12d %14d %12d %14d %18s   %d (%s px) / %d\n", k->name.c_str(), seqs, with_lost, lost,
                   with_wrong, wrong, Mean(sum, tracked, "%.3f").c_str(), ended_visible,
                   Mean(ended_error, ended_visible, "%.2f").c_str(), ended_other);
+    }
+    std::printf("landmark flags over the tracked frames (point_visible; in brackets the cells' vote alone, "
+                "point_supported):\n%-10s %28s %28s\n", "kind", "hidden flagged", "visible flagged");
+    for (const Kind* k : kinds) {
+      long h = 0, hf = 0, hu = 0, v = 0, vf = 0, vu = 0;
+      for (const Job& j : jobs) {
+        if (j.kind != k) continue;
+        h += j.run.hidden;
+        hf += j.run.hidden_flagged;
+        hu += j.run.hidden_unsupported;
+        v += j.run.shown;
+        vf += j.run.shown_flagged;
+        vu += j.run.shown_unsupported;
+      }
+      auto pct = [](long a, long b) { return b > 0 ? Mean(100.0 * static_cast<double>(a), static_cast<int>(b), "%.1f %%") : std::string("-"); };
+      char hidden[64], shown[64];
+      std::snprintf(hidden, sizeof(hidden), "%ld/%ld %s (%s)", hf, h, pct(hf, h).c_str(), pct(hu, h).c_str());
+      std::snprintf(shown, sizeof(shown), "%ld/%ld %s (%s)", vf, v, pct(vf, v).c_str(), pct(vu, v).c_str());
+      std::printf("%-10s %28s %28s\n", k->name.c_str(), hidden, shown);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)

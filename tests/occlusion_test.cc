@@ -173,6 +173,29 @@ TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
   }
 }
 
+// Textured clutter over a fifth of the object, seeds 1-5 pooled: its edge
+// often passes just beyond a landmark, whose cells then stay visible. The
+// test of the samples closest to each landmark (level_evaluator.cc,
+// kCloseScore) flags 949 of the 1041 hidden landmarks (91.2 %; the cells
+// alone, FitResult::point_supported, 83.5 %) and 13 of 10959 visible ones.
+// Its constants were chosen on seeds 9-24.
+TEST(Occlusion, ClutterOverAFifthIsFlaggedOnHeldOutSeeds) {
+  int hidden = 0, flagged = 0, shown = 0, shown_flagged = 0;
+  for (uint32_t seed = 1; seed <= 5; ++seed) {
+    const TrackRun r = Track(Sequence(Occluder::kClutter, 0.2, Lighting::kNone, seed), Robust());
+    std::cout << "seed " << seed << " clutter 20 %: " << Describe(r) << "\n";
+    EXPECT_EQ(r.lost, 0) << "seed " << seed;
+    hidden += r.hidden;
+    flagged += r.hidden_flagged;
+    shown += r.shown;
+    shown_flagged += r.shown_flagged;
+  }
+  std::cout << "seeds 1-5: hidden landmarks flagged " << flagged << "/" << hidden << ", visible " << shown_flagged
+            << "/" << shown << "\n";
+  EXPECT_GE(flagged, 0.9 * hidden);
+  EXPECT_LE(shown_flagged, 0.05 * shown);
+}
+
 // An occluder over 30 % of the object for 60 frames: the robust norm keeps
 // the track throughout within 1 px, reports no wrong fit and flags >= 90 %
 // of the hidden landmarks and <= 5 % of the visible ones; L2 loses more

@@ -487,7 +487,7 @@ void Fitter::Fit(const ImagePyramid& pyramid, const FitState& start, const FitOp
 
   LevelEvaluator& fe = ws.evaluators[fi];
   result->visible_fraction = robust ? fe.visible_fraction() : last.inside;
-  fe.PointVisibility(robust, result->point_visible);
+  fe.PointVisibility(robust, result->point_visible, result->point_supported);
 
   // (Under the robust norm, not on a fit too far off to have inliers to
   // refine on: the weighted stage would follow its few.)

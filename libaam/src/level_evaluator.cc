@@ -18,6 +18,21 @@ namespace {
 constexpr double kCellNoiseOfThreshold = 0.0625;
 constexpr double kMisregistration2 = 0.1;
 constexpr double kVisibleScore = 6.0;
+// PointVisibility's second test: the samples closest to a landmark (its
+// barycentric weight above kCloseWeight), scored as a cell is, against
+// kCloseScore. A cell is about a sixth of the object's side, so an
+// occluder's edge just past a landmark leaves its cells visible: at 20 %
+// textured clutter on the validation seeds 9-24 the cells alone flagged
+// 82.8 % of the hidden landmarks, with this test 92.2 % (visible
+// landmarks flagged at 20 %: black 0.1 -> 1.7 %, hand 1.9 -> 2.4 %;
+// shadow 1.5 -> 2.8 %, highlight 6.1 -> 7.1 %). Chosen on seeds 9-24,
+// not the tests' 1-5, among scores 6, 8 and 10 and weights 0.5 and 0.75;
+// the expected residual of the samples' own gradient instead of their
+// cell's flagged 90.0 %. The tracker's drift check keeps the cells' flags
+// alone (FitResult::point_supported): with these it let 4 wrong frames
+// through on clutter 40 % seed 2.
+constexpr float kCloseWeight = 0.75f;
+constexpr double kCloseScore = 8.0;
 // The reference frame is cut into square cells of about this many per level.
 constexpr double kCellsPerLevel = 48;
 constexpr double kOutlierSlope = 0.1;
@@ -131,6 +146,17 @@ void LevelEvaluator::PrepareCells() {
           near_count_[static_cast<size_t>(k)] += b - 0.5f;
           near_entries_.push_back(NearEntry{p * ch, k, b - 0.5f});
         }
+    }
+    close_entries_.clear();
+    close_expected_.assign(static_cast<size_t>(model.num_points), 0.0);
+    close_sum_.assign(static_cast<size_t>(model.num_points), 0.0);
+    for (const NearEntry& e : near_entries_) {
+      const float b = e.weight + 0.5f;
+      if (b <= kCloseWeight) continue;
+      const float wgt = b - kCloseWeight;
+      const auto expected = static_cast<float>(wgt * cell_expect_[static_cast<size_t>(cell_[static_cast<size_t>(e.entry / ch)])]);
+      close_entries_.push_back(CloseEntry{e.entry, e.landmark, wgt, expected});
+      close_expected_[static_cast<size_t>(e.landmark)] += expected;
     }
   }
   // Each sample's nearest level-0 sample (through the model frame), for
@@ -615,9 +641,11 @@ double LevelEvaluator::RobustInlierError(double min_fraction) const {
   return n > 0 ? sum / n : std::numeric_limits<double>::infinity();
 }
 
-void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible) const {
+void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible, std::vector<uint8_t>& supported) const {
   const size_t n = static_cast<size_t>(model_->num_points);
   visible.resize(n);
+  supported.resize(n);
+  std::fill(supported.begin(), supported.end(), uint8_t{1});
   if (!robust) {
     std::fill(visible.begin(), visible.end(), uint8_t{1});
     return;
@@ -641,6 +669,17 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible)
   for (const NearEntry& e : near_entries_)
     if (visible_(e.entry) != 0.f) inl[static_cast<size_t>(e.landmark)] += e.weight;
   for (size_t k = 0; k < n; ++k) visible[k] = count[k] == 0 ? uint8_t{1} : uint8_t(2 * inl[k] >= count[k]);
+  std::copy(visible.begin(), visible.end(), supported.begin());
+  // The closest samples' own score (dg is under each cell's light).
+  const int ch = model_->channels;
+  std::fill(close_sum_.begin(), close_sum_.end(), 0.0);
+  for (const CloseEntry& e : close_entries_) {
+    double r2 = 0;
+    for (int q = 0; q < ch; ++q) r2 += static_cast<double>(dg_(e.entry + q)) * dg_(e.entry + q);
+    close_sum_[static_cast<size_t>(e.landmark)] += e.weight * r2 / ch;
+  }
+  for (size_t k = 0; k < n; ++k)
+    if (close_expected_[k] > 0 && close_sum_[k] > kCloseScore * close_expected_[k]) visible[k] = 0;
 }
 
 void ClampParams(const LevelModel& level, double limit_sigma, Eigen::VectorXd& c) {

@@ -98,8 +98,11 @@ class LevelEvaluator {
   // Per landmark (num_points entries): 1 when the samples near it (its
   // triangles' samples with barycentric weight b > 0.5 for it, each
   // counted with weight b - 0.5) are at least half visible in the last
-  // RobustError(); all 1 when `robust` is false.
-  void PointVisibility(bool robust, std::vector<uint8_t>& visible) const;
+  // RobustError(), and the samples closest to it (b > 0.75, weighted
+  // b - 0.75) leave a mean square residual within kCloseScore of what
+  // their cells leave on a good fit; all 1 when `robust` is false.
+  // `supported`: the first test alone.
+  void PointVisibility(bool robust, std::vector<uint8_t>& visible, std::vector<uint8_t>& supported) const;
 
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }
   const Eigen::VectorXf& image_texture() const { return g_image_; }
@@ -208,6 +211,17 @@ class LevelEvaluator {
   std::vector<NearEntry> near_entries_;
   std::vector<float> near_count_;
   mutable std::vector<float> near_inliers_;
+  // The residual test closest to each landmark (weight b > kCloseWeight):
+  // per entry its texture entry, landmark, weight b - kCloseWeight and
+  // that weight times its cell's expected mean square residual; per
+  // landmark (scratch) the weighted sum of squares.
+  struct CloseEntry {
+    int32_t entry, landmark;
+    float weight, expected;
+  };
+  std::vector<CloseEntry> close_entries_;
+  std::vector<double> close_expected_;
+  mutable std::vector<double> close_sum_;
 };
 
 // Pose increment dp[0..3] = (a - 1, b, tx, ty) as a similarity, scaled by k.

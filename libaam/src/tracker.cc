@@ -331,7 +331,7 @@ int Tracker::Impl::PropagateTracks() {
     }
     last_shape = t.fit.shape_in_image;
     auto reject_drift = [&] {
-      if (t.fit.passed_quality && HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_visible) >
+      if (t.fit.passed_quality && HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_supported) >
                                       kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
         t.fit.passed_quality = false;
     };

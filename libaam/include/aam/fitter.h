@@ -193,9 +193,14 @@ struct FitResult {
   // norms the fraction of samples inside the image.
   double visible_fraction = 1;           // fraction of the texture samples
   // Per landmark: 1 when most samples near it (those of its triangles with
-  // barycentric weight >= 0.5 for it) are visible; all 1 except under
+  // barycentric weight >= 0.5 for it) are visible, and the samples closest
+  // to it fit as a visible region does; all 1 except under
   // ErrorNorm::kRobust.
   std::vector<uint8_t> point_visible;
+  // Per landmark: the first test alone, 1 when the fit used most of the
+  // samples near it (the tracker's drift check judges the landmarks with
+  // no such evidence, 0 here).
+  std::vector<uint8_t> point_supported;
 };
 
 namespace internal {
