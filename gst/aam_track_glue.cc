@@ -34,7 +34,8 @@ TrackerOptions MakeOptions(const TrackSettings& t, bool async) {
   options.fit.max_iterations = t.max_iterations;
   options.fit.quality_factor = t.quality;
   // robust=true: occlusion-robust fitting (outlying cells dropped, the
-  // landmarks under them flagged in FitResult::point_visible).
+  // landmarks under them, or whose closest samples fit badly, flagged in
+  // FitResult::point_visible).
   options.fit.norm = t.robust ? ErrorNorm::kRobust : ErrorNorm::kL2;
   options.max_objects = t.max_objects;
   options.redetect_interval = t.redetect_interval;

@@ -36,6 +36,8 @@ struct TrackRun {
   int reacquired_after = -1;  // first frame after the window tracked, if lost in it
   // Landmark visibility flags on tracked frames against the truth.
   int hidden = 0, hidden_flagged = 0, shown = 0, shown_flagged = 0;
+  int hidden_unsupported = 0;  // hidden landmarks flagged by the cells' vote (point_supported)
+  int flags_beyond_support = 0;  // landmarks flagged by point_supported but not by point_visible
   int shown_in_window = 0, shown_flagged_in_window = 0;  // the visible ones within the window
   double window_mean() const { return tracked_window ? window_sum / tracked_window : 1e9; }
   double outside_mean() const { return tracked_outside ? outside_sum / tracked_outside : 1e9; }
@@ -71,9 +73,12 @@ TrackRun TrackUncached(const synth::CassetteOptions& so, const TrackerOptions& t
     r.wrong += e > 2.0;
     for (size_t k = 0; k < f.occluded.size() && k < obj->fit.point_visible.size(); ++k) {
       const bool flagged = obj->fit.point_visible[k] == 0;
+      const bool unsupported = k < obj->fit.point_supported.size() && obj->fit.point_supported[k] == 0;
+      r.flags_beyond_support += unsupported && !flagged;
       if (f.occluded[k]) {
         ++r.hidden;
         r.hidden_flagged += flagged;
+        r.hidden_unsupported += unsupported;
       } else {
         ++r.shown;
         r.shown_flagged += flagged;
@@ -160,8 +165,10 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
 // A landmark just inside a 20 % occluder's edge: its flag is the vote of
 // the samples near it, the closest counting most. Counted alike, black 20 %
 // flagged 165 of 184 hidden landmarks (90 %) and the hand 123 of 146 (84 %);
-// measured now 184/184 and 135/146. Clutter 20 % stays at 159 of 202 (79 %,
-// below the 90 %: README "Occlusion and lighting"), not asserted.
+// measured 184/184 and 135/146 so, and 184/184 and 142/146 with the test
+// of the closest samples. Clutter 20 % on seed 1 alone flags 165 of 202
+// (82 %; 160 by the cells' vote), not asserted here: seeds 1-5 pooled are
+// (ClutterOverAFifthIsFlaggedOnHeldOutSeeds).
 TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
   for (Occluder o : {Occluder::kBlack, Occluder::kHand, Occluder::kClutter}) {
     const TrackRun r = Track(Sequence(o, 0.2, Lighting::kNone), Robust());
@@ -180,18 +187,20 @@ TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
 // alone, FitResult::point_supported, 83.5 %) and 13 of 10959 visible ones.
 // Its constants were chosen on seeds 9-24.
 TEST(Occlusion, ClutterOverAFifthIsFlaggedOnHeldOutSeeds) {
-  int hidden = 0, flagged = 0, shown = 0, shown_flagged = 0;
+  int hidden = 0, flagged = 0, unsupported = 0, shown = 0, shown_flagged = 0;
   for (uint32_t seed = 1; seed <= 5; ++seed) {
     const TrackRun r = Track(Sequence(Occluder::kClutter, 0.2, Lighting::kNone, seed), Robust());
     std::cout << "seed " << seed << " clutter 20 %: " << Describe(r) << "\n";
     EXPECT_EQ(r.lost, 0) << "seed " << seed;
+    EXPECT_EQ(r.flags_beyond_support, 0) << "seed " << seed;  // point_visible <= point_supported
+    unsupported += r.hidden_unsupported;
     hidden += r.hidden;
     flagged += r.hidden_flagged;
     shown += r.shown;
     shown_flagged += r.shown_flagged;
   }
-  std::cout << "seeds 1-5: hidden landmarks flagged " << flagged << "/" << hidden << ", visible " << shown_flagged
-            << "/" << shown << "\n";
+  std::cout << "seeds 1-5: hidden landmarks flagged " << flagged << "/" << hidden << " (by the cells' vote alone "
+            << unsupported << "), visible " << shown_flagged << "/" << shown << "\n";
   EXPECT_GE(flagged, 0.9 * hidden);
   EXPECT_LE(shown_flagged, 0.05 * shown);
 }
@@ -216,7 +225,7 @@ void ExpectKeptThroughout(Occluder occluder) {
 // Textured clutter over 30 % of the object (the label) for 60 frames: the
 // robust norm keeps the track throughout, within 1 px, and flags the
 // hidden landmarks (measured: 0 lost, 0.10 px, 237 of 240 hidden points
-// flagged, none of 2160 visible ones). L2 loses the object for the whole
+// flagged, 1 of 2160 visible ones). L2 loses the object for the whole
 // window.
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
 
@@ -260,7 +269,7 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
-// 0.10 px, 185 of 186 hidden points flagged and 53 of 2214 visible ones);
+// 0.10 px, 186 of 186 hidden points flagged and 57 of 2214 visible ones);
 // L2 loses 43 of the 60 frames.
 TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
 

@@ -259,7 +259,8 @@ std::string ElementOptionsHelp() {
        "                       an object is lost; < 1 stricter (" + std::string(quality) + ")\n";
   h += "  --robust, --no-robust  occlusion-robust fitting, or least squares:\n"
        "                       outlying mesh cells are left out of the fit and\n"
-       "                       the landmarks under them get 0 in \"visible\"\n"
+       "                       the landmarks under them, or whose closest samples\n"
+       "                       fit badly, get 0 in \"visible\"\n"
        "                       (default " + bool_default("robust") + ")\n";
   h += "  --temporal-filter    constant-velocity Kalman prediction of each pose\n"
        "                       (default " + bool_default("temporal-filter") + ")\n";

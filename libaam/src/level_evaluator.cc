@@ -155,7 +155,7 @@ void LevelEvaluator::PrepareCells() {
       if (b <= kCloseWeight) continue;
       const float wgt = b - kCloseWeight;
       const auto expected = static_cast<float>(wgt * cell_expect_[static_cast<size_t>(cell_[static_cast<size_t>(e.entry / ch)])]);
-      close_entries_.push_back(CloseEntry{e.entry, e.landmark, wgt, expected});
+      close_entries_.push_back(CloseEntry{e.entry, e.landmark, wgt});
       close_expected_[static_cast<size_t>(e.landmark)] += expected;
     }
   }
@@ -655,7 +655,8 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible,
   // samples closest to it count most. (Counted alike, a landmark just
   // inside an occluder's edge was judged by samples on both sides: in
   // occlusion_test, black 20 % flagged 165 of 184 hidden landmarks and hand
-  // 20 % 123 of 146, against 184 and 135 so.)
+  // 20 % 123 of 146, against 184 and 135 by this first test alone, and 184
+  // and 142 with the closest samples' test below.)
   if (!cells_ready_) {  // no RobustError() yet: every landmark is seen
     std::fill(visible.begin(), visible.end(), uint8_t{1});
     return;

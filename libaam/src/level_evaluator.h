@@ -99,9 +99,9 @@ class LevelEvaluator {
   // triangles' samples with barycentric weight b > 0.5 for it, each
   // counted with weight b - 0.5) are at least half visible in the last
   // RobustError(), and the samples closest to it (b > 0.75, weighted
-  // b - 0.75) leave a mean square residual within kCloseScore of what
+  // b - 0.75) leave a mean square residual at most kCloseScore times what
   // their cells leave on a good fit; all 1 when `robust` is false.
-  // `supported`: the first test alone.
+  // `supported`: the first test alone (so visible <= supported).
   void PointVisibility(bool robust, std::vector<uint8_t>& visible, std::vector<uint8_t>& supported) const;
 
   const Eigen::VectorXd& shape_in_level() const { return shape_level_; }
@@ -211,13 +211,14 @@ class LevelEvaluator {
   std::vector<NearEntry> near_entries_;
   std::vector<float> near_count_;
   mutable std::vector<float> near_inliers_;
-  // The residual test closest to each landmark (weight b > kCloseWeight):
-  // per entry its texture entry, landmark, weight b - kCloseWeight and
-  // that weight times its cell's expected mean square residual; per
-  // landmark (scratch) the weighted sum of squares.
+  // The samples closest to each landmark (weight b > kCloseWeight), for
+  // PointVisibility's residual test: per entry its texture entry, landmark
+  // and weight b - kCloseWeight; per landmark the weighted sum of their
+  // cells' expected mean square residuals and (scratch) of their squared
+  // residuals.
   struct CloseEntry {
     int32_t entry, landmark;
-    float weight, expected;
+    float weight;
   };
   std::vector<CloseEntry> close_entries_;
   std::vector<double> close_expected_;

@@ -331,6 +331,8 @@ int Tracker::Impl::PropagateTracks() {
     }
     last_shape = t.fit.shape_in_image;
     auto reject_drift = [&] {
+      // The cells' vote (point_supported), not the output flags: with those
+      // the check let 4 wrong frames through on clutter 40 % seed 2.
       if (t.fit.passed_quality && HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_supported) >
                                       kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
         t.fit.passed_quality = false;

@@ -192,14 +192,17 @@ struct FitResult {
   // ErrorNorm::kRobust the samples of its visible cells; under the other
   // norms the fraction of samples inside the image.
   double visible_fraction = 1;           // fraction of the texture samples
-  // Per landmark: 1 when most samples near it (those of its triangles with
-  // barycentric weight >= 0.5 for it) are visible, and the samples closest
-  // to it fit as a visible region does; all 1 except under
+  // Per landmark (num_points entries): 1 when (a) most samples near it
+  // (those of its triangles with barycentric weight > 0.5 for it, the
+  // closest counting most) lie in visible cells, and (b) the samples
+  // closest to it (weight > 0.75) leave a mean square residual at most 8
+  // times what their cells leave on a good fit; all 1 except under
   // ErrorNorm::kRobust.
   std::vector<uint8_t> point_visible;
-  // Per landmark: the first test alone, 1 when the fit used most of the
-  // samples near it (the tracker's drift check judges the landmarks with
-  // no such evidence, 0 here).
+  // Per landmark (num_points entries): test (a) alone, so point_visible[k]
+  // <= point_supported[k]; all 1 except under ErrorNorm::kRobust. The
+  // tracker's drift check judges the landmarks with 0 here, whose
+  // neighbourhood the fit did not see.
   std::vector<uint8_t> point_supported;
 };
 
