@@ -63,6 +63,30 @@ const std::vector<Kind>& AllKinds() {
 // Mean point-to-point distance to the truth (px).
 double MeanError(const aam::Shape& fit, const aam::Shape& truth) { return (fit - truth).colwise().norm().mean(); }
 
+// Landmarks on tracked frames against the truth: hidden and visible ones,
+// and how many of each point_visible flags (and point_supported alone).
+struct FlagCounts {
+  long hidden = 0, hidden_flagged = 0, hidden_unsupported = 0;
+  long shown = 0, shown_flagged = 0, shown_unsupported = 0;
+  void Count(const aam::FitResult& fit, const std::vector<uint8_t>& occluded) {
+    for (size_t k = 0; k < occluded.size() && k < fit.point_visible.size(); ++k) {
+      const bool flagged = fit.point_visible[k] == 0;
+      const bool unsupported = k < fit.point_supported.size() && fit.point_supported[k] == 0;
+      (occluded[k] ? hidden : shown) += 1;
+      (occluded[k] ? hidden_flagged : shown_flagged) += flagged;
+      (occluded[k] ? hidden_unsupported : shown_unsupported) += unsupported;
+    }
+  }
+  void Add(const FlagCounts& o) {
+    hidden += o.hidden;
+    hidden_flagged += o.hidden_flagged;
+    hidden_unsupported += o.hidden_unsupported;
+    shown += o.shown;
+    shown_flagged += o.shown_flagged;
+    shown_unsupported += o.shown_unsupported;
+  }
+};
+
 struct Run {
   int lost = 0, wrong = 0, tracked_window = 0;
   // Tracks ended (a kLost object): by the presence test's visible
@@ -70,10 +94,7 @@ struct Run {
   int ended_visible = 0, ended_other = 0;
   double ended_visible_error = 0;  // summed: the ending fits' errors (px)
   double window_sum = 0;
-  // Landmarks on tracked frames: hidden (truth) and flagged by
-  // point_visible / by point_supported; visible and flagged likewise.
-  long hidden = 0, hidden_flagged = 0, hidden_unsupported = 0;
-  long shown = 0, shown_flagged = 0, shown_unsupported = 0;
+  FlagCounts flags;
 };
 
 Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, const aam::TrackerOptions& to) {
@@ -104,19 +125,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
     }
     const double e = MeanError(obj->fit.shape_in_image, f.points);
     r.wrong += e > 2.0;
-    for (size_t k = 0; k < f.occluded.size() && k < obj->fit.point_visible.size(); ++k) {
-      const bool flagged = obj->fit.point_visible[k] == 0;
-      const bool unsupported = k < obj->fit.point_supported.size() && obj->fit.point_supported[k] == 0;
-      if (f.occluded[k]) {
-        ++r.hidden;
-        r.hidden_flagged += flagged;
-        r.hidden_unsupported += unsupported;
-      } else {
-        ++r.shown;
-        r.shown_flagged += flagged;
-        r.shown_unsupported += unsupported;
-      }
-    }
+    r.flags.Count(obj->fit, f.occluded);
     if (window.contains(i)) {
       ++r.tracked_window;
       r.window_sum += e;
@@ -222,7 +231,9 @@ int main(int argc, char** argv) {
                 first, last, to.fit.min_visible_fraction, to.fit.step_halvings);
     std::printf("%-10s %5s %12s %14s %12s %14s %18s %s\n", "kind", "seqs", "seqs w/ lost", "frames lost", "seqs w/ wrong",
                 "frames wrong", "window mean (px)", "  tracks ended: visible fraction (their fits' mean error) / other");
-    for (const Kind* k : kinds) {
+    std::vector<FlagCounts> flags(kinds.size());  // per kind, printed below
+    for (size_t ki = 0; ki < kinds.size(); ++ki) {
+      const Kind* k = kinds[ki];
       int seqs = 0, with_lost = 0, lost = 0, with_wrong = 0, wrong = 0, tracked = 0, ended_visible = 0, ended_other = 0;
       double sum = 0, ended_error = 0;
       for (const Job& j : jobs) {
@@ -237,6 +248,7 @@ int main(int argc, char** argv) {
         ended_visible += j.run.ended_visible;
         ended_error += j.run.ended_visible_error;
         ended_other += j.run.ended_other;
+        flags[ki].Add(j.run.flags);
       }
       std::printf("%-10s %5d %12d %14d %12d %14d %18s   %d (%s px) / %d\n", k->name.c_str(), seqs, with_lost, lost,
                   with_wrong, wrong, Mean(sum, tracked, "%.3f").c_str(), ended_visible,
@@ -244,22 +256,15 @@ int main(int argc, char** argv) {
     }
     std::printf("landmark flags over the tracked frames (point_visible; in brackets the cells' vote alone, "
                 "point_supported):\n%-10s %28s %28s\n", "kind", "hidden flagged", "visible flagged");
-    for (const Kind* k : kinds) {
-      long h = 0, hf = 0, hu = 0, v = 0, vf = 0, vu = 0;
-      for (const Job& j : jobs) {
-        if (j.kind != k) continue;
-        h += j.run.hidden;
-        hf += j.run.hidden_flagged;
-        hu += j.run.hidden_unsupported;
-        v += j.run.shown;
-        vf += j.run.shown_flagged;
-        vu += j.run.shown_unsupported;
-      }
-      auto pct = [](long a, long b) { return b > 0 ? Mean(100.0 * static_cast<double>(a), static_cast<int>(b), "%.1f %%") : std::string("-"); };
+    for (size_t ki = 0; ki < kinds.size(); ++ki) {
+      const FlagCounts& c = flags[ki];
+      auto pct = [](long a, long b) { return Mean(100.0 * static_cast<double>(a), static_cast<int>(b), "%.1f %%"); };
       char hidden[64], shown[64];
-      std::snprintf(hidden, sizeof(hidden), "%ld/%ld %s (%s)", hf, h, pct(hf, h).c_str(), pct(hu, h).c_str());
-      std::snprintf(shown, sizeof(shown), "%ld/%ld %s (%s)", vf, v, pct(vf, v).c_str(), pct(vu, v).c_str());
-      std::printf("%-10s %28s %28s\n", k->name.c_str(), hidden, shown);
+      std::snprintf(hidden, sizeof(hidden), "%ld/%ld %s (%s)", c.hidden_flagged, c.hidden,
+                    pct(c.hidden_flagged, c.hidden).c_str(), pct(c.hidden_unsupported, c.hidden).c_str());
+      std::snprintf(shown, sizeof(shown), "%ld/%ld %s (%s)", c.shown_flagged, c.shown,
+                    pct(c.shown_flagged, c.shown).c_str(), pct(c.shown_unsupported, c.shown).c_str());
+      std::printf("%-10s %28s %28s\n", kinds[ki]->name.c_str(), hidden, shown);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)

@@ -155,7 +155,7 @@ void LevelEvaluator::PrepareCells() {
       if (b <= kCloseWeight) continue;
       const float wgt = b - kCloseWeight;
       const auto expected = static_cast<float>(wgt * cell_expect_[static_cast<size_t>(cell_[static_cast<size_t>(e.entry / ch)])]);
-      close_entries_.push_back(CloseEntry{e.entry, e.landmark, wgt});
+      close_entries_.push_back(NearEntry{e.entry, e.landmark, wgt});
       close_expected_[static_cast<size_t>(e.landmark)] += expected;
     }
   }
@@ -674,7 +674,7 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible,
   // The closest samples' own score (dg is under each cell's light).
   const int ch = model_->channels;
   std::fill(close_sum_.begin(), close_sum_.end(), 0.0);
-  for (const CloseEntry& e : close_entries_) {
+  for (const NearEntry& e : close_entries_) {
     double r2 = 0;
     for (int q = 0; q < ch; ++q) r2 += static_cast<double>(dg_(e.entry + q)) * dg_(e.entry + q);
     close_sum_[static_cast<size_t>(e.landmark)] += e.weight * r2 / ch;

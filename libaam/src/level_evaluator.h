@@ -212,15 +212,11 @@ class LevelEvaluator {
   std::vector<float> near_count_;
   mutable std::vector<float> near_inliers_;
   // The samples closest to each landmark (weight b > kCloseWeight), for
-  // PointVisibility's residual test: per entry its texture entry, landmark
-  // and weight b - kCloseWeight; per landmark the weighted sum of their
-  // cells' expected mean square residuals and (scratch) of their squared
+  // PointVisibility's residual test: entries as above, with weight
+  // b - kCloseWeight; per landmark the weighted sum of their cells'
+  // expected mean square residuals and (scratch) of their squared
   // residuals.
-  struct CloseEntry {
-    int32_t entry, landmark;
-    float weight;
-  };
-  std::vector<CloseEntry> close_entries_;
+  std::vector<NearEntry> close_entries_;
   std::vector<double> close_expected_;
   mutable std::vector<double> close_sum_;
 };
