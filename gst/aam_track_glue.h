@@ -29,7 +29,8 @@ inline constexpr GstAamTrackInit kDefaultInit = GST_AAM_TRACK_INIT_AUTO;
 inline constexpr int kDefaultMaxObjects = 1;
 inline constexpr int kDefaultRedetectInterval = 0;
 inline constexpr double kDefaultQuality = 1.0;
-inline constexpr bool kDefaultTemporalFilter = false;
+// As the library's TrackerOptions (tracker.h says why).
+inline constexpr bool kDefaultTemporalFilter = true;
 // As the library's TrackerOptions: the occlusion-robust norm costs under 2x
 // L2 per frame (README "Occlusion and lighting").
 inline constexpr bool kDefaultRobust = true;

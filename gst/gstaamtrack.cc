@@ -684,8 +684,10 @@ static void gst_aam_track_class_init(GstAamTrackClass* klass) {
       gobject_class, PROP_TEMPORAL_FILTER,
       g_param_spec_boolean(
           "temporal-filter", "Temporal filter",
-          "Predict each object's pose with a constant-velocity Kalman filter "
-          "before fitting. Applies from the next frame.",
+          "Start each object's fit from a constant-velocity Kalman prediction "
+          "of its pose and shape (the default) instead of its last fit; it "
+          "keeps tracks under moving shadows and occluders. Applies from the "
+          "next frame.",
           kDefaultTemporalFilter, rw));
   g_object_class_install_property(
       gobject_class, PROP_ROBUST,

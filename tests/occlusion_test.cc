@@ -207,8 +207,8 @@ TEST(Occlusion, ClutterOverAFifthIsFlaggedOnHeldOutSeeds) {
 
 // An occluder over 30 % of the object for 60 frames: the robust norm keeps
 // the track throughout within 1 px, reports no wrong fit and flags >= 90 %
-// of the hidden landmarks and <= 5 % of the visible ones; L2 loses more
-// than half of the window.
+// of the hidden landmarks and <= 5 % of the visible ones; L2, under the
+// same tracker, loses frames of the window.
 void ExpectKeptThroughout(Occluder occluder) {
   const synth::CassetteOptions so = Sequence(occluder, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
@@ -219,34 +219,33 @@ void ExpectKeptThroughout(Occluder occluder) {
   EXPECT_LE(robust.window_mean(), 1.0);
   EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
   EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
-  EXPECT_GT(l2.lost_in_window, 30);
+  EXPECT_GT(l2.lost_in_window, 0);
 }
 
 // Textured clutter over 30 % of the object (the label) for 60 frames: the
 // robust norm keeps the track throughout, within 1 px, and flags the
 // hidden landmarks (measured: 0 lost, 0.10 px, 237 of 240 hidden points
-// flagged, 1 of 2160 visible ones). L2 loses the object for the whole
+// flagged, 0 of 2160 visible ones). L2 loses the object for the whole
 // window.
 TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
 
 // Measured on seeds 2-5 (README): 0 wrong frames over the 12 sequences
-// since a sudden fall of the visible fraction refits the frame with its own
-// visibility (tracker.cc, kSuddenOcclusion); 4 before. The bound leaves
-// room for float rounding, to which these sequences are sensitive.
-constexpr int kHeldOutFortyPercentWrong = 2;
+// (since a sudden fall of the visible fraction refits the frame with its
+// own visibility, tracker.cc kSuddenOcclusion; 4 before it). The bound
+// leaves room for float rounding, to which these sequences are sensitive.
+constexpr int kHeldOutFortyPercentWrong = 1;
 
-// At 40 % of the object hidden: never a wrong fit reported (measured:
-// clutter tracked throughout at 0.18 px, the hand lost on 46 frames and
-// 0.10 px on the rest; the black band lost on 56 frames and 3 wrong ones,
-// window mean 2.06 px and at most 2.29, as the refitted first frame keeps
-// the track a few frames longer (1 wrong frame, 4.39 px, before the
-// refit)). The black band's bound is 3, not 0: the target is not
-// met on this seed.
+// At 40 % of the object hidden: never a wrong fit reported (measured with
+// the tracker's Kalman prediction: clutter and the hand tracked throughout
+// at 0.18 and 0.09 px; the black band lost on 59 frames and 1 wrong one,
+// 2.58 px off, its first frame; without the prediction 3 wrong ones, 2.06
+// px on average). The black band's bound is 1, not 0: the target
+// is not met on this seed.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
     std::cout << synth::OccluderName(o) << ": " << Describe(r) << "\n";
-    if (o == Occluder::kBlack) EXPECT_LE(r.wrong, 3) << "black";
+    if (o == Occluder::kBlack) EXPECT_LE(r.wrong, 1) << "black";
     else EXPECT_EQ(r.wrong, 0) << synth::OccluderName(o);
   }
 }
@@ -269,20 +268,27 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
-// 0.10 px, 186 of 186 hidden points flagged and 57 of 2214 visible ones);
-// L2 loses 43 of the 60 frames.
+// 0.08 px, 186 of 186 hidden points flagged and 55 of 2214 visible ones);
+// L2 loses 7 of the 60 frames (43 without the Kalman prediction).
 TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
 
-// A saturating specular highlight moving over the object for 60 frames:
-// tracked throughout within 0.5 px (measured 0.30 px; its saturated cells
-// are the outliers). The shadow edge is tracked at 0.40 px with its second
-// light, but lost on 27 of its 60 frames: not met (EverySequence's table).
-TEST(Occlusion, AHighlightKeepsTheTrack) {
-  const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight), Robust());
-  std::cout << "highlight: " << Describe(r) << "\n";
-  EXPECT_EQ(r.lost, 0);
-  EXPECT_EQ(r.wrong, 0);
-  EXPECT_LE(r.window_mean(), 0.5);
+// A shadow edge sweeping across the object, and a saturating specular
+// highlight moving over it, for 60 frames each, on seeds 1-5: tracked
+// throughout within 0.5 px, never wrong. The tracker's Kalman prediction
+// made it (chosen on seeds 9-24): without it, from the last frame's fit,
+// the shadow lost 8 frames on seed 1 and 25 on seed 3 and the highlight 40
+// on seed 2, 119 frames of the 10 sequences in all (bench_occlusion_seeds
+// --seeds 1-5 on the old default).
+TEST(Occlusion, ShadowAndHighlightKeepTheTrackOnSeeds1To5) {
+  for (uint32_t seed = 1; seed <= 5; ++seed)
+    for (Lighting l : {Lighting::kShadowEdge, Lighting::kHighlight}) {
+      const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, l, seed), Robust());
+      const std::string name = "seed " + std::to_string(seed) + " " + synth::LightingName(l);
+      std::cout << name << ": " << Describe(r) << "\n";
+      EXPECT_EQ(r.lost, 0) << name;
+      EXPECT_EQ(r.wrong, 0) << name;
+      EXPECT_LE(r.window_mean(), 0.5) << name;
+    }
 }
 
 // The undisturbed sequence: the robust norm costs nothing in accuracy
@@ -303,9 +309,8 @@ TEST(Occlusion, TheCleanSequenceIsUnchanged) {
 // The same disturbances with other motion, clutter and noise (seeds 2 and
 // 3; the table above is seed 1): at 20 and 30 % hidden, every occluder is
 // still tracked throughout within 1 px and never reported wrong (measured:
-// 0 lost, 0 wrong, 0.06-0.20 px). The lighting sequences are printed, not
-// asserted: the shadow edge holds on both (0.18 and 0.24 px), the
-// highlight loses 40 frames on seed 2 (none on seed 3; README).
+// 0 lost, 0 wrong, 0.06-0.20 px). The lighting sequences of these seeds
+// are ShadowAndHighlightKeepTheTrackOnSeeds1To5's.
 TEST(Occlusion, HeldOutSeedsKeepTheThirtyPercentTracks) {
   for (uint32_t seed : {2u, 3u}) {
     for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand})
@@ -319,10 +324,6 @@ TEST(Occlusion, HeldOutSeedsKeepTheThirtyPercentTracks) {
         EXPECT_EQ(r.wrong, 0) << name;
         EXPECT_LE(r.window_mean(), 1.0) << name;
       }
-    for (Lighting l : {Lighting::kShadowEdge, Lighting::kHighlight}) {
-      const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, l, seed), Robust());
-      std::cout << "seed " << seed << " " << synth::LightingName(l) << " (not asserted): " << Describe(r) << "\n";
-    }
   }
 }
 

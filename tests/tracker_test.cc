@@ -128,11 +128,12 @@ TEST(Tracker, TracksTheWholeSequence) {
   EXPECT_STREQ(TrackStateName(TrackState::kTracking), "tracking");
 }
 
-TEST(Tracker, TemporalFilterAlsoTracks) {
+TEST(Tracker, WithoutTemporalFilterAlsoTracks) {
   TrackerOptions o;
-  o.temporal_filter = true;
+  EXPECT_TRUE(o.temporal_filter);  // the default
+  o.temporal_filter = false;
   const TrackStats s = TrackSequence(o);
-  std::cout << "temporal filter: " << s.tracked << "/" << s.frames << " frames tracked, mean error " << s.mean()
+  std::cout << "no temporal filter: " << s.tracked << "/" << s.frames << " frames tracked, mean error " << s.mean()
             << " px, max " << s.max << " px\n";
   EXPECT_EQ(s.lost_frames, 0);
   EXPECT_LE(s.mean(), kTrackMeanTolPx);

@@ -262,8 +262,9 @@ std::string ElementOptionsHelp() {
        "                       the landmarks under them, or whose closest samples\n"
        "                       fit badly, get 0 in \"visible\"\n"
        "                       (default " + bool_default("robust") + ")\n";
-  h += "  --temporal-filter    constant-velocity Kalman prediction of each pose\n"
-       "                       (default " + bool_default("temporal-filter") + ")\n";
+  h += "  --temporal-filter, --no-temporal-filter  start each fit from a\n"
+       "                       constant-velocity Kalman prediction of the pose and\n"
+       "                       shape, or from the last fit (default " + bool_default("temporal-filter") + ")\n";
   h += "  --max-search-configurations N  most whole-frame search configurations per\n"
        "                       frame; 0 = no limit (" + int_range("max-search-configurations") + ")\n";
   h += "  --search sync|async|auto  where the search for new objects runs (default\n"
@@ -349,8 +350,8 @@ Options ParseArgs(int argc, char** argv) {
     } else if (args.Is("--robust") || args.Is("--temporal-filter")) {
       o.properties.push_back({args.arg().substr(2), "true"});
       o.element_args.push_back(args.arg());
-    } else if (args.Is("--no-robust")) {
-      o.properties.push_back({"robust", "false"});
+    } else if (args.Is("--no-robust") || args.Is("--no-temporal-filter")) {
+      o.properties.push_back({args.arg().substr(5), "false"});
       o.element_args.push_back(args.arg());
     } else if (args.Is("--init")) {
       o.init = args.Value();

@@ -420,11 +420,12 @@ TEST_F(AamTrackBatch, TrackerOptionsChangeWhatIsTracked) {
     }
     EXPECT_GT(tracking, kSourceFrames / 2);
   }
-  // --temporal-filter and --no-robust change the fits (--robust is the
-  // default, so it does not).
-  EXPECT_NE(run("--temporal-filter"), base);
+  // --no-temporal-filter and --no-robust change the fits (--robust and
+  // --temporal-filter are the defaults, so they do not).
+  EXPECT_NE(run("--no-temporal-filter"), base);
   EXPECT_NE(run("--no-robust"), base);
   EXPECT_EQ(run("--robust"), base);
+  EXPECT_EQ(run("--temporal-filter"), base);
   // The strictest --quality rejects every fit: nothing is ever tracked.
   run("--quality 0.01");
   for (const auto& f : States(out))

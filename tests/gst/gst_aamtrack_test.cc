@@ -172,7 +172,7 @@ TEST_F(AamTrack, PropertiesHaveTheirDocumentedDefaults) {
   EXPECT_EQ(redetect, 0);
   EXPECT_EQ(init, 0);  // auto
   EXPECT_DOUBLE_EQ(quality, 1.0);
-  EXPECT_FALSE(temporal);
+  EXPECT_TRUE(temporal);  // as TrackerOptions
   EXPECT_TRUE(robust);  // as TrackerOptions: the occlusion-robust norm
   EXPECT_FALSE(draw);
   EXPECT_TRUE(post);

@@ -77,7 +77,17 @@ struct TrackerOptions {
   // Hysteresis: a track is kept while its error stays within keep_factor
   // times the quality threshold a new detection must meet.
   double keep_factor = 1.5;
-  bool temporal_filter = false;   // constant-velocity Kalman prediction
+  // Each track's fit starts from a constant-velocity Kalman prediction of
+  // its pose and parameters rather than from its last fit. The robust fit
+  // classifies its cells at the coarsest level's start, and a start a
+  // frame's motion off (about 1 px) scores a shadowed half, whose contrast
+  // is low, as hidden; the prediction keeps the start close. Over the
+  // occlusion validation seeds 9-24 (bench_occlusion_seeds) the shadow
+  // edge lost 24 frames instead of 220, the highlight 0 instead of 191,
+  // and the 40 % occluders reported 0 wrong frames instead of 3; the
+  // talking face's cross-validation is unchanged (2.040 px). README
+  // "Occlusion and lighting".
+  bool temporal_filter = true;
   double process_noise = 0.05;    // Kalman: relative acceleration noise
   SearchMode search = SearchMode::kSync;
   // kSync: about the most time in milliseconds one Process() takes. The
