@@ -505,7 +505,8 @@ TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
     GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
   const auto& seq = Sequence(false);
   const Model& model = test::CassetteModel();
-  // L2 (the default) and the occlusion-robust norm.
+  // L2 and the occlusion-robust norm (the default), both with the default
+  // Kalman prediction of the start.
   for (ErrorNorm norm : {ErrorNorm::kL2, ErrorNorm::kRobust}) {
     SCOPED_TRACE(norm == ErrorNorm::kL2 ? "L2" : "robust");
     TrackerOptions to;
