@@ -165,9 +165,9 @@ TEST(Occlusion, EverySequenceUnderTheRobustNorm) {
 // A landmark just inside a 20 % occluder's edge: its flag is the vote of
 // the samples near it, the closest counting most. Counted alike, black 20 %
 // flagged 165 of 184 hidden landmarks (90 %) and the hand 123 of 146 (84 %);
-// measured 184/184 and 135/146 so, and 184/184 and 142/146 with the test
-// of the closest samples. Clutter 20 % on seed 1 alone flags 165 of 202
-// (82 %; 160 by the cells' vote), not asserted here: seeds 1-5 pooled are
+// measured 184/184 and 135/146 so, and 184/184 and 143/146 with the test
+// of the closest samples. Clutter 20 % on seed 1 alone flags 164 of 202
+// (81 %), not asserted here: seeds 1-5 pooled are
 // (ClutterOverAFifthIsFlaggedOnHeldOutSeeds).
 TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
   for (Occluder o : {Occluder::kBlack, Occluder::kHand, Occluder::kClutter}) {
@@ -183,8 +183,9 @@ TEST(Occlusion, TwentyPercentOccludersAreFlagged) {
 // Textured clutter over a fifth of the object, seeds 1-5 pooled: its edge
 // often passes just beyond a landmark, whose cells then stay visible. The
 // test of the samples closest to each landmark (level_evaluator.cc,
-// kCloseScore) flags 949 of the 1041 hidden landmarks (91.2 %; the cells
-// alone, FitResult::point_supported, 83.5 %) and 13 of 10959 visible ones.
+// kCloseScore) flags 944 of the 1041 hidden landmarks (90.7 %; the cells
+// alone, FitResult::point_supported, 868, 83.4 %) and 1 of 10959 visible
+// ones.
 // Its constants were chosen on seeds 9-24.
 TEST(Occlusion, ClutterOverAFifthIsFlaggedOnHeldOutSeeds) {
   int hidden = 0, flagged = 0, unsupported = 0, shown = 0, shown_flagged = 0;
@@ -208,8 +209,8 @@ TEST(Occlusion, ClutterOverAFifthIsFlaggedOnHeldOutSeeds) {
 // An occluder over 30 % of the object for 60 frames: the robust norm keeps
 // the track throughout within 1 px, reports no wrong fit and flags >= 90 %
 // of the hidden landmarks and <= 5 % of the visible ones; L2, under the
-// same tracker, loses frames of the window.
-void ExpectKeptThroughout(Occluder occluder) {
+// same tracker, loses more than `l2_lost` frames of the window.
+void ExpectKeptThroughout(Occluder occluder, int l2_lost) {
   const synth::CassetteOptions so = Sequence(occluder, 0.3, Lighting::kNone);
   const TrackRun robust = Track(so, Robust());
   const TrackRun l2 = Track(so, L2());
@@ -219,7 +220,7 @@ void ExpectKeptThroughout(Occluder occluder) {
   EXPECT_LE(robust.window_mean(), 1.0);
   EXPECT_GE(robust.hidden_flagged, 0.9 * robust.hidden);
   EXPECT_LE(robust.shown_flagged, 0.05 * robust.shown);
-  EXPECT_GT(l2.lost_in_window, 0);
+  EXPECT_GT(l2.lost_in_window, l2_lost);
 }
 
 // Textured clutter over 30 % of the object (the label) for 60 frames: the
@@ -227,7 +228,7 @@ void ExpectKeptThroughout(Occluder occluder) {
 // hidden landmarks (measured: 0 lost, 0.10 px, 237 of 240 hidden points
 // flagged, 0 of 2160 visible ones). L2 loses the object for the whole
 // window.
-TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter); }
+TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kClutter, 30); }
 
 // Measured on seeds 2-5 (README): 0 wrong frames over the 12 sequences
 // (since a sudden fall of the visible fraction refits the frame with its
@@ -235,24 +236,23 @@ TEST(Occlusion, ClutterOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughou
 // leaves room for float rounding, to which these sequences are sensitive.
 constexpr int kHeldOutFortyPercentWrong = 1;
 
-// At 40 % of the object hidden: never a wrong fit reported (measured with
-// the tracker's Kalman prediction: clutter and the hand tracked throughout
-// at 0.18 and 0.09 px; the black band lost on 59 frames and 1 wrong one,
-// 2.58 px off, its first frame; without the prediction 3 wrong ones, 2.06
-// px on average). The black band's bound is 1, not 0: the target
-// is not met on this seed.
+// At 40 % of the object hidden: never a wrong fit reported (measured: the
+// three tracked throughout, black 0.21 px, clutter 0.18 px and the hand
+// 0.09 px). The black band's first frame was wrong (2.58 px off, then
+// lost for 59 frames) with the Kalman prediction alone, and 3 frames
+// (2.06 px on average) from the last fit; the first light fitted on the
+// larger part (level_evaluator.cc, kSwapLights) holds it.
 TEST(Occlusion, FortyPercentHiddenNeverReportsAWrongFit) {
   for (Occluder o : {Occluder::kBlack, Occluder::kClutter, Occluder::kHand}) {
     const TrackRun r = Track(Sequence(o, 0.4, Lighting::kNone), Robust());
     std::cout << synth::OccluderName(o) << ": " << Describe(r) << "\n";
-    if (o == Occluder::kBlack) EXPECT_LE(r.wrong, 1) << "black";
-    else EXPECT_EQ(r.wrong, 0) << synth::OccluderName(o);
+    EXPECT_EQ(r.wrong, 0) << synth::OccluderName(o);
   }
 }
 
 // The same 40 % sequences on the held-out seeds 2-5 (other motion, clutter
-// and noise): what the README's "not met" line about 40 % counts. The bound
-// is the measured total, so a change that adds wrong frames fails here.
+// and noise). The bound is the measured total (0) plus one frame of room
+// for float rounding, so a change that adds wrong frames fails here.
 TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
   int wrong = 0;
   for (uint32_t seed : {2u, 3u, 4u, 5u}) {
@@ -270,7 +270,7 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
 // 0.08 px, 186 of 186 hidden points flagged and 55 of 2214 visible ones);
 // L2 loses 7 of the 60 frames (43 without the Kalman prediction).
-TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand); }
+TEST(Occlusion, AMovingHandOverAThirdOfTheObjectKeepsTheTrack) { ExpectKeptThroughout(Occluder::kHand, 3); }
 
 // A shadow edge sweeping across the object, and a saturating specular
 // highlight moving over it, for 60 frames each, on seeds 1-5: tracked

@@ -154,14 +154,14 @@ TEST(BadFrames, TrackerReportsTheTrackLostAndRecovers) {
   }
 }
 
-// One tracker, every option that changes the search path (robust norm,
-// temporal filter, several objects with re-detection), fed the bad frames
+// One tracker, every option that changes the search path (a robust norm,
+// no temporal filter, several objects with re-detection), fed the bad frames
 // interleaved with good ones: always finite, nothing visible on a bad frame,
 // the object found on every good frame.
 TEST(BadFrames, InterleavedWithGoodFramesInOneTracker) {
   TrackerOptions options;
   options.fit.norm = ErrorNorm::kHuber;
-  options.temporal_filter = true;
+  options.temporal_filter = false;  // the default is on: this covers the other path
   options.max_objects = 2;
   options.redetect_interval = 2;
   options.init.max_objects = 2;

@@ -85,7 +85,8 @@ TEST(TalkingFace, TracksFrames100To199) {
 // `aam-build DIR` without options: the automatic shape modes keep what
 // moves the landmarks by 0.3 px or more (5 modes of these frames). The
 // paper's 0.95 of the variance kept 3 and tracked at 3.50 px, worst frame
-// 5.44 px; measured now 2.57 px, worst 4.28 px.
+// 5.44 px; measured now 2.57 px, worst 4.39 px (4.28 px from the last
+// fit, before the tracker's Kalman default).
 TEST(TalkingFace, TheDefaultBuildTracksFrames100To199) {
   AAM_REQUIRE_DATA("talking_face");
   const fs::path dir = fs::path(test::DataDir()) / "talking_face";

@@ -52,6 +52,16 @@ constexpr double kMinRelightContrast = 0.15;
 // ... and when it leaves at most this fraction of the cell's model texture
 // variance unexplained.
 constexpr double kMaxRelightUnexplained = 0.5;
+// With a prior, the first light is fitted on the cells seen under it
+// before, unless those seen under the second outnumber them (in samples)
+// by more than this: then on those. A shadow sweeping on past half of the
+// object keeps its first light, but once the lit part is a small strip at
+// the edge (the shadow edge's last frames), a light fitted on it alone is
+// poorly determined and the shadowed rest is hidden. Chosen on the
+// occlusion validation seeds 9-24 (bench_occlusion_seeds): the shadow
+// lost 0 frames instead of 24, black 40 % 315 instead of 564, nothing else
+// moved; 1.5 gave the same lighting figures.
+constexpr double kSwapLights = 2.0;
 }  // namespace
 
 void LevelEvaluator::Reset(const ModelData& model, int level) {
@@ -204,6 +214,7 @@ void LevelEvaluator::SetVisibilityPrior(const std::vector<uint8_t>* level0_visib
   if (!cells_ready_) PrepareCells();
   std::fill(cell_prior_.begin(), cell_prior_.end(), uint8_t{0});
   std::fill(prior_second_.begin(), prior_second_.end(), uint8_t{0});
+  prior_swapped_ = false;
   if (!level0_visible || static_cast<int>(level0_visible->size()) != model_->levels[0].warp.num_pixels()) return;
   // A cell is hidden a priori when most of its samples were, and under the
   // second light when most were seen under it.
@@ -217,16 +228,21 @@ void LevelEvaluator::SetVisibilityPrior(const std::vector<uint8_t>* level0_visib
     if (v == 0) cell_sum_[c] += 1;
     else if (v == 2) moments_[c].n += 1;
   }
+  double first = 0, second = 0;  // samples of the cells under each light
   for (size_t c = 0; c < cell_prior_.size(); ++c) {
     cell_prior_[c] = cell_count_[c] > 0 && 2 * cell_sum_[c] > cell_count_[c];
     prior_second_[c] = cell_count_[c] > 0 && 2 * moments_[c].n > cell_count_[c];
+    if (prior_second_[c]) second += cell_count_[c];
+    else if (!cell_prior_[c]) first += cell_count_[c];
   }
+  prior_swapped_ = second > kSwapLights * first;
 }
 
 void LevelEvaluator::CopyVisibilityPrior(const LevelEvaluator& from) {
   if (!cells_ready_) PrepareCells();
   cell_prior_ = from.cell_prior_;
   prior_second_ = from.prior_second_;
+  prior_swapped_ = from.prior_swapped_;
 }
 
 void LevelEvaluator::SampleVisibility(std::vector<uint8_t>& visible) const {
@@ -505,7 +521,7 @@ bool LevelEvaluator::SecondFits(size_t c, double mse_first, double mse_second) c
 double LevelEvaluator::MedianScore() {
   Eigen::Index n = 0;
   for (size_t c = 0; c < cell_sum_.size(); ++c)
-    if (cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c])
+    if (cell_count_[c] > 0 && FirstLightPrior(c))
       abs_(n++) = static_cast<float>(cell_sum_[c] / cell_expect_[c]);
   return n == 0 ? 0 : MedianOfScratch(n);
 }
@@ -553,11 +569,12 @@ double LevelEvaluator::RobustError(double* cut) {
   //    mean square residual can. Cells hidden a priori take no part.
   //    With a prior, the light is fitted on the cells seen under the
   //    first light before: a shadow over half of the object does not swap
-  //    which light is first.
+  //    which light is first (unless the second's cells outnumber them by
+  //    kSwapLights; FirstLightPrior).
   Light& first = lights_[0];
   Light& second = lights_[1];
   first = Light{1, 0};
-  for (size_t c = 0; c < nc; ++c) cell_candidate_[c] = cell_count_[c] > 0 && !cell_prior_[c] && !prior_second_[c];
+  for (size_t c = 0; c < nc; ++c) cell_candidate_[c] = cell_count_[c] > 0 && FirstLightPrior(c);
   TrimmedLight(1, kAlignPasses, &first);
   for (size_t c = 0; c < nc; ++c) cell_sum_[c] = CellMse(c, first);
   // 2. Cells, not samples, are classified, by their score: mean square

@@ -197,6 +197,15 @@ class LevelEvaluator {
   std::vector<double> cell_sum_, cell_expect_, cell_contrast_;
   std::vector<Moments> moments_;
   std::vector<uint8_t> cell_out_, cell_prior_, prior_second_, cell_state_, cell_candidate_;
+  // The prior's second light covers over kSwapLights times the samples of
+  // its first: the first light is then fitted on the second's cells.
+  bool prior_swapped_ = false;
+  // Whether cell c takes part in the first light's first fit and in the
+  // level's cut under the prior: seen under the first light before (or
+  // under the second, when swapped), and not hidden.
+  bool FirstLightPrior(size_t c) const {
+    return prior_swapped_ ? prior_second_[c] != 0 : !cell_prior_[c] && !prior_second_[c];
+  }
   std::vector<int32_t> flood_;  // AssignLights' stack
   int cell_cols_ = 1;           // cells per row of the grid
   std::vector<int32_t> to_level0_;  // per sample: the nearest level-0 sample, or -1

@@ -170,8 +170,8 @@ TEST_F(AamTrackBatch, TwentyInputsWithTwoJobsEqualSerialRuns) {
   EXPECT_TRUE(Temporaries(out).empty());
   // Positional inputs do the same (and a single input with --out-dir is a
   // batch of one), with the element options passed on to every input.
-  const std::string tf_serial = Serial(clips[3], "--temporal-filter --quality 1.5");
-  ASSERT_EQ(Run("--temporal-filter --quality 1.5 --out-dir " + Quote(dir_ + "/one") + " " +
+  const std::string tf_serial = Serial(clips[3], "--no-temporal-filter --quality 1.5");
+  ASSERT_EQ(Run("--no-temporal-filter --quality 1.5 --out-dir " + Quote(dir_ + "/one") + " " +
                 Quote(clips[3])),
             0)
       << Stderr();
