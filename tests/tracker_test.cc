@@ -140,6 +140,40 @@ TEST(Tracker, WithoutTemporalFilterAlsoTracks) {
   EXPECT_LE(s.max, kTrackMaxTolPx);
 }
 
+// The temporal filter switched off at frame 10 and on again at frame 100
+// (set_options, as the element does on a property change): the filter
+// restarts from the next fit instead of predicting from frame 10, so the
+// track is never lost nor re-initialised. (Measured before the restart:
+// frame 100 failed its fit and was re-initialised, reported as a new
+// initialisation; on other frame pairs the track was lost and came back
+// under a new id.)
+TEST(Tracker, TemporalFilterSwitchedOffAndOnKeepsTheTrack) {
+  const auto& seq = Sequence(false);
+  TrackerOptions o;
+  Tracker tracker(test::CassetteModel(), o);
+  int id = -1, not_tracking = 0;
+  double worst = 0;
+  for (int i = 0; i < 200; ++i) {
+    if (i == 10 || i == 100) {
+      o.temporal_filter = i == 100;
+      tracker.set_options(o);
+    }
+    const std::vector<TrackedObject>& out = tracker.Process(seq[static_cast<size_t>(i)].image);
+    ASSERT_EQ(out.size(), 1u) << "frame " << i;
+    if (i == 0) {
+      id = out[0].id;
+      continue;
+    }
+    EXPECT_EQ(out[0].id, id) << "frame " << i;
+    not_tracking += out[0].state != TrackState::kTracking;
+    if (out[0].state == TrackState::kTracking)
+      worst = std::max(worst, MeanError(out[0].fit.shape_in_image, seq[static_cast<size_t>(i)].points));
+  }
+  std::cout << "frames 1-199 not tracking: " << not_tracking << ", worst " << worst << " px\n";
+  EXPECT_EQ(not_tracking, 0);
+  EXPECT_LE(worst, kTrackMaxTolPx);
+}
+
 TEST(Tracker, HuberNormAlsoTracks) {
   TrackerOptions o;
   o.fit.norm = ErrorNorm::kHuber;

@@ -88,6 +88,13 @@ Box Grow(const Box& b, double f) {
   return {b.x - 0.5 * (f - 1) * b.width, b.y - 0.5 * (f - 1) * b.height, b.width * f, b.height * f};
 }
 
+// The smallest box holding both.
+Box Union(const Box& a, const Box& b) {
+  const double x0 = std::min(a.x, b.x), y0 = std::min(a.y, b.y);
+  const double x1 = std::max(a.x + a.width, b.x + b.width), y1 = std::max(a.y + a.height, b.y + b.height);
+  return {x0, y0, x1 - x0, y1 - y0};
+}
+
 // The mean shape at the training objects' size, centred at the origin.
 Box MeanShapeBox(const Model& model) {
   const Shape mean = model.ShapeInstance(0, Eigen::VectorXd::Zero(model.num_params(0)));
@@ -229,6 +236,21 @@ struct Tracker::Impl {
     s.params.resize(v.size() - 4);
     s.params = v.tail(v.size() - 4);
   }
+  // The filter's next prediction is finite and within a factor 2 of the
+  // last fit's scale; otherwise the track starts from its last fit and its
+  // filter restarts from this frame's fit.
+  bool PlausiblePrediction(Track& t) {
+    const Eigen::VectorXd& v = t.kalman.value();
+    const Eigen::VectorXd& dv = t.kalman.velocity();
+    bool ok = v.allFinite() && dv.allFinite() && v.size() >= 4;
+    if (ok) {
+      const Similarity next{v(0) + dv(0), v(1) + dv(1), v(2) + dv(2), v(3) + dv(3)};
+      const double ratio = next.scale() / t.fit.state.image_from_model.scale();
+      ok = ratio > 0.5 && ratio < 2.0;
+    }
+    if (!ok) t.kalman = internal::ConstantVelocityKalman{};
+    return ok;
+  }
   void StartKalman(Track& t) {
     const double scale = t.fit.state.image_from_model.scale();
     ToVector(t.fit.state, z);
@@ -279,7 +301,11 @@ void Tracker::Impl::BuildFramePyramid(const cv::Mat& image, const std::vector<Bo
     return;
   }
   // Around each track's last shape: a third of its size, and the filter's
-  // reach across the cut at the coarsest level, on each side.
+  // reach across the cut at the coarsest level, on each side. (The Kalman
+  // prediction's shift is not added: a third of the size covers a frame's
+  // motion, and a fit that ends near a cut is done again on the whole
+  // pyramid. Widened by the predicted shift, the windows moved the
+  // occlusion seeds 9-24 both ways, by float rounding alone.)
   double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
   for (const Track& t : tracks) {
     const Box b = BoundingBox(t.fit.shape_in_image);
@@ -314,16 +340,17 @@ bool Tracker::Impl::ClearOfWindowEdge(const FitResult& fit) const {
   return left && top && right && bottom;
 }
 
-// Phase 1: each track from its last fit (or the Kalman prediction), with the
+// Phase 1: each track from the Kalman prediction (from its last fit with
+// temporal_filter off, or when the prediction is implausible), with the
 // paper's few iterations; a failed fit is re-initialised around its last
-// position (Algorithm 1 with the last box as the prior). Tracks still failing
+// position and the prediction (Algorithm 1 with their box as the prior). Tracks still failing
 // move behind the others. Returns the number still tracked.
 int Tracker::Impl::PropagateTracks() {
   size_t lost_begin = tracks.size();
   for (size_t i = 0; i < tracks.size();) {
     Track& t = tracks[i];
     t.fresh = false;
-    if (options.temporal_filter && t.kalman.initialised()) {
+    if (options.temporal_filter && t.kalman.initialised() && PlausiblePrediction(t)) {
       FromVector(t.kalman.Predict(), start);
       start.visible = t.fit.state.visible;  // the robust fit's prior (fitter.h)
     } else {
@@ -357,7 +384,10 @@ int Tracker::Impl::PropagateTracks() {
       if (!OutOfTime()) {
         SearchArea around;  // whole, as a prior box
         around.max_objects = 1;
-        around.region = Grow(BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params)), 1.2);
+        // Around the last fit and the prediction both: the prediction may be
+        // what failed.
+        const Box from_start = BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params));
+        around.region = Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
         std::vector<FitResult> found = recovery.Detect(WholePyramid(), recovery.options(), around);
         if (!found.empty()) {
           t.fit = found[0];
@@ -621,6 +651,11 @@ void Tracker::set_options(const TrackerOptions& options) {
   options.Validate();
   auto fresh = std::make_unique<Impl>(impl_->model, options);
   fresh->tracks = std::move(impl_->tracks);
+  // A filter is only updated while it is on: switched off, and on again
+  // later, it would predict from where it stopped. Restarted instead from
+  // the track's next fit.
+  if (!options.temporal_filter || !impl_->options.temporal_filter)
+    for (Impl::Track& t : fresh->tracks) t.kalman = internal::ConstantVelocityKalman{};
   fresh->next_id = impl_->next_id;
   fresh->frame = impl_->frame;
   fresh->search_part = impl_->search_part;
