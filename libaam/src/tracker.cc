@@ -343,8 +343,9 @@ bool Tracker::Impl::ClearOfWindowEdge(const FitResult& fit) const {
 // Phase 1: each track from the Kalman prediction (from its last fit with
 // temporal_filter off, or when the prediction is implausible), with the
 // paper's few iterations; a failed fit is re-initialised around its last
-// position and the prediction (Algorithm 1 with their box as the prior). Tracks still failing
-// move behind the others. Returns the number still tracked.
+// position and the prediction (Algorithm 1 with their box as the prior).
+// Tracks still failing move behind the others. Returns the number still
+// tracked.
 int Tracker::Impl::PropagateTracks() {
   size_t lost_begin = tracks.size();
   for (size_t i = 0; i < tracks.size();) {

@@ -86,8 +86,7 @@ struct TrackerOptions {
   // edge lost 24 frames instead of 220, the highlight 0 instead of 191,
   // and the 40 % occluders reported 0 wrong frames instead of 3; the
   // talking face's cross-validation is unchanged (2.040 px,
-  // tools/talking-cv.sh). README
-  // "Occlusion and lighting".
+  // tools/talking-cv.sh). README "Occlusion and lighting".
   bool temporal_filter = true;
   double process_noise = 0.05;    // Kalman: relative acceleration noise
   SearchMode search = SearchMode::kSync;
