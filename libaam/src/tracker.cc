@@ -236,20 +236,12 @@ struct Tracker::Impl {
     s.params.resize(v.size() - 4);
     s.params = v.tail(v.size() - 4);
   }
-  // The filter's next prediction is finite and within a factor 2 of the
-  // last fit's scale; otherwise the track starts from its last fit and its
-  // filter restarts from this frame's fit.
-  bool PlausiblePrediction(Track& t) {
-    const Eigen::VectorXd& v = t.kalman.value();
-    const Eigen::VectorXd& dv = t.kalman.velocity();
-    bool ok = v.allFinite() && dv.allFinite() && v.size() >= 4;
-    if (ok) {
-      const Similarity next{v(0) + dv(0), v(1) + dv(1), v(2) + dv(2), v(3) + dv(3)};
-      const double ratio = next.scale() / t.fit.state.image_from_model.scale();
-      ok = ratio > 0.5 && ratio < 2.0;
-    }
-    if (!ok) t.kalman = internal::ConstantVelocityKalman{};
-    return ok;
+  // A prediction (ToVector's layout) is finite and within a factor 2 of
+  // the last fit's scale.
+  static bool PlausiblePrediction(const Eigen::VectorXd& p, const Track& t) {
+    if (!(p.size() >= 4 && p.allFinite())) return false;
+    const double ratio = Similarity{p(0), p(1), p(2), p(3)}.scale() / t.fit.state.image_from_model.scale();
+    return ratio > 0.5 && ratio < 2.0;
   }
   void StartKalman(Track& t) {
     const double scale = t.fit.state.image_from_model.scale();
@@ -351,10 +343,15 @@ int Tracker::Impl::PropagateTracks() {
   for (size_t i = 0; i < tracks.size();) {
     Track& t = tracks[i];
     t.fresh = false;
-    if (options.temporal_filter && t.kalman.initialised() && PlausiblePrediction(t)) {
-      FromVector(t.kalman.Predict(), start);
+    const Eigen::VectorXd* predicted =
+        options.temporal_filter && t.kalman.initialised() ? &t.kalman.Predict() : nullptr;
+    if (predicted && PlausiblePrediction(*predicted, t)) {
+      FromVector(*predicted, start);
       start.visible = t.fit.state.visible;  // the robust fit's prior (fitter.h)
     } else {
+      // No prediction, or an implausible one: from the last fit, and the
+      // filter restarts from this frame's fit.
+      if (predicted) t.kalman = internal::ConstantVelocityKalman{};
       start = t.fit.state;
     }
     last_shape = t.fit.shape_in_image;
