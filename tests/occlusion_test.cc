@@ -291,6 +291,22 @@ TEST(Occlusion, ShadowAndHighlightKeepTheTrackOnSeeds1To5) {
     }
 }
 
+// The highlight's halo is light added to the object, not something over it:
+// its visible landmarks are not flagged (issue 14: <= 5 %), nor are the
+// shadow's. A brightening plane per cell now explains the halo where
+// neither light does (level_evaluator.cc, HaloCells; chosen on seeds
+// 9-24): on seed 1 the highlight flagged 183 of 2400 visible landmarks
+// (7.6 %) before it, 110 (4.6 %) with it; the shadow 66 either way. Over
+// seeds 1-5 pooled it is 605 of 12000 (5.04 %, 1000 before), not asserted.
+TEST(Occlusion, TheHighlightsHaloIsNotFlagged) {
+  for (Lighting l : {Lighting::kShadowEdge, Lighting::kHighlight}) {
+    const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, l), Robust());
+    std::cout << synth::LightingName(l) << ": " << Describe(r) << "\n";
+    EXPECT_EQ(r.lost, 0) << synth::LightingName(l);
+    EXPECT_LE(r.shown_flagged, 0.05 * r.shown) << synth::LightingName(l);
+  }
+}
+
 // The undisturbed sequence: the robust norm costs nothing in accuracy
 // (measured 0.039 px, as L2), and flags no landmark.
 TEST(Occlusion, TheCleanSequenceIsUnchanged) {

@@ -62,6 +62,25 @@ constexpr double kMaxRelightUnexplained = 0.5;
 // lost 0 frames instead of 24, black 40 % 315 instead of 564, nothing else
 // moved; 1.5 gave the same lighting figures.
 constexpr double kSwapLights = 2.0;
+// Additive light over part of the object (a highlight's halo, which neither
+// light models: a bump, not a gain). On a fit whose cut is not raised, a
+// cell still hidden under its light whose residual a brightening plane over
+// the cell explains, leaving at most kHaloUnexplained of its mse and within
+// the visible score, is seen with the plane taken out (HaloCells). A
+// textured cell must also be left with at most kHaloTextureLeft of the
+// model texture's variance over it; a flat cell joins from a neighbour,
+// left with at most kHaloFlatLeft times its expected mse. Chosen on the
+// occlusion validation seeds 9-24 (bench_occlusion_seeds): the highlight's
+// visible landmarks flagged 7.8 -> 4.7 %, hand 40 % lost 7 -> 8 frames,
+// nothing else moved. Tried there: a texture share of 0.5 let occluders
+// through (hand 20 %: hidden landmarks flagged 96 -> 89 %); no share and
+// no contrast condition, more so (37 %); flat cells left within the
+// visible score lost 62 hand 40 % frames, within 1x 50 highlight frames
+// (2x-3x: 8 and 0); the planes taken out at a raised cut too (far from the
+// fit) took the IMM frontal faces from 0.039 to 0.128 (imm_test).
+constexpr double kHaloUnexplained = 0.5;
+constexpr double kHaloTextureLeft = 0.25;
+constexpr double kHaloFlatLeft = 3.0;
 }  // namespace
 
 void LevelEvaluator::Reset(const ModelData& model, int level) {
@@ -185,6 +204,38 @@ void LevelEvaluator::PrepareCells() {
     const long xi = std::lround(x), yi = std::lround(y);
     if (xi >= 0 && yi >= 0 && xi < w0.width && yi < w0.height)
       to_level0_[static_cast<size_t>(p)] = index0[static_cast<size_t>(yi) * static_cast<size_t>(w0.width) + static_cast<size_t>(xi)];
+  }
+  // Each cell's plane geometry (HaloCells).
+  {
+    const size_t nc = cell_count_.size();
+    std::vector<double> sx(nc, 0.0), sy(nc, 0.0), sxx(nc, 0.0), sxy(nc, 0.0), syy(nc, 0.0);
+    for (int p = 0; p < w.num_pixels(); ++p) {
+      const size_t c = static_cast<size_t>(cell_[static_cast<size_t>(p)]);
+      const double x = w.pixel_x[static_cast<size_t>(p)], y = w.pixel_y[static_cast<size_t>(p)];
+      sx[c] += x;
+      sy[c] += y;
+      sxx[c] += x * x;
+      sxy[c] += x * y;
+      syy[c] += y * y;
+    }
+    plane_.assign(nc, PlaneGeometry{});
+    for (size_t c = 0; c < nc; ++c) {
+      const double n = cell_count_[c];
+      if (n < 6) continue;
+      PlaneGeometry& g = plane_[c];
+      g.cx = sx[c] / n;
+      g.cy = sy[c] / n;
+      const double a = sxx[c] - n * g.cx * g.cx, b = sxy[c] - n * g.cx * g.cy, d = syy[c] - n * g.cy * g.cy;
+      const double det = a * d - b * b;
+      if (!(det > 1e-9 * (a * d))) continue;
+      g.ixx = d / det;
+      g.ixy = -b / det;
+      g.iyy = a / det;
+      g.ok = true;
+    }
+    plane_sums_.assign(nc, PlaneSums{});
+    halo_candidate_.assign(nc, 0);
+    halo_.assign(nc, 0);
   }
   cell_prior_.assign(cell_count_.size(), 0);
   prior_second_.assign(cell_count_.size(), 0);
@@ -492,20 +543,13 @@ void LevelEvaluator::AssignLights(double cut, bool all) {
       cell_state_[c] = all || e1 <= cut * cell_expect_[c] ? 1 : 0;
     }
   }
-  const int cols = cell_cols_, rows = static_cast<int>(nc) / std::max(1, cell_cols_);
-  while (top > 0) {
-    const int c = flood_[--top], x = c % cols, y = c / cols;
-    const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
-    for (const auto& p : nb) {
-      if (p[0] < 0 || p[1] < 0 || p[0] >= cols || p[1] >= rows) continue;
-      const size_t n = static_cast<size_t>(p[1] * cols + p[0]);
-      if (cell_state_[n] == 2 || cell_count_[n] == 0 || cell_contrast_[n] >= kMinRelightContrast) continue;
-      const double e1 = CellMse(n, first), e2 = CellMse(n, second);
-      if (!(e2 < e1) || (!all && e2 > cut * cell_expect_[n])) continue;
-      cell_state_[n] = 2;
-      flood_[top++] = static_cast<int32_t>(n);
-    }
-  }
+  Flood(top, [&](size_t n) {
+    if (cell_state_[n] == 2 || cell_count_[n] == 0 || cell_contrast_[n] >= kMinRelightContrast) return false;
+    const double e1 = CellMse(n, first), e2 = CellMse(n, second);
+    if (!(e2 < e1) || (!all && e2 > cut * cell_expect_[n])) return false;
+    cell_state_[n] = 2;
+    return true;
+  });
 }
 
 bool LevelEvaluator::SecondFits(size_t c, double mse_first, double mse_second) const {
@@ -626,11 +670,92 @@ double LevelEvaluator::RobustError(double* cut) {
   if (two) AssignLights(*cut, true);
   else std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
   ApplyLights();  // dg and cell_sum_ under each cell's light
+  // Only on a fit whose cells mostly fit (the cut not raised by a high
+  // median): far off, a plane explains too much of any residual.
+  if (*cut <= kVisibleScore) HaloCells(kVisibleScore);
+  else std::fill(halo_.begin(), halo_.end(), uint8_t{0});
   double cost = 0;
   const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
   flags_pending_ = true;  // weights, visibility, weighted residual: FinishSampleFlags
   return cost;
+}
+
+void LevelEvaluator::HaloCells(double visible_cut) {
+  const size_t nc = moments_.size();
+  bool any = false;
+  for (size_t c = 0; c < nc; ++c) {
+    halo_[c] = 0;
+    halo_candidate_[c] = plane_[c].ok && cell_sum_[c] > visible_cut * cell_expect_[c];
+    any = any || halo_candidate_[c];
+    plane_sums_[c] = PlaneSums{};
+  }
+  if (!any) return;  // the steady state of a clean track: no pass
+  const WarpTable& w = lm_->warp;
+  const int ch = model_->channels;
+  for (const CellRun& r : runs_) {
+    const size_t c = static_cast<size_t>(r.cell);
+    if (!halo_candidate_[c]) continue;
+    PlaneSums& s = plane_sums_[c];
+    const PlaneGeometry& g = plane_[c];
+    for (int32_t i = r.begin; i < r.end; ++i) {
+      const size_t p = static_cast<size_t>(i / ch);
+      const double v = dg_(i);
+      s.r += v;
+      s.rx += v * (w.pixel_x[p] - g.cx);
+      s.ry += v * (w.pixel_y[p] - g.cy);
+    }
+  }
+  // Least squares: the plane's height and slopes, and the mse it leaves.
+  for (size_t c = 0; c < nc; ++c) {
+    if (!halo_candidate_[c]) continue;
+    PlaneSums& s = plane_sums_[c];
+    const PlaneGeometry& g = plane_[c];
+    const double n = static_cast<double>(cell_count_[c]) * ch;
+    s.height = s.r / n;
+    // The sums are over texture entries, ch per pixel; the moments per pixel.
+    s.gx = (g.ixx * s.rx + g.ixy * s.ry) / ch;
+    s.gy = (g.ixy * s.rx + g.iyy * s.ry) / ch;
+    s.left = std::max(0.0, cell_sum_[c] - (s.height * s.r + s.gx * s.rx + s.gy * s.ry) / n);
+  }
+  // Light adds: the plane brightens, leaves the cell visible and explains
+  // most of its residual; on a textured cell it also leaves little of the
+  // model's texture variance (an occluder over texture leaves that texture
+  // in the residual, planes or not).
+  auto explained = [&](size_t c) {
+    const PlaneSums& s = plane_sums_[c];
+    return s.height > 0 && s.left <= visible_cut * cell_expect_[c] && s.left <= kHaloUnexplained * cell_sum_[c];
+  };
+  size_t top = 0;
+  for (size_t c = 0; c < nc; ++c) {
+    if (!halo_candidate_[c] || cell_contrast_[c] < kMinRelightContrast || !explained(c)) continue;
+    const Moments& k = moments_[c];
+    const double variance = k.mm / k.n - (k.m / k.n) * (k.m / k.n);
+    if (plane_sums_[c].left > kHaloTextureLeft * variance) continue;
+    halo_[c] = 1;
+    flood_[top++] = static_cast<int32_t>(c);
+  }
+  // Flat cells join through their neighbours, as for the second light: a
+  // flat cell alone cannot tell a highlight from a bright flat occluder.
+  Flood(top, [&](size_t n) {
+    if (halo_[n] || !halo_candidate_[n] || cell_contrast_[n] >= kMinRelightContrast || !explained(n) ||
+        plane_sums_[n].left > kHaloFlatLeft * cell_expect_[n])
+      return false;
+    halo_[n] = 1;
+    return true;
+  });
+  for (const CellRun& r : runs_) {
+    const size_t c = static_cast<size_t>(r.cell);
+    if (!halo_[c]) continue;
+    const PlaneSums& s = plane_sums_[c];
+    const PlaneGeometry& g = plane_[c];
+    for (int32_t i = r.begin; i < r.end; ++i) {
+      const size_t p = static_cast<size_t>(i / ch);
+      dg_(i) -= static_cast<float>(s.height + s.gx * (w.pixel_x[p] - g.cx) + s.gy * (w.pixel_y[p] - g.cy));
+    }
+  }
+  for (size_t c = 0; c < nc; ++c)
+    if (halo_[c]) cell_sum_[c] = plane_sums_[c].left;
 }
 
 void LevelEvaluator::FinishSampleFlags() const {

@@ -3,6 +3,7 @@
 // Shared by the fitter and by the model builder's perturbation experiments.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -144,6 +145,10 @@ class LevelEvaluator {
   // through neighbours; 1 for the rest; 0 for those beyond the cut unless
   // `all`.
   void AssignLights(double cut, bool all);
+  // Additive light that is neither light (a highlight's halo): each cell
+  // still hidden whose residual a brightening plane over the cell mostly
+  // explains has that plane taken out of dg and cell_sum_.
+  void HaloCells(double visible_cut);
   // Its gain within [kMinRelight, 1 / kMinRelight] of the first's.
   static bool PlausibleSecondLight(const Light& first, const Light& second);
   // Whether cell c takes the second light, given its mse under each.
@@ -206,7 +211,37 @@ class LevelEvaluator {
   bool FirstLightPrior(size_t c) const {
     return prior_swapped_ ? prior_second_[c] != 0 : !cell_prior_[c] && !prior_second_[c];
   }
-  std::vector<int32_t> flood_;  // AssignLights' stack
+  // Per cell: its samples' centroid in the reference frame and the inverse
+  // of their centred second moments (HaloCells' plane); scratch sums.
+  struct PlaneGeometry {
+    double cx = 0, cy = 0, ixx = 0, ixy = 0, iyy = 0;
+    bool ok = false;
+  };
+  std::vector<PlaneGeometry> plane_;
+  struct PlaneSums {
+    double r = 0, rx = 0, ry = 0;                // the residual's moments
+    double height = 0, gx = 0, gy = 0, left = 0;  // the plane; the mse it leaves
+  };
+  std::vector<PlaneSums> plane_sums_;
+  // Per cell: hidden under its light, so HaloCells tries it; seen with the
+  // plane taken out.
+  std::vector<uint8_t> halo_candidate_, halo_;
+  std::vector<int32_t> flood_;  // AssignLights' and HaloCells' stack
+  // Pops the `top` cells on flood_ and their grid neighbours in turn; each
+  // neighbour n that join(n) takes (it marks n) is pushed.
+  template <class Join>
+  void Flood(size_t top, Join&& join) {
+    const int cols = cell_cols_, rows = static_cast<int>(cell_count_.size()) / std::max(1, cell_cols_);
+    while (top > 0) {
+      const int c = flood_[--top], x = c % cols, y = c / cols;
+      const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+      for (const auto& q : nb) {
+        if (q[0] < 0 || q[1] < 0 || q[0] >= cols || q[1] >= rows) continue;
+        const size_t n = static_cast<size_t>(q[1] * cols + q[0]);
+        if (join(n)) flood_[top++] = static_cast<int32_t>(n);
+      }
+    }
+  }
   int cell_cols_ = 1;           // cells per row of the grid
   std::vector<int32_t> to_level0_;  // per sample: the nearest level-0 sample, or -1
   double inlier_fraction_ = 1;
