@@ -16,7 +16,10 @@
 // The landmark visibility flags over every tracked frame, per kind: hidden
 // landmarks flagged and visible ones flagged (issue 14: >= 90 % and
 // <= 5 %), with FitResult::point_visible and with the cells' vote alone
-// (FitResult::point_supported). The 20 % kinds are there for the flags.
+// (FitResult::point_supported), and the visible landmarks at a pixel the
+// 8-bit frame clips white (a highlight's core, where nothing of the object
+// shows) with how many of those are flagged. The 20 % kinds are there for
+// the flags.
 // --min-visible sets FitOptions::min_visible_fraction (default 0.5), the
 // presence test's share of visible samples, and --step-halvings
 // FitOptions::step_halvings, to weigh them on these seeds.
@@ -63,18 +66,38 @@ const std::vector<Kind>& AllKinds() {
 // Mean point-to-point distance to the truth (px).
 double MeanError(const aam::Shape& fit, const aam::Shape& truth) { return (fit - truth).colwise().norm().mean(); }
 
+// Whether the 8-bit frame is clipped white (255) within a pixel of (x, y):
+// a highlight's core, where the object's texture is not in the image.
+bool ClippedAt(const cv::Mat& image, double x, double y) {
+  const int xi = static_cast<int>(std::lround(x)), yi = static_cast<int>(std::lround(y));
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      const int u = std::clamp(xi + dx, 0, image.cols - 1), v = std::clamp(yi + dy, 0, image.rows - 1);
+      if (image.at<uint8_t>(v, u) == 255) return true;
+    }
+  return false;
+}
+
 // Landmarks on tracked frames against the truth: hidden and visible ones,
-// and how many of each point_visible flags (and point_supported alone).
+// and how many of each point_visible flags (and point_supported alone);
+// the visible ones at a clipped pixel, and how many of those are flagged.
 struct FlagCounts {
   long hidden = 0, hidden_flagged = 0, hidden_unsupported = 0;
   long shown = 0, shown_flagged = 0, shown_unsupported = 0;
-  void Count(const aam::FitResult& fit, const std::vector<uint8_t>& occluded) {
+  long clipped = 0, clipped_flagged = 0;
+  void Count(const aam::FitResult& fit, const aam::synth::SyntheticImage& frame) {
+    const std::vector<uint8_t>& occluded = frame.occluded;
     for (size_t k = 0; k < occluded.size() && k < fit.point_visible.size(); ++k) {
       const bool flagged = fit.point_visible[k] == 0;
       const bool unsupported = k < fit.point_supported.size() && fit.point_supported[k] == 0;
       (occluded[k] ? hidden : shown) += 1;
       (occluded[k] ? hidden_flagged : shown_flagged) += flagged;
       (occluded[k] ? hidden_unsupported : shown_unsupported) += unsupported;
+      if (!occluded[k] && ClippedAt(frame.image, frame.points(0, static_cast<Eigen::Index>(k)),
+                                    frame.points(1, static_cast<Eigen::Index>(k)))) {
+        ++clipped;
+        clipped_flagged += flagged;
+      }
     }
   }
   void Add(const FlagCounts& o) {
@@ -84,6 +107,8 @@ struct FlagCounts {
     shown += o.shown;
     shown_flagged += o.shown_flagged;
     shown_unsupported += o.shown_unsupported;
+    clipped += o.clipped;
+    clipped_flagged += o.clipped_flagged;
   }
 };
 
@@ -125,7 +150,7 @@ Run TrackSequence(const aam::Model& model, const Kind& kind, uint32_t seed, cons
     }
     const double e = MeanError(obj->fit.shape_in_image, f.points);
     r.wrong += e > 2.0;
-    r.flags.Count(obj->fit, f.occluded);
+    r.flags.Count(obj->fit, f);
     if (window.contains(i)) {
       ++r.tracked_window;
       r.window_sum += e;
@@ -255,16 +280,18 @@ int main(int argc, char** argv) {
                   Mean(ended_error, ended_visible, "%.2f").c_str(), ended_other);
     }
     std::printf("landmark flags over the tracked frames (point_visible; in brackets the cells' vote alone, "
-                "point_supported):\n%-10s %28s %28s\n", "kind", "hidden flagged", "visible flagged");
+                "point_supported; the visible ones at a clipped white pixel, and how many of those are flagged):\n"
+                "%-10s %28s %28s %24s\n", "kind", "hidden flagged", "visible flagged", "at clipped: flagged");
     for (size_t ki = 0; ki < kinds.size(); ++ki) {
       const FlagCounts& c = flags[ki];
       auto pct = [](long a, long b) { return Mean(100.0 * static_cast<double>(a), static_cast<int>(b), "%.1f %%"); };
-      char hidden[64], shown[64];
+      char hidden[64], shown[64], clipped[64];
       std::snprintf(hidden, sizeof(hidden), "%ld/%ld %s (%s)", c.hidden_flagged, c.hidden,
                     pct(c.hidden_flagged, c.hidden).c_str(), pct(c.hidden_unsupported, c.hidden).c_str());
       std::snprintf(shown, sizeof(shown), "%ld/%ld %s (%s)", c.shown_flagged, c.shown,
                     pct(c.shown_flagged, c.shown).c_str(), pct(c.shown_unsupported, c.shown).c_str());
-      std::printf("%-10s %28s %28s\n", kinds[ki]->name.c_str(), hidden, shown);
+      std::snprintf(clipped, sizeof(clipped), "%ld/%ld", c.clipped_flagged, c.clipped);
+      std::printf("%-10s %28s %28s %24s\n", kinds[ki]->name.c_str(), hidden, shown, clipped);
     }
     std::printf("per sequence (kind seed: lost, wrong, window mean px):\n");
     for (const Job& j : jobs)
