@@ -266,6 +266,19 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
   EXPECT_LE(wrong, kHeldOutFortyPercentWrong);
 }
 
+// A fit found again around a failing track must not drift either. Seed 37
+// of the black band at 40 % (found on the fresh seeds 25-40 of
+// bench_occlusion_seeds): the track failed at frame 103 and the search
+// around it settled with the hidden side slid, 2.48 px off, one wrong
+// frame; the drift check of kept fits now applies to it too (tracker.cc,
+// Drifted), and the track is reported lost instead.
+TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
+  const TrackRun r = Track(Sequence(Occluder::kBlack, 0.4, Lighting::kNone, 37), Robust());
+  std::cout << "seed 37 black 40 %: " << Describe(r) << "\n";
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_GE(r.reacquired_after, 0);  // and it is found again after the band
+}
+
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
 // 0.08 px, 186 of 186 hidden points flagged and 55 of 2214 visible ones);

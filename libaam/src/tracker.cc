@@ -187,6 +187,14 @@ struct Tracker::Impl {
   FitWorkspace workspace;
   FitState start;
   Shape last_shape;  // a track's landmarks before this frame's fit (HiddenDrift)
+  // Whether a fit's hidden landmarks drift from the motion of its visible
+  // ones since last_shape by more than kMaxHiddenDrift of its radius. The
+  // cells' vote (point_supported), not the output flags: with those the
+  // check let 4 wrong frames through on clutter 40 % seed 2.
+  bool Drifted(const FitResult& fit) const {
+    return HiddenDrift(last_shape, fit.shape_in_image, fit.point_supported) >
+           kMaxHiddenDrift * internal::RmsRadius(fit.shape_in_image);
+  }
   Eigen::VectorXd z, q, r;
   std::vector<Track> tracks;     // [0, active) tracked, then those lost this frame
   std::vector<Track> added;      // found in this frame
@@ -356,11 +364,7 @@ int Tracker::Impl::PropagateTracks() {
     }
     last_shape = t.fit.shape_in_image;
     auto reject_drift = [&] {
-      // The cells' vote (point_supported), not the output flags: with those
-      // the check let 4 wrong frames through on clutter 40 % seed 2.
-      if (t.fit.passed_quality && HiddenDrift(last_shape, t.fit.shape_in_image, t.fit.point_supported) >
-                                      kMaxHiddenDrift * internal::RmsRadius(t.fit.shape_in_image))
-        t.fit.passed_quality = false;
+      if (t.fit.passed_quality && Drifted(t.fit)) t.fit.passed_quality = false;
     };
     const double seen_before = t.fit.visible_fraction;
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
@@ -387,6 +391,10 @@ int Tracker::Impl::PropagateTracks() {
         const Box from_start = BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params));
         around.region = Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
         std::vector<FitResult> found = recovery.Detect(WholePyramid(), recovery.options(), around);
+        // The fit found must not drift from the last one either: at 40 %
+        // hidden, the search's fit can settle with the hidden side slid
+        // 2.5 px (seed 37 of the black band, frame 103).
+        if (!found.empty() && Drifted(found[0])) found.clear();
         if (!found.empty()) {
           t.fit = found[0];
           t.fresh = true;
