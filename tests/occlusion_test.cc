@@ -279,6 +279,19 @@ TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
   EXPECT_GE(r.reacquired_after, 0);  // and it is found again after the band
 }
 
+// A track lost under the highlight is looked for again around where it was
+// lost, under its own (robust) fit options (tracker.cc, kRecallFrames):
+// seed 70's highlight (found on seeds 41-72 of bench_occlusion_seeds)
+// lost the track at frame 83, and the search for new objects, under L2,
+// found it only once the highlight had gone (47 frames lost); now it is
+// found again while the highlight lasts (13 lost).
+TEST(Occlusion, ALostTrackIsFoundAgainUnderTheHighlight) {
+  const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight, 70), Robust());
+  std::cout << "seed 70 highlight: " << Describe(r) << "\n";
+  EXPECT_EQ(r.wrong, 0);
+  EXPECT_LE(r.lost_in_window, 30);  // found again within the highlight's 60 frames
+}
+
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track
 // throughout within 1 px and flags the hidden landmarks (measured: 0 lost,
 // 0.08 px, 186 of 186 hidden points flagged and 55 of 2214 visible ones);

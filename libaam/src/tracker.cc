@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "aam/error.h"
@@ -140,6 +141,19 @@ constexpr double kMaxHiddenDrift = 0.05;
 // lighting"); builds with 0.15 and 0.25 here gave the same 40 % counts.
 constexpr double kSuddenOcclusion = 0.2;
 
+// A track lost (kSync) is looked for again around where it was lost, under
+// the tracks' own fit options, for this many frames, before the search
+// for new objects (which fits under L2); what is found there is taken
+// only with at least kRecallVisible of its samples seen: a fresh fit has
+// no last frame to be checked against, and at 40 % hidden such fits
+// slide (0.7 let a wrong black 40 % frame through). Under a highlight the
+// L2 search finds the object only once the highlight has gone. Chosen on
+// seeds 41-72 of bench_occlusion_seeds (9-24 lose no lighting frame):
+// highlight frames lost 51 -> 17, nothing else moved; 15 and 60 frames
+// gave the same, a visible share of 0.9 found none sooner.
+constexpr long long kRecallFrames = 30;
+constexpr double kRecallVisible = 0.8;
+
 // Mean distance of the hidden landmarks of `cur` from where the similarity
 // that best maps the visible ones of `prev` onto `cur` takes them; 0 when
 // no landmark is hidden, or fewer than 3 are visible (nothing to judge by).
@@ -187,6 +201,16 @@ struct Tracker::Impl {
   FitWorkspace workspace;
   FitState start;
   Shape last_shape;  // a track's landmarks before this frame's fit (HiddenDrift)
+  // A failing track's search region: around its last fit and this frame's
+  // start (the prediction may be what failed).
+  Box AroundLast(const FitState& from) const {
+    const Box from_start = BoundingBox(from.image_from_model * model.ShapeInstance(0, from.params));
+    return Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
+  }
+  // The region of the last track lost, and the frame it was lost on
+  // (kRecallFrames).
+  Box recall_box;
+  long long recall_frame = std::numeric_limits<long long>::min() / 2;
   // Whether a fit's hidden landmarks drift from the motion of its visible
   // ones since last_shape by more than kMaxHiddenDrift of its radius. The
   // cells' vote (point_supported), not the output flags: with those the
@@ -388,8 +412,7 @@ int Tracker::Impl::PropagateTracks() {
         around.max_objects = 1;
         // Around the last fit and the prediction both: the prediction may be
         // what failed.
-        const Box from_start = BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params));
-        around.region = Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
+        around.region = AroundLast(start);
         std::vector<FitResult> found = recovery.Detect(WholePyramid(), recovery.options(), around);
         // The fit found must not drift from the last one either: at 40 %
         // hidden, the search's fit can settle with the hidden side slid
@@ -410,6 +433,8 @@ int Tracker::Impl::PropagateTracks() {
       }
     }
     if (!t.fit.passed_quality) {
+      recall_box = AroundLast(start);
+      recall_frame = frame;
       // Lost: move to the end, reported once by Emit, then dropped.
       std::rotate(tracks.begin() + static_cast<long>(i), tracks.begin() + static_cast<long>(i) + 1, tracks.end());
       --lost_begin;
@@ -492,7 +517,17 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   }
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
-  if (regions != nullptr) {
+  if (frame > recall_frame && frame - recall_frame <= kRecallFrames && worth(recall_box)) {
+    SearchArea around;
+    around.region = recall_box;
+    around.max_objects = 1;
+    found = recovery.Detect(WholePyramid(), recovery.options(), around);
+    if (!found.empty() && !(found[0].visible_fraction >= kRecallVisible)) found.clear();
+    if (!found.empty()) recall_frame = std::numeric_limits<long long>::min() / 2;  // found again
+  }
+  if (!found.empty()) {
+    // the lost track, found again: no other search this frame
+  } else if (regions != nullptr) {
     // With a budget the boxes take turns: each frame starts where the last
     // one stopped.
     const size_t n = regions->size();
@@ -675,6 +710,7 @@ const FrameReport& Tracker::last_frame() const { return impl_->report; }
 
 void Tracker::Reset() {
   impl_->tracks.clear();
+  impl_->recall_frame = std::numeric_limits<long long>::min() / 2;
   impl_->out.clear();
   impl_->search_part = impl_->search_cursor = 0;
   impl_->prior_cursor = 0;
