@@ -517,7 +517,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   }
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
-  if (frame > recall_frame && frame - recall_frame <= kRecallFrames && worth(recall_box)) {
+  if (frame > recall_frame && frame - recall_frame <= kRecallFrames && worth(recall_box) && !OutOfTime(box_cost_s)) {
     SearchArea around;
     around.region = recall_box;
     around.max_objects = 1;
