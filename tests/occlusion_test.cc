@@ -273,10 +273,14 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
 // frame; the drift check of kept fits now applies to it too (tracker.cc,
 // Drifted), and the track is reported lost instead.
 TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
-  const TrackRun r = Track(Sequence(Occluder::kBlack, 0.4, Lighting::kNone, 37), Robust());
+  const synth::CassetteOptions so = Sequence(Occluder::kBlack, 0.4, Lighting::kNone, 37);
+  const TrackRun r = Track(so, Robust());
   std::cout << "seed 37 black 40 %: " << Describe(r) << "\n";
   EXPECT_EQ(r.wrong, 0);
-  EXPECT_GE(r.reacquired_after, 0);  // and it is found again after the band
+  if (r.lost_in_window > 0) {  // found again just after the band
+    EXPECT_GE(r.reacquired_after, 0);
+    EXPECT_LE(r.reacquired_after, synth::DisturbanceWindow(so).end + kReacquireFrames);
+  }
 }
 
 // A track lost under the highlight is looked for again around where it was
@@ -284,7 +288,10 @@ TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
 // seed 70's highlight (found on seeds 41-72 of bench_occlusion_seeds)
 // lost the track at frame 83, and the search for new objects, under L2,
 // found it only once the highlight had gone (47 frames lost); now it is
-// found again while the highlight lasts (13 lost).
+// found again while the highlight lasts (13 lost). This loss came with
+// the halo's planes (HaloCells): the code before them (17d7737) tracked
+// seed 70 throughout, so the test fails on the code between the two
+// (b57a165), not on that; the recall repairs what the planes broke here.
 TEST(Occlusion, ALostTrackIsFoundAgainUnderTheHighlight) {
   const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight, 70), Robust());
   std::cout << "seed 70 highlight: " << Describe(r) << "\n";

@@ -584,6 +584,35 @@ TEST(Tracker, SteadyStateTrackingDoesNotAllocate) {
   EXPECT_GT(g_allocations.load(), 0);
 }
 
+// The same under a highlight (aam-synth's cassette, seed 1, the default
+// robust norm): the cells of its halo take their planes
+// (level_evaluator.cc, HaloCells) and the second light, and still nothing
+// is allocated per frame.
+TEST(Tracker, TrackingUnderAHighlightDoesNotAllocate) {
+  if (!aam::test::AllocationCountingWorks())
+    GTEST_SKIP() << "allocation counting is unavailable under the sanitizers";
+  synth::CassetteOptions so;
+  so.frames = 200;
+  so.lighting = synth::Lighting::kHighlight;
+  const synth::FrameRange window = synth::DisturbanceWindow(so);
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < window.begin + 20; ++i) frames.push_back(synth::RenderCassetteFrame(so, i).image);
+  Tracker tracker(test::CassetteModel());
+  for (int i = 0; i < window.begin + 5; ++i) tracker.Process(frames[static_cast<size_t>(i)]);  // warm-up
+  long total = 0;
+  for (int i = window.begin + 5; i < window.begin + 20; ++i) {
+    g_allocations = 0;
+    g_counting = true;
+    const std::vector<TrackedObject>& out = tracker.Process(frames[static_cast<size_t>(i)]);
+    g_counting = false;
+    ASSERT_EQ(out.size(), 1u);
+    ASSERT_EQ(out[0].state, TrackState::kTracking) << "frame " << i;
+    total += g_allocations.load();
+  }
+  std::cout << "heap allocations in Process() over 15 frames of the highlight: " << total << "\n";
+  EXPECT_EQ(total, 0);
+}
+
 TEST(TrackerOptions, InvalidOptionsAreRejected) {
   const Model& model = test::CassetteModel();
   TrackerOptions o;

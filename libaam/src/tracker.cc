@@ -238,6 +238,7 @@ struct Tracker::Impl {
   int search_cursor = 0;
   size_t prior_cursor = 0;
   double box_cost_s = 0;
+  double recall_cost_s = 0;  // the same for the recall of a lost track
   bool budgeted() const { return options.search == SearchMode::kSync && options.search_budget_ms > 0; }
   bool OutOfTime(double reserve_s = 0) const {
     return budgeted() && Clock::now() + std::chrono::duration<double>(reserve_s) >= deadline;
@@ -465,12 +466,22 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   if (active + static_cast<int>(added.size()) >= options.max_objects) return;
   const bool due = options.redetect_interval > 0 &&
                    (async ? frame - last_submit >= options.redetect_interval : frame % options.redetect_interval == 0);
+  // The recall of a lost track (kRecallFrames): kSync, new objects from
+  // the whole frame, robust tracks (under L2 the search for new objects
+  // fits as the recovery would).
+  const bool recall = !async && options.new_objects == NewObjects::kSearchFrame &&
+                      keep_options.norm == ErrorNorm::kRobust && frame > recall_frame &&
+                      frame - recall_frame <= kRecallFrames;
   std::vector<Box> centre;
   const std::vector<Box>* regions = nullptr;  // null: the whole frame
+  bool search_rest = true;  // false: the recall alone this frame
   switch (options.new_objects) {
     case NewObjects::kSearchFrame:
       if (!priors.empty()) regions = &priors;
-      else if (active != 0 && !due) return;
+      else if (active != 0 && !due) {
+        if (!recall) return;
+        search_rest = false;
+      }
       break;
     case NewObjects::kFromPriors:
       if (priors.empty()) return;
@@ -517,16 +528,22 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   }
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
-  if (frame > recall_frame && frame - recall_frame <= kRecallFrames && worth(recall_box) && !OutOfTime(box_cost_s)) {
+  bool recalled = false;
+  if (recall && worth(recall_box) && !OutOfTime(recall_cost_s)) {
+    recalled = true;
+    const Clock::time_point t0 = Clock::now();
     SearchArea around;
     around.region = recall_box;
     around.max_objects = 1;
     found = recovery.Detect(WholePyramid(), recovery.options(), around);
     if (!found.empty() && !(found[0].visible_fraction >= kRecallVisible)) found.clear();
     if (!found.empty()) recall_frame = std::numeric_limits<long long>::min() / 2;  // found again
+    const double cost = std::chrono::duration<double>(Clock::now() - t0).count();
+    recall_cost_s = recall_cost_s == 0 ? cost : 0.8 * recall_cost_s + 0.2 * cost;
   }
-  if (!found.empty()) {
-    // the lost track, found again: no other search this frame
+  if (!found.empty() || !search_rest) {
+    // the lost track found again, or only its recall wanted: no other search
+    if (!recalled) report.search = SearchActivity::kNone;
   } else if (regions != nullptr) {
     // With a budget the boxes take turns: each frame starts where the last
     // one stopped.
@@ -702,6 +719,8 @@ void Tracker::set_options(const TrackerOptions& options) {
   fresh->search_part = impl_->search_part;
   fresh->search_cursor = impl_->search_cursor;
   fresh->prior_cursor = impl_->prior_cursor;
+  fresh->recall_box = impl_->recall_box;
+  fresh->recall_frame = impl_->recall_frame;
   fresh->report = impl_->report;
   impl_ = std::move(fresh);  // joins the old search thread, if any
 }

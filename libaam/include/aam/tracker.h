@@ -29,11 +29,11 @@ const char* NewObjectsName(NewObjects n);
 // Where the search for new objects runs.
 enum class SearchMode {
   // In Process(): the output depends on the frames alone (unless
-  // search_budget_ms bounds it by time). For 30 frames after a track is
-  // lost, the region it was lost in is searched again first, under the
-  // tracks' own fit options (a lighting change the L2 search for new
-  // objects cannot see through); that search costs about what a search of
-  // a whole QCIF frame does.
+  // search_budget_ms bounds it by time). With new_objects kSearchFrame and
+  // the robust norm, for 30 frames after a track is lost the region it was
+  // lost in is searched again first, under the tracks' own fit options (a
+  // lighting change the L2 search for new objects cannot see through); on
+  // the QCIF cassette that search costs about what the whole frame's does.
   kSync,
   // On a thread the Tracker owns, over the latest frame handed to it (a
   // frame offered while it is busy is not searched: never a backlog).
