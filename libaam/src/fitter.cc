@@ -415,8 +415,13 @@ void RefineProjectOut(const ModelData& d, const cv::Mat& level0, const FitOption
   po.method = o.refine_method == FitOptions::RefineMethod::kFiniteDifference
                   ? internal::ProjectOutOptions::Method::kFiniteDifference
                   : internal::ProjectOutOptions::Method::kInverseCompositional;
-  // Under the robust norm the stage leaves out the level-0 fit's outliers.
-  if (robust) po.weights = &ws.evaluators[0].weights();
+  // Under the robust norm the stage leaves out the level-0 fit's outliers,
+  // and the cells that took a plane (a highlight's halo): the stage fits
+  // the raw residual, where the plane is still in. With them in, the
+  // highlight's fits were 0.04 px worse on seeds 9-24 (bench_occlusion_seeds
+  // window means 0.207 against 0.169 px) and lost 58 frames instead of 4
+  // on seeds 73-104 (found by the review).
+  if (robust) po.weights = &ws.evaluators[0].weights_without_halo();
   // The level-0 evaluator holds the accepted state's sampling: the stage's start.
   po.start_sampled = &ws.evaluators[0];
   ws.shape_params.noalias() = ws.shape_params_from_params * ws.cur[0];

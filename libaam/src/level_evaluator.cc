@@ -98,7 +98,9 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
   weighted_.resize(m);
   cf_.resize(lm_->texture_from_params.cols());
   weights_.setOnes(m);
+  weights_no_halo_.setOnes(m);
   visible_.setOnes(m);
+  any_halo_ = false;
   visible_fraction_ = 1;
   inlier_fraction_ = 1;
   near_count_.assign(static_cast<size_t>(model.num_points), 0.f);
@@ -672,8 +674,12 @@ double LevelEvaluator::RobustError(double* cut) {
   ApplyLights();  // dg and cell_sum_ under each cell's light
   // Only on a fit whose cells mostly fit (the cut not raised by a high
   // median): far off, a plane explains too much of any residual.
-  if (*cut <= kVisibleScore) HaloCells(kVisibleScore);
-  else std::fill(halo_.begin(), halo_.end(), uint8_t{0});
+  if (*cut <= kVisibleScore) {
+    HaloCells(kVisibleScore);
+  } else {
+    std::fill(halo_.begin(), halo_.end(), uint8_t{0});
+    any_halo_ = false;
+  }
   double cost = 0;
   const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
@@ -683,6 +689,7 @@ double LevelEvaluator::RobustError(double* cut) {
 
 void LevelEvaluator::HaloCells(double visible_cut) {
   const size_t nc = moments_.size();
+  any_halo_ = false;
   bool any = false;
   for (size_t c = 0; c < nc; ++c) {
     halo_[c] = 0;
@@ -755,7 +762,19 @@ void LevelEvaluator::HaloCells(double visible_cut) {
     }
   }
   for (size_t c = 0; c < nc; ++c)
-    if (halo_[c]) cell_sum_[c] = plane_sums_[c].left;
+    if (halo_[c]) {
+      cell_sum_[c] = plane_sums_[c].left;
+      any_halo_ = true;
+    }
+}
+
+const Eigen::VectorXf& LevelEvaluator::weights_without_halo() const {
+  FinishSampleFlags();
+  if (!any_halo_) return weights_;
+  weights_no_halo_ = weights_;  // sized by Reset(): no allocation
+  for (const CellRun& r : runs_)
+    if (halo_[static_cast<size_t>(r.cell)]) std::fill(weights_no_halo_.data() + r.begin, weights_no_halo_.data() + r.end, 0.f);
+  return weights_no_halo_;
 }
 
 void LevelEvaluator::FinishSampleFlags() const {

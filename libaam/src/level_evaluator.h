@@ -74,6 +74,9 @@ class LevelEvaluator {
     FinishSampleFlags();
     return weights_;
   }
+  // weights() with the cells that took a plane (HaloCells) left out too:
+  // for a stage that fits the raw residual, where the plane is still in.
+  const Eigen::VectorXf& weights_without_halo() const;
   // kRobust's prior from an earlier fit (a track's last frame): per sample
   // of the level-0 reference frame, 0 hidden, 1 seen, 2 seen under the
   // second light (SampleVisibility; another size or null: no prior). The
@@ -226,6 +229,8 @@ class LevelEvaluator {
   // Per cell: hidden under its light, so HaloCells tries it; seen with the
   // plane taken out.
   std::vector<uint8_t> halo_candidate_, halo_;
+  bool any_halo_ = false;  // some cell took a plane in the last RobustError()
+  mutable Eigen::VectorXf weights_no_halo_;
   std::vector<int32_t> flood_;  // AssignLights' and HaloCells' stack
   // Pops the `top` cells on flood_ and their grid neighbours in turn; each
   // neighbour n that join(n) takes (it marks n) is pushed.
