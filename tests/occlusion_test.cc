@@ -283,20 +283,19 @@ TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
   }
 }
 
-// A track lost under the highlight is looked for again around where it was
-// lost, under its own (robust) fit options (tracker.cc, kRecallFrames):
-// seed 70's highlight (found on seeds 41-72 of bench_occlusion_seeds)
-// lost the track at frame 83, and the search for new objects, under L2,
-// found it only once the highlight had gone (47 frames lost); now it is
-// found again while the highlight lasts (13 lost). This loss came with
-// the halo's planes (HaloCells): the code before them (17d7737) tracked
-// seed 70 throughout, so the test fails on the code between the two
-// (b57a165), not on that; the recall repairs what the planes broke here.
-TEST(Occlusion, ALostTrackIsFoundAgainUnderTheHighlight) {
+// The project-out stage leaves out the cells that took a plane
+// (HaloCells): it fits the raw residual, where the halo is still in. With
+// them in, seed 70's highlight (found on seeds 41-72 of
+// bench_occlusion_seeds) lost the track at frame 83 and the search for new
+// objects, under L2, found it only once the highlight had gone: 47 frames
+// lost. The code before the planes (17d7737) tracked it throughout too, so
+// this fails on the code between the two (63642b3 to 331fe27).
+TEST(Occlusion, TheStageLeavesTheHalosPlanesOut) {
   const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight, 70), Robust());
   std::cout << "seed 70 highlight: " << Describe(r) << "\n";
+  EXPECT_EQ(r.lost, 0);
   EXPECT_EQ(r.wrong, 0);
-  EXPECT_LE(r.lost_in_window, 30);  // found again within the highlight's 60 frames
+  EXPECT_LE(r.window_mean(), 0.5);
 }
 
 // A moving hand over 30 % for 60 frames: the robust norm keeps the track

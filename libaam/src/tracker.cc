@@ -141,19 +141,6 @@ constexpr double kMaxHiddenDrift = 0.05;
 // lighting"); builds with 0.15 and 0.25 here gave the same 40 % counts.
 constexpr double kSuddenOcclusion = 0.2;
 
-// A track lost (kSync) is looked for again around where it was lost, under
-// the tracks' own fit options, for this many frames, before the search
-// for new objects (which fits under L2); what is found there is taken
-// only with at least kRecallVisible of its samples seen: a fresh fit has
-// no last frame to be checked against, and at 40 % hidden such fits
-// slide (0.7 let a wrong black 40 % frame through). Under a highlight the
-// L2 search finds the object only once the highlight has gone. Chosen on
-// seeds 41-72 of bench_occlusion_seeds (9-24 lose no lighting frame):
-// highlight frames lost 51 -> 17, nothing else moved; 15 and 60 frames
-// gave the same, a visible share of 0.9 found none sooner.
-constexpr long long kRecallFrames = 30;
-constexpr double kRecallVisible = 0.8;
-
 // Mean distance of the hidden landmarks of `cur` from where the similarity
 // that best maps the visible ones of `prev` onto `cur` takes them; 0 when
 // no landmark is hidden, or fewer than 3 are visible (nothing to judge by).
@@ -207,10 +194,7 @@ struct Tracker::Impl {
     const Box from_start = BoundingBox(from.image_from_model * model.ShapeInstance(0, from.params));
     return Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
   }
-  // The region of the last track lost, and the frame it was lost on
-  // (kRecallFrames).
-  Box recall_box;
-  long long recall_frame = std::numeric_limits<long long>::min() / 2;
+
   // Whether a fit's hidden landmarks drift from the motion of its visible
   // ones since last_shape by more than kMaxHiddenDrift of its radius. The
   // cells' vote (point_supported), not the output flags: with those the
@@ -238,7 +222,6 @@ struct Tracker::Impl {
   int search_cursor = 0;
   size_t prior_cursor = 0;
   double box_cost_s = 0;
-  double recall_cost_s = 0;  // the same for the recall of a lost track
   bool budgeted() const { return options.search == SearchMode::kSync && options.search_budget_ms > 0; }
   bool OutOfTime(double reserve_s = 0) const {
     return budgeted() && Clock::now() + std::chrono::duration<double>(reserve_s) >= deadline;
@@ -434,8 +417,6 @@ int Tracker::Impl::PropagateTracks() {
       }
     }
     if (!t.fit.passed_quality) {
-      recall_box = AroundLast(start);
-      recall_frame = frame;
       // Lost: move to the end, reported once by Emit, then dropped.
       std::rotate(tracks.begin() + static_cast<long>(i), tracks.begin() + static_cast<long>(i) + 1, tracks.end());
       --lost_begin;
@@ -466,22 +447,12 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   if (active + static_cast<int>(added.size()) >= options.max_objects) return;
   const bool due = options.redetect_interval > 0 &&
                    (async ? frame - last_submit >= options.redetect_interval : frame % options.redetect_interval == 0);
-  // The recall of a lost track (kRecallFrames): kSync, new objects from
-  // the whole frame, robust tracks (under L2 the search for new objects
-  // fits as the recovery would).
-  const bool recall = !async && options.new_objects == NewObjects::kSearchFrame &&
-                      keep_options.norm == ErrorNorm::kRobust && frame > recall_frame &&
-                      frame - recall_frame <= kRecallFrames;
   std::vector<Box> centre;
   const std::vector<Box>* regions = nullptr;  // null: the whole frame
-  bool search_rest = true;  // false: the recall alone this frame
   switch (options.new_objects) {
     case NewObjects::kSearchFrame:
       if (!priors.empty()) regions = &priors;
-      else if (active != 0 && !due) {
-        if (!recall) return;
-        search_rest = false;
-      }
+      else if (active != 0 && !due) return;
       break;
     case NewObjects::kFromPriors:
       if (priors.empty()) return;
@@ -528,23 +499,7 @@ void Tracker::Impl::SearchNewObjects(int active, const std::vector<Box>& priors)
   }
   std::vector<FitResult> found;
   std::vector<int> found_prior;  // per found: its prior's index, or -1
-  bool recalled = false;
-  if (recall && worth(recall_box) && !OutOfTime(recall_cost_s)) {
-    recalled = true;
-    const Clock::time_point t0 = Clock::now();
-    SearchArea around;
-    around.region = recall_box;
-    around.max_objects = 1;
-    found = recovery.Detect(WholePyramid(), recovery.options(), around);
-    if (!found.empty() && !(found[0].visible_fraction >= kRecallVisible)) found.clear();
-    if (!found.empty()) recall_frame = std::numeric_limits<long long>::min() / 2;  // found again
-    const double cost = std::chrono::duration<double>(Clock::now() - t0).count();
-    recall_cost_s = recall_cost_s == 0 ? cost : 0.8 * recall_cost_s + 0.2 * cost;
-  }
-  if (!found.empty() || !search_rest) {
-    // the lost track found again, or only its recall wanted: no other search
-    if (!recalled) report.search = SearchActivity::kNone;
-  } else if (regions != nullptr) {
+  if (regions != nullptr) {
     // With a budget the boxes take turns: each frame starts where the last
     // one stopped.
     const size_t n = regions->size();
@@ -719,8 +674,6 @@ void Tracker::set_options(const TrackerOptions& options) {
   fresh->search_part = impl_->search_part;
   fresh->search_cursor = impl_->search_cursor;
   fresh->prior_cursor = impl_->prior_cursor;
-  fresh->recall_box = impl_->recall_box;
-  fresh->recall_frame = impl_->recall_frame;
   fresh->report = impl_->report;
   impl_ = std::move(fresh);  // joins the old search thread, if any
 }
@@ -729,7 +682,6 @@ const FrameReport& Tracker::last_frame() const { return impl_->report; }
 
 void Tracker::Reset() {
   impl_->tracks.clear();
-  impl_->recall_frame = std::numeric_limits<long long>::min() / 2;
   impl_->out.clear();
   impl_->search_part = impl_->search_cursor = 0;
   impl_->prior_cursor = 0;

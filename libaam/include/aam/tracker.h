@@ -29,11 +29,7 @@ const char* NewObjectsName(NewObjects n);
 // Where the search for new objects runs.
 enum class SearchMode {
   // In Process(): the output depends on the frames alone (unless
-  // search_budget_ms bounds it by time). With new_objects kSearchFrame and
-  // the robust norm, for 30 frames after a track is lost the region it was
-  // lost in is searched again first, under the tracks' own fit options (a
-  // lighting change the L2 search for new objects cannot see through); on
-  // the QCIF cassette that search costs about what the whole frame's does.
+  // search_budget_ms bounds it by time).
   kSync,
   // On a thread the Tracker owns, over the latest frame handed to it (a
   // frame offered while it is busy is not searched: never a backlog).
@@ -97,9 +93,8 @@ struct TrackerOptions {
   // kSync: about the most time in milliseconds one Process() takes. The
   // objects tracked are always tracked; the search for new ones (prior
   // boxes in turn, the whole frame resuming where the last frame stopped,
-  // re-initialising a failing track, the region of one lost) uses what is
-  // left, and at least a tenth of the budget (one prior box) so it always
-  // moves on. 0 = no bound
+  // re-initialising a failing track) uses what is left, and at least a
+  // tenth of the budget (one prior box) so it always moves on. 0 = no bound
   // (the output is then reproducible run after run). Not read by kAsync.
   double search_budget_ms = 0;
   // kAsync: the search thread's nice value (Linux; 0 = as the caller).
