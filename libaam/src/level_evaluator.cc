@@ -70,14 +70,17 @@ constexpr double kSwapLights = 2.0;
 // textured cell must also be left with at most kHaloTextureLeft of the
 // model texture's variance over it; a flat cell joins from a neighbour,
 // left with at most kHaloFlatLeft times its expected mse. Chosen on the
-// occlusion validation seeds 9-24 (bench_occlusion_seeds): the highlight's
-// visible landmarks flagged 7.8 -> 4.7 %, hand 40 % lost 7 -> 8 frames,
-// nothing else moved. Tried there: a texture share of 0.5 let occluders
-// through (hand 20 %: hidden landmarks flagged 96 -> 89 %); no share and
-// no contrast condition, more so (37 %); flat cells left within the
-// visible score lost 62 hand 40 % frames, within 1x 50 highlight frames
-// (2x-3x: 8 and 0); the planes taken out at a raised cut too (far from the
-// fit) took the IMM frontal faces from 0.039 to 0.128 (imm_test).
+// occlusion validation seeds 9-24 (bench_occlusion_seeds; with the
+// project-out stage leaving these cells out, fitter.cc): the highlight's
+// visible landmarks flagged 7.8 -> 4.6 %, its window mean 0.182 -> 0.169
+// px, hand 40 % lost 7 -> 8 frames, nothing else moved (the talking face's
+// cross-validation 2.040 -> 2.050 px). Tried there: a texture share of 0.5
+// let occluders through (hand 20 %: hidden landmarks flagged 96 -> 89 %);
+// no share and no contrast condition, more so (37 %); flat cells left
+// within the visible score lost 62 hand 40 % frames, within 1x 50
+// highlight frames (within 2x and 3x: 8 hand frames, no highlight frame);
+// the planes taken out at a raised cut too (far from the fit) took the IMM
+// frontal faces from 0.039 to 0.128 (imm_test).
 constexpr double kHaloUnexplained = 0.5;
 constexpr double kHaloTextureLeft = 0.25;
 constexpr double kHaloFlatLeft = 3.0;
