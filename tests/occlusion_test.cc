@@ -328,8 +328,9 @@ TEST(Occlusion, ShadowAndHighlightKeepTheTrackOnSeeds1To5) {
 // shadow's. A brightening plane per cell now explains the halo where
 // neither light does (level_evaluator.cc, HaloCells; chosen on seeds
 // 9-24): on seed 1 the highlight flagged 183 of 2400 visible landmarks
-// (7.6 %) before it, 110 (4.6 %) with it; the shadow 66 either way. Over
-// seeds 1-5 pooled it is 605 of 12000 (5.04 %, 1000 before), not asserted.
+// (7.6 %) before it, 114 (4.8 %) with it; the shadow 66 either way. Over
+// seeds 1-5 pooled 584 of 12000 (4.9 %, 1000 before; bench_occlusion_seeds
+// --seeds 1-5).
 TEST(Occlusion, TheHighlightsHaloIsNotFlagged) {
   for (Lighting l : {Lighting::kShadowEdge, Lighting::kHighlight}) {
     const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, l), Robust());
