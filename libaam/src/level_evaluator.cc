@@ -675,14 +675,7 @@ double LevelEvaluator::RobustError(double* cut) {
   if (two) AssignLights(*cut, true);
   else std::fill(cell_state_.begin(), cell_state_.end(), uint8_t{1});
   ApplyLights();  // dg and cell_sum_ under each cell's light
-  // Only on a fit whose cells mostly fit (the cut not raised by a high
-  // median): far off, a plane explains too much of any residual.
-  if (*cut <= kVisibleScore) {
-    HaloCells(kVisibleScore);
-  } else {
-    std::fill(halo_.begin(), halo_.end(), uint8_t{0});
-    any_halo_ = false;
-  }
+  HaloCells(*cut, kVisibleScore);
   double cost = 0;
   const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
@@ -690,12 +683,15 @@ double LevelEvaluator::RobustError(double* cut) {
   return cost;
 }
 
-void LevelEvaluator::HaloCells(double visible_cut) {
+void LevelEvaluator::HaloCells(double cut, double visible_cut) {
   const size_t nc = moments_.size();
   any_halo_ = false;
+  std::fill(halo_.begin(), halo_.end(), uint8_t{0});
+  // Only on a fit whose cells mostly fit (the cut not raised by a high
+  // median): far off, a plane explains too much of any residual.
+  if (cut > visible_cut) return;
   bool any = false;
   for (size_t c = 0; c < nc; ++c) {
-    halo_[c] = 0;
     halo_candidate_[c] = plane_[c].ok && cell_sum_[c] > visible_cut * cell_expect_[c];
     any = any || halo_candidate_[c];
     plane_sums_[c] = PlaneSums{};
@@ -703,17 +699,20 @@ void LevelEvaluator::HaloCells(double visible_cut) {
   if (!any) return;  // the steady state of a clean track: no pass
   const WarpTable& w = lm_->warp;
   const int ch = model_->channels;
+  // A run holds whole pixels (PrepareCells): walked by pixel, then channel.
   for (const CellRun& r : runs_) {
     const size_t c = static_cast<size_t>(r.cell);
     if (!halo_candidate_[c]) continue;
     PlaneSums& s = plane_sums_[c];
     const PlaneGeometry& g = plane_[c];
-    for (int32_t i = r.begin; i < r.end; ++i) {
-      const size_t p = static_cast<size_t>(i / ch);
-      const double v = dg_(i);
-      s.r += v;
-      s.rx += v * (w.pixel_x[p] - g.cx);
-      s.ry += v * (w.pixel_y[p] - g.cy);
+    for (int32_t i = r.begin, p = r.begin / ch; i < r.end; ++p) {
+      const double x = w.pixel_x[static_cast<size_t>(p)] - g.cx, y = w.pixel_y[static_cast<size_t>(p)] - g.cy;
+      for (int k = 0; k < ch; ++k, ++i) {
+        const double v = dg_(i);
+        s.r += v;
+        s.rx += v * x;
+        s.ry += v * y;
+      }
     }
   }
   // Least squares: the plane's height and slopes, and the mse it leaves.
@@ -759,9 +758,10 @@ void LevelEvaluator::HaloCells(double visible_cut) {
     if (!halo_[c]) continue;
     const PlaneSums& s = plane_sums_[c];
     const PlaneGeometry& g = plane_[c];
-    for (int32_t i = r.begin; i < r.end; ++i) {
-      const size_t p = static_cast<size_t>(i / ch);
-      dg_(i) -= static_cast<float>(s.height + s.gx * (w.pixel_x[p] - g.cx) + s.gy * (w.pixel_y[p] - g.cy));
+    for (int32_t i = r.begin, p = r.begin / ch; i < r.end; ++p) {
+      const auto plane = static_cast<float>(s.height + s.gx * (w.pixel_x[static_cast<size_t>(p)] - g.cx) +
+                                            s.gy * (w.pixel_y[static_cast<size_t>(p)] - g.cy));
+      for (int k = 0; k < ch; ++k, ++i) dg_(i) -= plane;
     }
   }
   for (size_t c = 0; c < nc; ++c)

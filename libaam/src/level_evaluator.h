@@ -148,10 +148,11 @@ class LevelEvaluator {
   // through neighbours; 1 for the rest; 0 for those beyond the cut unless
   // `all`.
   void AssignLights(double cut, bool all);
-  // Additive light that is neither light (a highlight's halo): each cell
-  // still hidden whose residual a brightening plane over the cell mostly
-  // explains has that plane taken out of dg and cell_sum_.
-  void HaloCells(double visible_cut);
+  // Additive light that is neither light (a highlight's halo): when the
+  // level's cut is not raised past visible_cut, each cell still hidden
+  // whose residual a brightening plane over the cell mostly explains has
+  // that plane taken out of dg and cell_sum_ (halo_).
+  void HaloCells(double cut, double visible_cut);
   // Its gain within [kMinRelight, 1 / kMinRelight] of the first's.
   static bool PlausibleSecondLight(const Light& first, const Light& second);
   // Whether cell c takes the second light, given its mse under each.

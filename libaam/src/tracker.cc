@@ -188,13 +188,6 @@ struct Tracker::Impl {
   FitWorkspace workspace;
   FitState start;
   Shape last_shape;  // a track's landmarks before this frame's fit (HiddenDrift)
-  // A failing track's search region: around its last fit and this frame's
-  // start (the prediction may be what failed).
-  Box AroundLast(const FitState& from) const {
-    const Box from_start = BoundingBox(from.image_from_model * model.ShapeInstance(0, from.params));
-    return Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
-  }
-
   // Whether a fit's hidden landmarks drift from the motion of its visible
   // ones since last_shape by more than kMaxHiddenDrift of its radius. The
   // cells' vote (point_supported), not the output flags: with those the
@@ -396,7 +389,8 @@ int Tracker::Impl::PropagateTracks() {
         around.max_objects = 1;
         // Around the last fit and the prediction both: the prediction may be
         // what failed.
-        around.region = AroundLast(start);
+        const Box from_start = BoundingBox(start.image_from_model * model.ShapeInstance(0, start.params));
+        around.region = Grow(last_shape.cols() > 0 ? Union(BoundingBox(last_shape), from_start) : from_start, 1.2);
         std::vector<FitResult> found = recovery.Detect(WholePyramid(), recovery.options(), around);
         // The fit found must not drift from the last one either: at 40 %
         // hidden, the search's fit can settle with the hidden side slid
