@@ -302,13 +302,18 @@ void LevelEvaluator::CopyVisibilityPrior(const LevelEvaluator& from) {
 }
 
 void LevelEvaluator::SampleVisibility(std::vector<uint8_t>& visible) const {
-  FinishSampleFlags();
   const int ch = model_->channels;
   const Eigen::Index n = visible_.size() / ch;
   visible.resize(static_cast<size_t>(n));
-  for (Eigen::Index p = 0; p < n; ++p) {
-    const bool second = cells_ready_ && cell_state_[static_cast<size_t>(cell_[static_cast<size_t>(p)])] == 2;
-    visible[static_cast<size_t>(p)] = visible_(p * ch) == 0.f ? 0 : second ? 2 : 1;
+  if (!cells_ready_) {  // no RobustError() yet: every sample is seen
+    std::fill(visible.begin(), visible.end(), uint8_t{1});
+    return;
+  }
+  // A cell's samples share its flag and light; a run holds whole pixels.
+  for (const CellRun& r : runs_) {
+    const size_t c = static_cast<size_t>(r.cell);
+    const uint8_t v = (cell_out_[c] & 2) ? 0 : cell_state_[c] == 2 ? 2 : 1;
+    std::fill(visible.begin() + r.begin / ch, visible.begin() + r.end / ch, v);
   }
 }
 
@@ -512,14 +517,13 @@ void LevelEvaluator::ApplyLights() {
   for (size_t c = 0; c < moments_.size(); ++c) cell_sum_[c] = CellMse(c, lights_[cell_state_[c] == 2 ? 1 : 0]);
   const float a1 = static_cast<float>(lights_[0].a), b1 = static_cast<float>(lights_[0].b);
   const float a2 = static_cast<float>(lights_[1].a), b2 = static_cast<float>(lights_[1].b);
-  if (std::find(cell_state_.begin(), cell_state_.end(), uint8_t{2}) == cell_state_.end()) {
-    dg_ = (a1 * g_image_.array() + b1).matrix() - g_model_;  // one light: vectorised
-    return;
-  }
+  // The first light over every sample, vectorised; then the second
+  // light's runs (a shadow's cells: few) again under it.
+  dg_ = (a1 * g_image_.array() + b1).matrix() - g_model_;
+  if (std::find(cell_state_.begin(), cell_state_.end(), uint8_t{2}) == cell_state_.end()) return;
   for (const CellRun& r : runs_) {
-    const bool second = cell_state_[static_cast<size_t>(r.cell)] == 2;
-    const float a = second ? a2 : a1, b = second ? b2 : b1;
-    for (int32_t i = r.begin; i < r.end; ++i) dg_(i) = a * g_image_(i) + b - g_model_(i);
+    if (cell_state_[static_cast<size_t>(r.cell)] != 2) continue;
+    for (int32_t i = r.begin; i < r.end; ++i) dg_(i) = a2 * g_image_(i) + b2 - g_model_(i);
   }
 }
 
@@ -605,7 +609,7 @@ Eigen::Index LevelEvaluator::ClassifyCells(double cut, double visible_cut, doubl
 double LevelEvaluator::RobustError(double* cut) {
   const Eigen::Index m = dg_.size();
   if (m == 0) return 0;
-  flags_pending_ = false;  // the last call's, superseded
+  flags_pending_ = visible_pending_ = false;  // the last call's, superseded
   if (!cells_ready_) PrepareCells();
   const size_t nc = moments_.size();
   CellMoments();  // every fit below works on the cells' moments
@@ -783,18 +787,23 @@ const Eigen::VectorXf& LevelEvaluator::weights_without_halo() const {
 void LevelEvaluator::FinishSampleFlags() const {
   if (!flags_pending_) return;
   float* w = weights_.data();
-  float* v = visible_.data();
-  for (const CellRun& r : runs_) {
-    const uint8_t f = cell_out_[static_cast<size_t>(r.cell)];
-    std::fill(w + r.begin, w + r.end, (f & 1) ? 0.f : 1.f);
-    std::fill(v + r.begin, v + r.end, (f & 2) ? 0.f : 1.f);
-  }
+  for (const CellRun& r : runs_) std::fill(w + r.begin, w + r.end, cell_outlying(static_cast<size_t>(r.cell)) ? 0.f : 1.f);
   weighted_ = dg_.cwiseProduct(weights_);
   flags_pending_ = false;
+  visible_pending_ = true;
+}
+
+void LevelEvaluator::FinishVisible() const {
+  FinishSampleFlags();
+  if (!visible_pending_) return;
+  float* v = visible_.data();
+  for (const CellRun& r : runs_)
+    std::fill(v + r.begin, v + r.end, (cell_out_[static_cast<size_t>(r.cell)] & 2) ? 0.f : 1.f);
+  visible_pending_ = false;
 }
 
 double LevelEvaluator::RobustInlierError(double min_fraction) const {
-  FinishSampleFlags();
+  FinishVisible();
   if (!(visible_fraction_ >= min_fraction) || visible_fraction_ <= 0) return std::numeric_limits<double>::infinity();
   double sum = 0, n = 0;
   for (Eigen::Index i = 0; i < dg_.size(); ++i)
@@ -825,7 +834,7 @@ void LevelEvaluator::PointVisibility(bool robust, std::vector<uint8_t>& visible,
     std::fill(visible.begin(), visible.end(), uint8_t{1});
     return;
   }
-  FinishSampleFlags();
+  FinishVisible();
   // The entries (PrepareCells) in the order of the warp table, so each
   // landmark's sum is the same float as when made per call.
   std::fill(near_inliers_.begin(), near_inliers_.end(), 0.f);
