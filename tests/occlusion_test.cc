@@ -266,6 +266,25 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
   EXPECT_LE(wrong, kHeldOutFortyPercentWrong);
 }
 
+// A track sliding off an object 40 % hidden under textured clutter is
+// reported lost, not wrong. On these six seeds of bench_occlusion_seeds
+// (found on its seeds 105-296) the fit slid 2.1-2.8 px over a few frames,
+// losing visible cells as it went (visible fraction 0.50-0.55, just over
+// the presence test's 0.5) while the error over the cells still seen
+// stayed within the threshold: 9 wrong frames before the margin's cost
+// test (fitter.cc, kMarginVisible and kMarginCost), 0 with it. Each
+// sequence must also be tracked again after the clutter has gone.
+TEST(Occlusion, ASlideOffAPartlyHiddenObjectIsReportedLost) {
+  int wrong = 0;
+  for (uint32_t seed : {124u, 142u, 153u, 215u, 219u, 287u}) {
+    const TrackRun r = Track(Sequence(Occluder::kClutter, 0.4, Lighting::kNone, seed), Robust());
+    std::cout << "seed " << seed << " clutter 40 %: " << Describe(r) << "\n";
+    wrong += r.wrong;
+    if (r.lost_in_window > 0) EXPECT_GE(r.reacquired_after, 0) << "seed " << seed;
+  }
+  EXPECT_EQ(wrong, 0);
+}
+
 // A fit found again around a failing track must not drift either. Seed 37
 // of the black band at 40 % (found on the fresh seeds 25-40 of
 // bench_occlusion_seeds): the track failed at frame 103 and the search

@@ -22,6 +22,20 @@ constexpr double kInlierCutoff = 3.5;  // residual cutoff, in threshold sd's
 constexpr double kMinInliers = 0.5;    // fraction of samples (Huber, Lorentzian)
 // ErrorNorm::kRobust solves on the inliers when at least this many are.
 constexpr double kMinUpdateInliers = 0.3;
+// ErrorNorm::kRobust's presence on the margin: a fit whose visible fraction
+// is within kMarginVisible of FitOptions::min_visible_fraction must also
+// have its whole cost E (the outlying cells' truncated share included)
+// within kMarginCost of the threshold. A track sliding off a partly hidden
+// object loses visible cells as it goes and gains cost, while the error
+// over the cells still seen stays within the threshold (the slow slides
+// under textured clutter at 40 % hidden: 2.1-2.8 px off at visible
+// fractions 0.50-0.55 and E 0.44-0.65 against a threshold of 0.61, on the seeds
+// 105-296 of bench_occlusion_seeds, where the values were read). Checked
+// on the fresh seeds 297-488: 40 % wrong frames 7 -> 2, lost frames at
+// 40 % 3317 -> 6867 (allowed there), lighting unchanged within 1 sequence;
+// the 20 % kinds never reach the margin (README "Occlusion and lighting").
+constexpr double kMarginVisible = 0.06;
+constexpr double kMarginCost = 0.65;
 }  // namespace
 
 using internal::ClampParams;
@@ -437,7 +451,8 @@ void RefineProjectOut(const ModelData& d, const cv::Mat& level0, const FitOption
 }
 
 // Phase 4: presence. E against the learnt threshold. Under kRobust, E over
-// the visible samples, at least min_visible_fraction of them; under Huber
+// the visible samples, at least min_visible_fraction of them (and on the
+// margin of that fraction the whole E within kMarginCost); under Huber
 // and Lorentzian, E over the inlier samples (|dg| within kInlierCutoff
 // threshold sd's, at least kMinInliers of them), since the norm's own E
 // saturates on outliers.
@@ -447,6 +462,9 @@ bool PassesQuality(const LevelModel& lf, LevelEvaluator& ev, const FitOptions& o
   double presence = last.error;
   if (o.norm == ErrorNorm::kRobust) {
     presence = ev.RobustInlierError(o.min_visible_fraction);
+    if (ev.visible_fraction() < o.min_visible_fraction + kMarginVisible &&
+        last.error > kMarginCost * result.error_threshold)
+      return false;
   }
   else if (o.norm != ErrorNorm::kL2)
     presence = ev.InlierError(kInlierCutoff * std::sqrt(std::max(lf.error_threshold, 1e-12)), kMinInliers);
