@@ -272,15 +272,23 @@ TEST(Occlusion, FortyPercentHiddenOnHeldOutSeeds) {
 // losing visible cells as it went (visible fraction 0.50-0.55, just over
 // the presence test's 0.5) while the error over the cells still seen
 // stayed within the threshold: 9 wrong frames before the margin's cost
-// test (fitter.cc, kMarginVisible and kMarginCost), 0 with it. Each
-// sequence must also be tracked again after the clutter has gone.
+// test (fitter.cc, kMarginVisible and kMarginCost), 0 with it. The seeds
+// are those the margin's values were read on (a regression test; the
+// check set is in the README). Frames may be lost only within the
+// clutter's window, and each sequence is tracked again within
+// kReacquireFrames of its end.
 TEST(Occlusion, ASlideOffAPartlyHiddenObjectIsReportedLost) {
   int wrong = 0;
   for (uint32_t seed : {124u, 142u, 153u, 215u, 219u, 287u}) {
     const TrackRun r = Track(Sequence(Occluder::kClutter, 0.4, Lighting::kNone, seed), Robust());
     std::cout << "seed " << seed << " clutter 40 %: " << Describe(r) << "\n";
     wrong += r.wrong;
-    if (r.lost_in_window > 0) EXPECT_GE(r.reacquired_after, 0) << "seed " << seed;
+    EXPECT_EQ(r.lost, r.lost_in_window) << "seed " << seed << ": frames lost outside the clutter's window";
+    const int end = synth::DisturbanceWindow(Sequence(Occluder::kClutter, 0.4, Lighting::kNone, seed)).end;
+    if (r.lost_in_window > 0) {
+      EXPECT_GE(r.reacquired_after, 0) << "seed " << seed;
+      EXPECT_LE(r.reacquired_after, end + kReacquireFrames) << "seed " << seed;
+    }
   }
   EXPECT_EQ(wrong, 0);
 }

@@ -29,8 +29,9 @@ constexpr double kMinUpdateInliers = 0.3;
 // object loses visible cells as it goes and gains cost, while the error
 // over the cells still seen stays within the threshold (the slow slides
 // under textured clutter at 40 % hidden: 2.1-2.8 px off at visible
-// fractions 0.50-0.55 and E 0.44-0.65 against a threshold of 0.61, on the seeds
-// 105-296 of bench_occlusion_seeds, where the values were read). Checked
+// fractions 0.50-0.55 and E 0.72-1.06 x the threshold, on the seeds
+// 105-296 of bench_occlusion_seeds, where the values were read; tuned at
+// FitOptions::quality_factor 1, the tracker's). Checked
 // on the fresh seeds 297-488: 40 % wrong frames 7 -> 2, lost frames at
 // 40 % 3317 -> 6867 (allowed there), lighting unchanged within 1 sequence;
 // the 20 % kinds never reach the margin (README "Occlusion and lighting").

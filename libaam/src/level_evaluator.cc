@@ -104,6 +104,7 @@ void LevelEvaluator::Reset(const ModelData& model, int level) {
   weights_no_halo_.setOnes(m);
   visible_.setOnes(m);
   any_halo_ = false;
+  flags_pending_ = visible_pending_ = false;  // nothing of an earlier model's cells
   visible_fraction_ = 1;
   inlier_fraction_ = 1;
   near_count_.assign(static_cast<size_t>(model.num_points), 0.f);
@@ -683,7 +684,7 @@ double LevelEvaluator::RobustError(double* cut) {
   double cost = 0;
   const Eigen::Index inliers = ClassifyCells(*cut, kVisibleScore, &cost);
   inlier_fraction_ = static_cast<double>(inliers) / static_cast<double>(m);
-  flags_pending_ = true;  // weights, visibility, weighted residual: FinishSampleFlags
+  flags_pending_ = true;  // weights, weighted residual: FinishSampleFlags; visibility: FinishVisible
   return cost;
 }
 
@@ -787,7 +788,7 @@ const Eigen::VectorXf& LevelEvaluator::weights_without_halo() const {
 void LevelEvaluator::FinishSampleFlags() const {
   if (!flags_pending_) return;
   float* w = weights_.data();
-  for (const CellRun& r : runs_) std::fill(w + r.begin, w + r.end, cell_outlying(static_cast<size_t>(r.cell)) ? 0.f : 1.f);
+  for (const CellRun& r : runs_) std::fill(w + r.begin, w + r.end, (cell_out_[static_cast<size_t>(r.cell)] & 1) ? 0.f : 1.f);
   weighted_ = dg_.cwiseProduct(weights_);
   flags_pending_ = false;
   visible_pending_ = true;

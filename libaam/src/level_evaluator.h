@@ -77,18 +77,6 @@ class LevelEvaluator {
   // weights() with the cells that took a plane (HaloCells) left out too:
   // for a stage that fits the raw residual, where the plane is still in.
   const Eigen::VectorXf& weights_without_halo() const;
-  // The cells behind weights(), after RobustError(): the texture vector cut
-  // into runs of consecutive entries of one cell (the warp table walks
-  // triangles row by row, so a run is up to a cell's side), and whether a
-  // cell is outlying (its samples' weight 0). Per-sample passes over cells
-  // accumulate and write a run at a time rather than indexing a cell per
-  // entry.
-  struct CellRun {
-    int32_t begin, end, cell;  // texture entries [begin, end)
-  };
-  const std::vector<CellRun>& cell_runs() const { return runs_; }
-  size_t num_cells() const { return cell_count_.size(); }
-  bool cell_outlying(size_t c) const { return (cell_out_[c] & 1) != 0; }
   // kRobust's prior from an earlier fit (a track's last frame): per sample
   // of the level-0 reference frame, 0 hidden, 1 seen, 2 seen under the
   // second light (SampleVisibility; another size or null: no prior). The
@@ -176,7 +164,8 @@ class LevelEvaluator {
   float MedianOfScratch(Eigen::Index n);
   // Outlying cells (score above `cut`), hidden ones (above `visible_cut`)
   // and the truncated cost from cell_sum_ (cell_out_; the per-sample
-  // weights and visibility follow from it in FinishSampleFlags); returns
+  // weights follow from it in FinishSampleFlags, the visibility in
+  // FinishVisible); returns
   // the inlier count.
   Eigen::Index ClassifyCells(double cut, double visible_cut, double* cost);
   // The cells, their expected residuals and contrasts, and the map to
@@ -198,8 +187,9 @@ class LevelEvaluator {
   mutable bool flags_pending_ = false;
   void FinishSampleFlags() const;
   // visible_ is made later still, from the same cells, by the few readers
-  // that need it (presence, landmark visibility): cell_out_ changes only
-  // in RobustError(), which supersedes both.
+  // that need it (presence, landmark visibility): cell_out_ is rewritten
+  // only by RobustError(), which supersedes both, and by PrepareCells()
+  // (after Reset(), which clears both).
   mutable bool visible_pending_ = false;
   void FinishVisible() const;
   Eigen::VectorXf cf_;
@@ -208,7 +198,14 @@ class LevelEvaluator {
   Eigen::VectorXf abs_;
   double visible_fraction_ = 1;
   std::vector<int32_t> cell_, cell_count_;  // per sample pixel its cell; per cell its pixels
-  std::vector<CellRun> runs_;  // cell_runs()
+  // The texture vector cut into runs of consecutive entries of one cell
+  // (the warp table walks triangles row by row, so a run is up to a cell's
+  // side): the per-sample passes over cells accumulate and write a run at
+  // a time rather than indexing a cell per entry.
+  struct CellRun {
+    int32_t begin, end, cell;  // texture entries [begin, end)
+  };
+  std::vector<CellRun> runs_;
   // Per cell: its mse (scratch before ApplyLights()), expected mse on a
   // good fit, contrast (the mean texture's variance over it), moments;
   // flags (1 out, 2 hidden), priors (hidden; under the second light),

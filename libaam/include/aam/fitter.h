@@ -89,7 +89,10 @@ enum class ErrorNorm {
   // project-out stage fits its texture on the inliers alone (a weighted
   // projection); the presence test needs min_visible_fraction of the
   // samples in visible cells (score <= 6) and their error within the
-  // threshold; FitResult reports the visible fraction and each landmark's
+  // threshold, and a fit with less than 0.06 over that fraction must
+  // also have its whole cost E within 0.65 of the threshold (a fit sliding
+  // off a partly hidden object loses visible cells while the ones still
+  // seen fit); FitResult reports the visible fraction and each landmark's
   // visibility, and FitState::visible carries which cells were hidden or
   // under the second light to the next frame. The tracker's default.
   kRobust,
@@ -123,7 +126,8 @@ struct FitOptions {
   // 3.5 threshold sd's, at least half of them; see passed_quality.)
   double quality_factor = 1.0;       // multiplies the model's E threshold
   // ErrorNorm::kRobust: the presence test also needs at least this
-  // fraction of the texture samples visible (in [0, 1]).
+  // fraction of the texture samples visible (in [0, 1]); within 0.06 of it,
+  // E within 0.65 of the threshold as well (so at 0.94 or more, every fit).
   double min_visible_fraction = 0.5;
   double param_limit_sigma = 3.0;    // clamp |c_i| <= limit * sigma_i
   // Optional last stage when the fit reaches level 0: pose and shape
@@ -179,7 +183,8 @@ struct FitResult {
   // The coarse-to-fine search (Eq. (9)-(10)), before any project-out stage.
   double error = 0;                  // E / m at the finest level fitted
   double error_threshold = 0;        // the quality threshold it was tested against
-  // error <= threshold (under a robust norm: E over the inlier samples) and
+  // error <= threshold (under a robust norm: E over the inlier samples;
+  // under kRobust also the margin of min_visible_fraction, FitOptions) and
   // >= 90 % of the samples inside the image.
   bool passed_quality = false;
   Termination termination = Termination::kMaxIterations;
