@@ -114,7 +114,6 @@ struct FitScratch {
   // minus the outliers' outer products.
   struct RobustLevel {
     Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jacobian_t;
-    Eigen::MatrixXf jacobian_cols;  // the same, column-major: a sample's column contiguous (gathered)
     Eigen::MatrixXd jtj;
     // The solve's buffers, sized (4 + p).
     Eigen::MatrixXf outer;
@@ -185,7 +184,6 @@ struct FitScratch {
       const Eigen::MatrixXd jt = rrt.ldlt().solve(r);
       RobustLevel& rl = robust[l];
       rl.jacobian_t = jt.cast<float>();
-      rl.jacobian_cols = rl.jacobian_t;
       rl.jtj = jt * jt.transpose();
       const Eigen::Index q = jt.rows();
       rl.outer.setZero(q, q);
@@ -336,7 +334,7 @@ void RobustUpdate(const ModelData& d, const LevelEvaluator& ev, size_t li, FitSc
   const bool few_outliers = ev.inlier_fraction() >= 0.5;
   Eigen::Index n = 0;
   for (Eigen::Index i = 0; i < m; ++i)
-    if ((w(i) == 0.f) == few_outliers) ws.gathered.col(n++).head(q) = rl.jacobian_cols.col(i);
+    if ((w(i) == 0.f) == few_outliers) ws.gathered.col(n++).head(q) = jt.col(i);
   auto g = ws.gathered.topLeftCorner(q, n);
   rl.outer.noalias() = g * g.transpose();
   Eigen::MatrixXd& h = rl.hessian;

@@ -82,7 +82,6 @@ void ProjectOutRefiner::Reset(const ModelData& model, int level, double gradient
   const Eigen::Index qmax = 2 + lm_->texture_modes.cols();
   outlier_index_.assign(static_cast<size_t>(m), 0);
   basis_out_.setZero(m, qmax);
-  basis_out_t_.setZero(qmax, m);
   gram_.setZero(qmax, qmax);
   gram_f_.setZero(qmax, qmax);
   theta_.setZero(qmax);
@@ -430,7 +429,6 @@ void ProjectOutRefiner::PrepareWeights() {
   for (Eigen::Index i = 0; i < weights_->size(); ++i)
     if ((*weights_)(i) == 0.f) {
       basis_out_.row(outliers_).head(q) = basis_.row(i).head(q);
-      basis_out_t_.col(outliers_).head(q) = basis_.row(i).head(q).transpose();
       outlier_index_[static_cast<size_t>(outliers_++)] = static_cast<int32_t>(i);
     }
   if (outliers_ == 0) return;
@@ -524,7 +522,7 @@ double ProjectOutRefiner::ProjectResidual(double inside, Eigen::VectorXf& out) {
     auto basis = basis_.leftCols(q);
     theta_f_.head(q).noalias() = basis.transpose() * out;
     for (Eigen::Index j = 0; j < outliers_; ++j)
-      theta_f_.head(q) -= basis_out_t_.col(j).head(q) * out(outlier_index_[static_cast<size_t>(j)]);
+      theta_f_.head(q) -= basis_out_.row(j).head(q).transpose() * out(outlier_index_[static_cast<size_t>(j)]);
     theta_.head(q) = gram_ldlt_.solve(theta_f_.head(q).cast<double>());
     theta_f_.head(q) = theta_.head(q).cast<float>();
     out.noalias() -= basis * theta_f_.head(q);

@@ -184,9 +184,6 @@ class ProjectOutRefiner {
   Eigen::LDLT<Eigen::MatrixXd> gram_ldlt_;
   Eigen::VectorXd theta_;
   Eigen::VectorXf theta_f_;
-  // basis_out_ transposed, qmax x m: each outlier's row contiguous, for
-  // ProjectResidual's per-iteration downdate (the same sums, in the same order).
-  Eigen::MatrixXf basis_out_t_;
   int sd_modes_ = -2;                // modes projected out of sd_ (-2: not prepared)
   std::vector<std::array<double, 4>> ref_inverse_;   // per triangle: inverse of [r1-r0, r2-r0]
   std::vector<int> vertex_triangles_, vertex_triangle_begin_;
