@@ -1,6 +1,7 @@
 #include "aam/tracker.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -130,6 +131,21 @@ FitOptions SearchFitOptions(const FitOptions& fit) {
 // the track is reported lost rather than wrong. It catches a jump, not a
 // slow slide (README, "Occlusion and lighting").
 constexpr double kMaxHiddenDrift = 0.05;
+// A jump is also judged against the track's fits of this many frames
+// before the last: one that brings the hidden landmarks back to where one
+// of those puts them (moved as its visible ones moved since) undoes an
+// earlier slide, and is kept. Under aam-synth's highlight a fit can slide
+// a corner 3-4 px over a few frames at no rise in cost, then snap back;
+// judged against the slid fit alone, the return was reported lost, and the
+// L2 search found the object only after the highlight (bench_occlusion_seeds
+// over seeds 1-872: the highlight's lost frames 1355 -> 169, the 40 %
+// kinds' wrong frames no more on any set; README "Occlusion and lighting").
+constexpr int kDriftHistory = 10;
+// ... and only when its cost is well within the threshold (E <= this many
+// thresholds). The jumps that went to a wrong place this way were clutter
+// 40 % fits at 0.81-1.4 thresholds (seeds 489-680, from a scratch trace
+// not in the repo); those that undid a slide were at 0.17-0.62.
+constexpr double kUndoMaxCost = 0.65;
 
 // A robust track (ErrorNorm::kRobust) whose visible fraction falls by more
 // than this in one frame was fitted under last frame's visibility prior,
@@ -165,6 +181,17 @@ struct Tracker::Impl {
     int prior = -1;      // the prior box it started from, in its first frame
     FitResult fit;
     internal::ConstantVelocityKalman kalman;
+    // The shapes of its last kDriftHistory frames before the last one, a
+    // ring (Drifted).
+    std::array<Shape, kDriftHistory> history;
+    int history_size = 0, history_head = 0;
+    void Remember(const Shape& s) {
+      if (history_size == 0)  // sized once: the later frames do not allocate
+        for (Shape& h : history) h.resize(s.rows(), s.cols());
+      history[static_cast<size_t>(history_head)] = s;
+      history_head = (history_head + 1) % kDriftHistory;
+      history_size = std::min(history_size + 1, kDriftHistory);
+    }
   };
 
   Impl(const Model& model, const TrackerOptions& o)
@@ -189,12 +216,19 @@ struct Tracker::Impl {
   FitState start;
   Shape last_shape;  // a track's landmarks before this frame's fit (HiddenDrift)
   // Whether a fit's hidden landmarks drift from the motion of its visible
-  // ones since last_shape by more than kMaxHiddenDrift of its radius. The
-  // cells' vote (point_supported), not the output flags: with those the
-  // check let 4 wrong frames through on clutter 40 % seed 2.
-  bool Drifted(const FitResult& fit) const {
-    return HiddenDrift(last_shape, fit.shape_in_image, fit.point_supported) >
-           kMaxHiddenDrift * internal::RmsRadius(fit.shape_in_image);
+  // ones since last_shape by more than kMaxHiddenDrift of its radius,
+  // unless it undoes a slide: its cost within kUndoMaxCost of the threshold
+  // and its hidden landmarks within that bound of one of the track's
+  // earlier shapes (Track::history). The cells' vote (point_supported),
+  // not the output flags: with those the check let 4 wrong frames through
+  // on clutter 40 % seed 2.
+  bool Drifted(const Track& t, const FitResult& fit) const {
+    const double limit = kMaxHiddenDrift * internal::RmsRadius(fit.shape_in_image);
+    if (HiddenDrift(last_shape, fit.shape_in_image, fit.point_supported) <= limit) return false;
+    if (!(fit.error <= kUndoMaxCost * fit.error_threshold)) return true;
+    for (int k = 0; k < t.history_size; ++k)
+      if (HiddenDrift(t.history[static_cast<size_t>(k)], fit.shape_in_image, fit.point_supported) <= limit) return false;
+    return true;
   }
   Eigen::VectorXd z, q, r;
   std::vector<Track> tracks;     // [0, active) tracked, then those lost this frame
@@ -365,7 +399,7 @@ int Tracker::Impl::PropagateTracks() {
     }
     last_shape = t.fit.shape_in_image;
     auto reject_drift = [&] {
-      if (t.fit.passed_quality && Drifted(t.fit)) t.fit.passed_quality = false;
+      if (t.fit.passed_quality && Drifted(t, t.fit)) t.fit.passed_quality = false;
     };
     const double seen_before = t.fit.visible_fraction;
     fitter.Fit(pyramid, start, keep_options, workspace, &t.fit);
@@ -395,7 +429,7 @@ int Tracker::Impl::PropagateTracks() {
         // The fit found must not drift from the last one either: at 40 %
         // hidden, the search's fit can settle with the hidden side slid
         // 2.5 px (seed 37 of the black band, frame 103).
-        if (!found.empty() && Drifted(found[0])) found.clear();
+        if (!found.empty() && Drifted(t, found[0])) found.clear();
         if (!found.empty()) {
           t.fit = found[0];
           t.fresh = true;
@@ -417,6 +451,7 @@ int Tracker::Impl::PropagateTracks() {
       if (i >= lost_begin) break;
       continue;
     }
+    t.Remember(last_shape);
     ++i;
   }
   return static_cast<int>(lost_begin);
