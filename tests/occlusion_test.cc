@@ -317,9 +317,12 @@ TEST(Occlusion, AFitFoundAgainMustNotDriftEither) {
 // correct fit was reported lost, and the search for new objects (under L2)
 // found the object again only once the highlight had gone. It now also
 // judges a jump against the track's fits of the kDriftHistory frames before
-// (tracker.cc, Drifted). Seeds 6 and 59 (of 1-104) and 324 and 386 (of the
-// check set 297-488 of bench_occlusion_seeds) lost 6, 58, 55 and 55 frames
-// before it; 0 with it.
+// (tracker.cc, Drifted). Seeds 6 and 59 (of 1-104) and 324 and 386 (of
+// 297-488 of bench_occlusion_seeds, two of the sequences traced to find the
+// pattern) lost 6, 58, 55 and 55 frames before it; 0 with it. Only a jump
+// whose cost is well within its threshold is kept (kUndoMaxCost): without
+// that bound clutter 40 % seed 654 (of 489-680, where the bound was read)
+// jumped back to a wrong place, 2.30 px off.
 TEST(Occlusion, AJumpThatUndoesASlideIsKept) {
   for (uint32_t seed : {6u, 59u, 324u, 386u}) {
     const TrackRun r = Track(Sequence(Occluder::kNone, 0.3, Lighting::kHighlight, seed), Robust());
@@ -328,6 +331,9 @@ TEST(Occlusion, AJumpThatUndoesASlideIsKept) {
     EXPECT_EQ(r.wrong, 0) << "seed " << seed;
     EXPECT_LE(r.window_mean(), 0.5) << "seed " << seed;
   }
+  const TrackRun r = Track(Sequence(Occluder::kClutter, 0.4, Lighting::kNone, 654), Robust());
+  std::cout << "seed 654 clutter 40 %: " << Describe(r) << "\n";
+  EXPECT_EQ(r.wrong, 0);
 }
 
 // The project-out stage leaves out the cells that took a plane
@@ -396,6 +402,9 @@ TEST(Occlusion, TheHighlightsHaloIsNotFlagged) {
     EXPECT_GE(shown, 5 * 2000) << synth::LightingName(l);
     EXPECT_LE(shown_flagged, 0.05 * shown) << synth::LightingName(l);
   }
+  // The shadow's seed 1 alone too (66 of 2400).
+  const TrackRun shadow = Track(Sequence(Occluder::kNone, 0.3, Lighting::kShadowEdge), Robust());
+  EXPECT_LE(shadow.shown_flagged, 0.05 * shadow.shown);
 }
 
 // The undisturbed sequence: the robust norm costs nothing in accuracy

@@ -141,10 +141,12 @@ constexpr double kMaxHiddenDrift = 0.05;
 // over seeds 1-872: the highlight's lost frames 1355 -> 169, the 40 %
 // kinds' wrong frames no more on any set; README "Occlusion and lighting").
 constexpr int kDriftHistory = 10;
-// ... and only when its cost is well within the threshold (E <= this many
-// thresholds). The jumps that went to a wrong place this way were clutter
-// 40 % fits at 0.81-1.4 thresholds (seeds 489-680, from a scratch trace
-// not in the repo); those that undid a slide were at 0.17-0.62.
+// ... and only when its cost is well within the threshold it was tested
+// against (E <= this many FitResult::error_threshold: for a tracked fit the
+// model's times keep_factor, for one found again around the track the
+// model's own). The jumps that went to a wrong place this way were clutter
+// 40 % fits at 0.81-1.4 of it (seeds 489-680, from a scratch trace not in
+// the repo); those that undid a slide were at 0.17-0.62.
 constexpr double kUndoMaxCost = 0.65;
 
 // A robust track (ErrorNorm::kRobust) whose visible fraction falls by more
