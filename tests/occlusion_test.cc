@@ -385,8 +385,8 @@ TEST(Occlusion, ShadowAndHighlightKeepTheTrackOnSeeds1To5) {
 // visible landmarks (8.3 %) before it, 584 (4.9 %) with it, and 593 since
 // the drift check keeps a jump that undoes a slide (bench_occlusion_seeds
 // --seeds 1-5). A single sequence moves with the track's path: seed 1
-// alone went from 114 to 123 of 2400 with that check (5.1 %), while the
-// pooled 104 seeds 1-104 stayed at 4.8 %.
+// alone went from 114 to 123 of 2400 with that check (5.1 %), while seeds
+// 1-104 pooled went from 4.7 to 4.8 % (more of their frames tracked).
 TEST(Occlusion, TheHighlightsHaloIsNotFlagged) {
   for (Lighting l : {Lighting::kShadowEdge, Lighting::kHighlight}) {
     int lost = 0, shown = 0, shown_flagged = 0;
