@@ -144,9 +144,10 @@ constexpr int kDriftHistory = 10;
 // ... and only when its cost is well within the threshold it was tested
 // against (E <= this many FitResult::error_threshold: for a tracked fit the
 // model's times keep_factor, for one found again around the track the
-// model's own). The jumps that went to a wrong place this way were clutter
-// 40 % fits at 0.81-1.4 of it (seeds 489-680, from a scratch trace not in
-// the repo); those that undid a slide were at 0.17-0.62.
+// model's own). Without it, on seeds 489-680 (a scratch trace not in the
+// repo), the 8 of 65 jumps kept above 0.65 of it (0.67-1.40, clutter and
+// black 40 %) were 0.11-2.30 px off, one of them wrong; the 57 below, at
+// most 1.13 px.
 constexpr double kUndoMaxCost = 0.65;
 
 // A robust track (ErrorNorm::kRobust) whose visible fraction falls by more
